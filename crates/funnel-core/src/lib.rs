@@ -1,2 +1,26 @@
 #![doc = include_str!("../README.md")]
 #![warn(missing_docs)]
+
+pub mod algorithm1;
+pub mod chi2;
+pub mod dbscan;
+mod env;
+mod error;
+pub mod features;
+mod gaussian;
+mod model;
+mod params;
+pub mod qfit;
+mod state;
+
+pub use env::{SkillEnvironment, Transition};
+pub use error::FunnelError;
+pub use gaussian::{Gaussian, GaussianData};
+pub use model::{
+    FitReport, Funnel, FunnelModel, MODEL_FORMAT_VERSION, QueryScratch, Region, RegionOrigin,
+};
+pub use params::{FunnelConfig, FunnelParams, QUpdate, SkillGate};
+pub use state::{
+    AugmentedState, Experience, RecoveryRule, Skill, SkillId, SkillOrigin, StateLayout, Terminal,
+    validate_experiences,
+};

@@ -1,0 +1,184 @@
+//! Algorithm 1 of the paper (learning funnels in state space) and the cross-skill merge of
+//! input distributions (Sec. III-B, last paragraph).
+
+use serde::{Deserialize, Serialize};
+
+use crate::dbscan::{BruteForce, GridIndex, dbscan};
+use crate::features::{FeatureRows, StateDistance, regulariser};
+use crate::{Experience, FunnelConfig, FunnelError, Gaussian, SkillId, StateLayout};
+
+/// One input cluster of one skill, before the cross-skill merge.
+#[derive(Clone, Debug)]
+pub struct SkillCluster {
+    /// The skill.
+    pub skill: SkillId,
+    /// Indices of the experiences whose input states form the cluster.
+    pub members: Vec<usize>,
+    /// Maximum-likelihood Gaussian of the members' input states.
+    pub gaussian: Gaussian,
+}
+
+/// What Algorithm 1 did, for inspection.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ClusterReport {
+    /// Per skill: (skill, output clusters, input clusters before merge, after merge).
+    pub per_skill: Vec<(SkillId, usize, usize, usize)>,
+    /// Experiences whose next state was DBSCAN noise (line 5).
+    pub noise_next: usize,
+    /// Experiences whose input state was DBSCAN noise within its output cluster (line 8).
+    pub noise_input: usize,
+    /// Regions after the cross-skill merge.
+    pub regions: usize,
+}
+
+/// Result of Algorithm 1 plus the cross-skill merge.
+#[derive(Clone, Debug)]
+pub struct Algorithm1 {
+    /// Input Gaussians `phi` shared across skills, with the experiences behind each.
+    pub regions: Vec<(Gaussian, Vec<usize>)>,
+    /// Funnels as (region index, skill) pairs, sorted, without duplicates.
+    pub funnels: Vec<(usize, SkillId)>,
+    /// Counts for inspection.
+    pub report: ClusterReport,
+}
+
+/// Uses a grid index when there are enough points to pay for it; both give identical
+/// neighbour lists.
+fn cluster_rows(
+    rows: &FeatureRows,
+    idx: &[usize],
+    dist: StateDistance,
+    eps: f64,
+    min_samples: usize,
+) -> crate::dbscan::Clustering {
+    let d = |i: usize, j: usize| dist.eval(rows.row(idx[i]), rows.row(idx[j]));
+    if idx.len() > 256 {
+        let index = GridIndex::new(idx.len(), eps, |i| rows.row(idx[i]), d);
+        dbscan(&index, min_samples)
+    } else {
+        dbscan(&BruteForce::new(idx.len(), eps, d), min_samples)
+    }
+}
+
+/// Single-linkage groups of Gaussians under `D_phi < eps_phi` (DBSCAN with
+/// `min_samples = 1` over the Bhattacharyya distance).
+fn merge_groups(gaussians: &[&Gaussian], eps_phi: f64) -> Vec<Vec<usize>> {
+    let c = dbscan(
+        &BruteForce::new(gaussians.len(), eps_phi, |i, j| {
+            gaussians[i].bhattacharyya(gaussians[j])
+        }),
+        1,
+    );
+    c.members()
+}
+
+fn fit_members(
+    rows: &FeatureRows,
+    members: &[usize],
+    reg: &[f64],
+) -> Result<Gaussian, FunnelError> {
+    Gaussian::fit(members.iter().map(|&t| rows.row(t)), reg)
+}
+
+/// Runs Algorithm 1 on validated experiences with the given layout.
+///
+/// Per skill `a` (ascending id): cluster the next states `z'` of its experiences with DBSCAN
+/// over `D_z` (line 5); within each output cluster, cluster the input states `z` (line 8);
+/// merge the skill's input clusters whose Gaussians are within `eps_phi` (line 11). Then merge
+/// input Gaussians across all skills under the same condition and refit each merged group
+/// from its combined samples (Sec. III-B). Without contact modes (`use_contact_modes =
+/// false`) the mode part is dropped from the distance and from the Gaussians.
+pub fn algorithm1(
+    experiences: &[Experience],
+    layout: StateLayout,
+    config: &FunnelConfig,
+) -> Result<Algorithm1, FunnelError> {
+    let with_mode = config.use_contact_modes;
+    let z = FeatureRows::of_experiences(experiences, false, with_mode);
+    let zn = FeatureRows::of_experiences(experiences, true, with_mode);
+    let dist = StateDistance::new(layout, config.mode_distance_weight);
+    let reg = regulariser(
+        layout,
+        with_mode,
+        config.cov_floor_pose,
+        config.cov_floor_mode,
+    );
+    let mut skills: Vec<SkillId> = experiences.iter().map(|e| e.skill).collect();
+    skills.sort_unstable();
+    skills.dedup();
+
+    let mut report = ClusterReport::default();
+    let mut clusters: Vec<SkillCluster> = Vec::new();
+    for &a in &skills {
+        let idx: Vec<usize> = (0..experiences.len())
+            .filter(|&t| experiences[t].skill == a)
+            .collect();
+        let out = cluster_rows(&zn, &idx, dist, config.eps_s, config.min_samples);
+        report.noise_next += out.noise().len();
+        let mut skill_clusters: Vec<Vec<usize>> = Vec::new();
+        for members in out.members() {
+            let psi: Vec<usize> = members.iter().map(|&i| idx[i]).collect();
+            let inp = cluster_rows(&z, &psi, dist, config.eps_s, config.min_samples);
+            report.noise_input += inp.noise().len();
+            for m in inp.members() {
+                skill_clusters.push(m.iter().map(|&i| psi[i]).collect());
+            }
+        }
+        let before = skill_clusters.len();
+        let gaussians = skill_clusters
+            .iter()
+            .map(|m| fit_members(&z, m, &reg))
+            .collect::<Result<Vec<_>, _>>()?;
+        let refs: Vec<&Gaussian> = gaussians.iter().collect();
+        let groups = merge_groups(&refs, config.eps_phi);
+        let after = groups.len();
+        for g in groups {
+            let mut members: Vec<usize> = g
+                .iter()
+                .flat_map(|&k| skill_clusters[k].iter().copied())
+                .collect();
+            members.sort_unstable();
+            let gaussian = if g.len() == 1 {
+                gaussians[g[0]].clone()
+            } else {
+                fit_members(&z, &members, &reg)?
+            };
+            clusters.push(SkillCluster {
+                skill: a,
+                members,
+                gaussian,
+            });
+        }
+        report.per_skill.push((a, out.n_clusters, before, after));
+    }
+
+    // Cross-skill merge.
+    let refs: Vec<&Gaussian> = clusters.iter().map(|c| &c.gaussian).collect();
+    let groups = merge_groups(&refs, config.eps_phi);
+    let mut regions = Vec::with_capacity(groups.len());
+    let mut funnels = Vec::new();
+    for (r, g) in groups.iter().enumerate() {
+        let mut members: Vec<usize> = g
+            .iter()
+            .flat_map(|&k| clusters[k].members.iter().copied())
+            .collect();
+        members.sort_unstable();
+        let gaussian = if g.len() == 1 {
+            clusters[g[0]].gaussian.clone()
+        } else {
+            fit_members(&z, &members, &reg)?
+        };
+        for &k in g {
+            funnels.push((r, clusters[k].skill));
+        }
+        regions.push((gaussian, members));
+    }
+    funnels.sort_unstable();
+    funnels.dedup();
+    report.regions = regions.len();
+    Ok(Algorithm1 {
+        regions,
+        funnels,
+        report,
+    })
+}

@@ -1,0 +1,100 @@
+//! The one error type of this crate.
+
+use thiserror::Error;
+
+/// Everything that can go wrong in `funnel-core`, with enough context to fix it.
+#[derive(Debug, Error, Clone, PartialEq)]
+#[non_exhaustive]
+pub enum FunnelError {
+    /// A hyperparameter is outside its valid range.
+    #[error("invalid parameter `{field}` = {value}: {reason}")]
+    InvalidParam {
+        /// Name of the field, as spelled in a config file.
+        field: &'static str,
+        /// The offending value, formatted.
+        value: String,
+        /// What the valid range is.
+        reason: &'static str,
+    },
+    /// A model was asked to learn from no experiences.
+    #[error("no experiences to learn from: run at least one episode first")]
+    EmptyExperiences,
+    /// An experience holds a NaN or infinite number.
+    #[error("experience {index}: `{field}` is not finite (NaN or infinite)")]
+    NonFiniteExperience {
+        /// Index of the experience in the slice that was passed in.
+        index: usize,
+        /// Which part of the experience (`z.pose`, `z_next.mode`, `reward`, ...).
+        field: &'static str,
+    },
+    /// An experience's vectors do not have the dimensions of the first experience (or the model).
+    #[error("experience {index}: `{field}` has {found} entries, expected {expected}")]
+    DimensionMismatch {
+        /// Index of the experience in the slice that was passed in.
+        index: usize,
+        /// Which part of the experience.
+        field: &'static str,
+        /// Dimension the model or the first experience uses.
+        expected: usize,
+        /// Dimension found.
+        found: usize,
+    },
+    /// A state handed to a query holds a NaN or infinite number.
+    #[error("query state: `{field}` is not finite (NaN or infinite)")]
+    NonFiniteState {
+        /// Which part of the state.
+        field: &'static str,
+    },
+    /// A covariance matrix could not be factored.
+    #[error(
+        "covariance of {context} is not positive definite: raise `cov_floor_pose` / `cov_floor_mode`"
+    )]
+    NotPositiveDefinite {
+        /// What the covariance belongs to.
+        context: String,
+    },
+    /// Gaussian samples or parameters are unusable.
+    #[error("invalid Gaussian: {reason}")]
+    InvalidGaussian {
+        /// What is wrong.
+        reason: String,
+    },
+    /// The Q update produced a non-finite value.
+    #[error(
+        "Q fitting diverged at sweep {sweep} (non-finite value): lower `alpha` or use `q_update: BatchAverage`"
+    )]
+    QDiverged {
+        /// Sweep at which the first non-finite value appeared.
+        sweep: usize,
+    },
+    /// A model file could not be parsed.
+    #[error("model file, line {line}, column {col}: {message}")]
+    ModelParse {
+        /// 1-based line of the error.
+        line: usize,
+        /// 1-based column of the error.
+        col: usize,
+        /// The parser's message.
+        message: String,
+    },
+    /// A model file was written by an incompatible version of this crate.
+    #[error("model file has format version {found}, this build reads version {expected}")]
+    UnsupportedVersion {
+        /// Version found in the file.
+        found: u32,
+        /// Version this build reads.
+        expected: u32,
+    },
+    /// A model file parsed but its content is inconsistent.
+    #[error("invalid model: {reason}")]
+    InvalidModel {
+        /// What is inconsistent.
+        reason: String,
+    },
+    /// Writing a model failed to serialise.
+    #[error("could not serialise model: {message}")]
+    Serialise {
+        /// The serialiser's message.
+        message: String,
+    },
+}

@@ -1,0 +1,758 @@
+//! The learned model: regions, funnels, rewards, values, and the policy over them
+//! (Sec. III-B and IV-A).
+
+use rand::{Rng, RngExt};
+use serde::{Deserialize, Serialize};
+
+use crate::algorithm1::{ClusterReport, algorithm1};
+use crate::chi2::chi2_quantile;
+use crate::features::regulariser;
+use crate::qfit::{QFitReport, WeightMatrix, fit_q};
+use crate::{
+    AugmentedState, Experience, FunnelConfig, FunnelError, Gaussian, SkillGate, SkillId,
+    StateLayout, Terminal, validate_experiences,
+};
+
+/// Where a region came from.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum RegionOrigin {
+    /// Algorithm 1 (after the cross-skill merge), fitted to `samples` input states.
+    Clustered {
+        /// Number of input states behind the Gaussian.
+        samples: usize,
+    },
+    /// A novelty region centred on the input state of experience `experience`, which was an
+    /// outlier for every region before it (DESIGN, open decision 3).
+    Novel {
+        /// Index of the experience.
+        experience: usize,
+    },
+}
+
+/// An input region `phi`: one Gaussian over augmented states, shared by the skills whose
+/// funnels start there.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Region {
+    /// The input distribution.
+    pub gaussian: Gaussian,
+    /// Where it came from.
+    pub origin: RegionOrigin,
+}
+
+/// A funnel: a (region, skill) pair with its expected reward `r_i` and value `q_i`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Funnel {
+    /// Index of the input region.
+    pub region: usize,
+    /// The skill.
+    pub skill: SkillId,
+    /// Expected reward `r_i` (weighted average over the skill's experiences).
+    pub reward: f64,
+    /// Value `q_i`.
+    pub q: f64,
+}
+
+/// What a model update did.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FitReport {
+    /// Algorithm 1's counts (only for the initial fit).
+    pub clusters: Option<ClusterReport>,
+    /// Regions after the update.
+    pub regions: usize,
+    /// Novelty regions added by this update.
+    pub novel_regions: usize,
+    /// Funnels after the update.
+    pub funnels: usize,
+    /// Non-zero weights stored for Q fitting.
+    pub weights: usize,
+    /// How Q fitting ended.
+    pub q_fit: QFitReport,
+}
+
+/// Scratch memory for queries, owned by the caller so queries never allocate once warm.
+#[derive(Clone, Debug, Default)]
+pub struct QueryScratch {
+    feat: Vec<f64>,
+    log_r: Vec<f64>,
+    weights: Vec<(u32, f64)>,
+    skills: Vec<usize>,
+    values: Vec<(SkillId, f64)>,
+}
+
+/// Version of the model file format written by [`FunnelModel::to_ron`].
+pub const MODEL_FORMAT_VERSION: u32 = 1;
+
+/// The learned multimodal transition model with its values.
+///
+/// Plain data: fitting and queries are methods over it, with no hidden state that changes
+/// results. Serialises to RON ([`FunnelModel::to_ron`]) and loads back identically.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FunnelModel {
+    config: FunnelConfig,
+    layout: StateLayout,
+    regions: Vec<Region>,
+    funnels: Vec<Funnel>,
+    experiences_seen: usize,
+    /// Derived: skills with funnels, ascending, and their funnel indices.
+    by_skill: Vec<(SkillId, Vec<u32>)>,
+    /// Derived: per region, indices into `by_skill` of the skills with a funnel there.
+    region_skills: Vec<Vec<usize>>,
+}
+
+#[derive(Serialize, Deserialize)]
+struct ModelFile {
+    format_version: u32,
+    params: crate::FunnelParams,
+    layout: StateLayout,
+    experiences_seen: usize,
+    regions: Vec<Region>,
+    funnels: Vec<Funnel>,
+}
+
+/// Normalised weights from log-weights (log-sum-exp), dropping those below `floor` and
+/// renormalising. `out` receives (index, weight).
+fn normalise(
+    log_w: impl Iterator<Item = (u32, f64)> + Clone,
+    floor: f64,
+    out: &mut Vec<(u32, f64)>,
+) {
+    out.clear();
+    let max = log_w
+        .clone()
+        .map(|(_, l)| l)
+        .fold(f64::NEG_INFINITY, f64::max);
+    if max == f64::NEG_INFINITY {
+        return;
+    }
+    let total: f64 = log_w.clone().map(|(_, l)| (l - max).exp()).sum();
+    out.extend(
+        log_w
+            .map(|(i, l)| (i, (l - max).exp() / total))
+            .filter(|&(_, w)| w >= floor),
+    );
+    let kept: f64 = out.iter().map(|&(_, w)| w).sum();
+    for (_, w) in out.iter_mut() {
+        *w /= kept;
+    }
+}
+
+impl FunnelModel {
+    /// Learns a model from exploration experiences: Algorithm 1 and the cross-skill merge give
+    /// the regions, then [`FunnelModel::update`] adds novelty regions, funnels, rewards and
+    /// values.
+    pub fn fit(
+        experiences: &[Experience],
+        config: &FunnelConfig,
+    ) -> Result<(Self, FitReport), FunnelError> {
+        let layout = validate_experiences(experiences, None)?;
+        let a1 = algorithm1(experiences, layout, config)?;
+        let regions: Vec<Region> = a1
+            .regions
+            .into_iter()
+            .map(|(gaussian, members)| Region {
+                gaussian,
+                origin: RegionOrigin::Clustered {
+                    samples: members.len(),
+                },
+            })
+            .collect();
+        let funnels = a1
+            .funnels
+            .iter()
+            .map(|&(region, skill)| Funnel {
+                region,
+                skill,
+                reward: 0.0,
+                q: 0.0,
+            })
+            .collect();
+        let mut model = Self {
+            config: config.clone(),
+            layout,
+            regions,
+            funnels,
+            experiences_seen: 0,
+            by_skill: Vec::new(),
+            region_skills: Vec::new(),
+        };
+        model.rebuild_index();
+        let mut report = model.update(experiences)?;
+        report.clusters = Some(a1.report);
+        Ok((model, report))
+    }
+
+    /// Updates the model with the experiences seen so far (the same append-only log the model
+    /// was fitted on, possibly longer): regions stay fixed except for novelty regions added
+    /// for new outlier input states; a funnel is added for every (region of `z_t`, `a_t`) pair
+    /// not yet present; rewards are recomputed and Q refitted, warm-started from the current
+    /// values. On error the model is left unchanged.
+    pub fn update(&mut self, experiences: &[Experience]) -> Result<FitReport, FunnelError> {
+        validate_experiences(experiences, Some(self.layout))?;
+        let mut next = self.clone();
+        let report = next.update_inner(experiences)?;
+        *self = next;
+        Ok(report)
+    }
+
+    fn feature_dim(&self) -> usize {
+        self.layout.feature_dim(self.config.use_contact_modes)
+    }
+
+    fn update_inner(&mut self, experiences: &[Experience]) -> Result<FitReport, FunnelError> {
+        let cfg = self.config.clone();
+        let with_mode = cfg.use_contact_modes;
+        let d = self.feature_dim();
+        let mut feat = Vec::with_capacity(d);
+        let mut feat_next = Vec::with_capacity(d);
+
+        // Funnels that already carry fitted values (none before the first update).
+        let fitted = if self.experiences_seen == 0 {
+            0
+        } else {
+            self.funnels.len()
+        };
+
+        // 1. Novelty regions for new outlier input states.
+        let regions_before = self.regions.len();
+        if cfg.novelty && experiences.len() > self.experiences_seen {
+            let threshold = chi2_quantile(cfg.novelty_quantile, d);
+            let var = regulariser(
+                self.layout,
+                with_mode,
+                cfg.novelty_var_pose,
+                cfg.novelty_var_mode,
+            );
+            for (t, e) in experiences.iter().enumerate().skip(self.experiences_seen) {
+                e.z.features_into(with_mode, &mut feat);
+                let outlier = self
+                    .regions
+                    .iter()
+                    .all(|r| r.gaussian.mahalanobis_sq(&feat) > threshold);
+                if outlier {
+                    let mut cov = vec![0.0; d * d];
+                    for k in 0..d {
+                        cov[k * d + k] = var[k];
+                    }
+                    self.regions.push(Region {
+                        gaussian: Gaussian::new(feat.clone(), cov)?,
+                        origin: RegionOrigin::Novel { experience: t },
+                    });
+                }
+            }
+        }
+        self.experiences_seen = self.experiences_seen.max(experiences.len());
+        if self.regions.is_empty() {
+            return Err(FunnelError::InvalidModel {
+                reason: "no regions: every experience was DBSCAN noise; lower `min_samples`, \
+                         raise `eps_s`, or enable `novelty`"
+                    .into(),
+            });
+        }
+        let nr = self.regions.len();
+
+        // 2. Funnels for every (region of z_t, a_t) pair.
+        let mut log_r = vec![0.0; nr];
+        let mut region_of_next = Vec::with_capacity(experiences.len());
+        for e in experiences {
+            e.z.features_into(with_mode, &mut feat);
+            let r = self.argmax_region(&feat, &mut log_r);
+            if !self
+                .funnels
+                .iter()
+                .any(|f| f.region == r && f.skill == e.skill)
+            {
+                self.funnels.push(Funnel {
+                    region: r,
+                    skill: e.skill,
+                    reward: 0.0,
+                    q: 0.0,
+                });
+            }
+            e.z_next.features_into(with_mode, &mut feat_next);
+            region_of_next.push(self.argmax_region(&feat_next, &mut log_r));
+        }
+        self.rebuild_index();
+
+        // 3. Weights, rewards.
+        let nf = self.funnels.len();
+        let mut w = WeightMatrix::new();
+        let mut rw_max = vec![f64::NEG_INFINITY; nf];
+        let mut rw_sum = vec![0.0; nf];
+        let mut rw_rsum = vec![0.0; nf];
+        let mut buf = Vec::new();
+        for (t, e) in experiences.iter().enumerate() {
+            e.z.features_into(with_mode, &mut feat);
+            self.region_log_densities_into(&feat, &mut log_r);
+            let s = self
+                .skill_index(e.skill)
+                .ok_or_else(|| FunnelError::InvalidModel {
+                    reason: format!("experience {t}: skill {} has no funnel", e.skill),
+                })?;
+            let idx = &self.by_skill[s].1;
+            // Reward average with unnormalised weights phi_i(z_t), online log-sum-exp.
+            for &i in idx {
+                let i = i as usize;
+                let l = log_r[self.funnels[i].region];
+                if l > rw_max[i] {
+                    let scale = (rw_max[i] - l).exp();
+                    rw_sum[i] = rw_sum[i] * scale + 1.0;
+                    rw_rsum[i] = rw_rsum[i] * scale + e.reward;
+                    rw_max[i] = l;
+                } else {
+                    let x = (l - rw_max[i]).exp();
+                    rw_sum[i] += x;
+                    rw_rsum[i] += x * e.reward;
+                }
+            }
+            normalise(
+                idx.iter()
+                    .map(|&i| (i, log_r[self.funnels[i as usize].region])),
+                cfg.weight_floor,
+                &mut buf,
+            );
+            w.push_input(&buf);
+            let bootstrap = match e.terminal {
+                None => true,
+                Some(Terminal::Goal) => false,
+                Some(Terminal::Timeout) => cfg.bootstrap_timeouts,
+            };
+            if bootstrap {
+                e.z_next.features_into(with_mode, &mut feat_next);
+                self.region_log_densities_into(&feat_next, &mut log_r);
+                let r_next = region_of_next[t];
+                let allowed: &[usize] = match cfg.gate {
+                    SkillGate::Region if !self.region_skills[r_next].is_empty() => {
+                        &self.region_skills[r_next]
+                    }
+                    _ => &[],
+                };
+                let all: Vec<usize>;
+                let allowed = if allowed.is_empty() {
+                    all = (0..self.by_skill.len()).collect();
+                    &all[..]
+                } else {
+                    allowed
+                };
+                for &s in allowed {
+                    normalise(
+                        self.by_skill[s]
+                            .1
+                            .iter()
+                            .map(|&i| (i, log_r[self.funnels[i as usize].region])),
+                        cfg.weight_floor,
+                        &mut buf,
+                    );
+                    w.push_next_group(&buf);
+                }
+            }
+            w.finish_experience(e.reward, bootstrap);
+        }
+        for (i, f) in self.funnels.iter_mut().enumerate() {
+            f.reward = if rw_sum[i] > 0.0 {
+                rw_rsum[i] / rw_sum[i]
+            } else {
+                0.0
+            };
+        }
+
+        // 4. Q fitting, warm-started (new funnels start at their expected reward).
+        let mut q: Vec<f64> = self
+            .funnels
+            .iter()
+            .enumerate()
+            .map(|(i, f)| if i < fitted { f.q } else { f.reward })
+            .collect();
+        let q_fit = fit_q(
+            &w,
+            &mut q,
+            cfg.q_update,
+            cfg.gamma,
+            cfg.alpha,
+            cfg.tolerance,
+            cfg.max_sweeps,
+        )?;
+        for (f, v) in self.funnels.iter_mut().zip(q) {
+            f.q = v;
+        }
+        Ok(FitReport {
+            clusters: None,
+            regions: nr,
+            novel_regions: nr - regions_before,
+            funnels: nf,
+            weights: w.nnz(),
+            q_fit,
+        })
+    }
+
+    fn rebuild_index(&mut self) {
+        let mut skills: Vec<SkillId> = self.funnels.iter().map(|f| f.skill).collect();
+        skills.sort_unstable();
+        skills.dedup();
+        self.by_skill = skills
+            .iter()
+            .map(|&s| {
+                let idx = (0..self.funnels.len() as u32)
+                    .filter(|&i| self.funnels[i as usize].skill == s)
+                    .collect();
+                (s, idx)
+            })
+            .collect();
+        self.region_skills = vec![Vec::new(); self.regions.len()];
+        for (s, (_, idx)) in self.by_skill.iter().enumerate() {
+            for &i in idx {
+                let r = self.funnels[i as usize].region;
+                if !self.region_skills[r].contains(&s) {
+                    self.region_skills[r].push(s);
+                }
+            }
+        }
+        for v in &mut self.region_skills {
+            v.sort_unstable();
+        }
+    }
+
+    fn skill_index(&self, skill: SkillId) -> Option<usize> {
+        self.by_skill.binary_search_by_key(&skill, |(s, _)| *s).ok()
+    }
+
+    fn region_log_densities_into(&self, feat: &[f64], out: &mut Vec<f64>) {
+        out.clear();
+        out.extend(self.regions.iter().map(|r| r.gaussian.log_pdf(feat)));
+    }
+
+    fn argmax_region(&self, feat: &[f64], log_r: &mut Vec<f64>) -> usize {
+        self.region_log_densities_into(feat, log_r);
+        argmax(log_r)
+    }
+
+    /// The checked hyperparameters the model was learned with.
+    pub fn config(&self) -> &FunnelConfig {
+        &self.config
+    }
+
+    /// Dimensions of the states the model expects.
+    pub fn layout(&self) -> StateLayout {
+        self.layout
+    }
+
+    /// The regions (input Gaussians).
+    pub fn regions(&self) -> &[Region] {
+        &self.regions
+    }
+
+    /// The funnels.
+    pub fn funnels(&self) -> &[Funnel] {
+        &self.funnels
+    }
+
+    /// Skills that have at least one funnel, ascending.
+    pub fn skills(&self) -> impl Iterator<Item = SkillId> + '_ {
+        self.by_skill.iter().map(|(s, _)| *s)
+    }
+
+    /// Number of experiences the model has been updated with.
+    pub fn experiences_seen(&self) -> usize {
+        self.experiences_seen
+    }
+
+    /// Indices of the funnels whose input region is `region`.
+    pub fn funnels_in(&self, region: usize) -> impl Iterator<Item = usize> + '_ {
+        (0..self.funnels.len()).filter(move |&i| self.funnels[i].region == region)
+    }
+
+    /// Value of a region: the largest `q_i` of its funnels, `None` if it has none.
+    pub fn region_value(&self, region: usize) -> Option<f64> {
+        self.funnels_in(region)
+            .map(|i| self.funnels[i].q)
+            .reduce(f64::max)
+    }
+
+    /// The model's feature vector of `z` (`[pose, object, mode]`, or without the mode).
+    ///
+    /// # Errors
+    /// If `z` holds a NaN or infinite value.
+    ///
+    /// # Panics
+    /// If `z` does not have the model's layout (a caller bug).
+    #[track_caller]
+    pub fn features_into(&self, z: &AugmentedState, out: &mut Vec<f64>) -> Result<(), FunnelError> {
+        assert_eq!(
+            z.layout(),
+            self.layout,
+            "FunnelModel: state layout {:?}, model expects {:?}",
+            z.layout(),
+            self.layout
+        );
+        if let Some(field) = z.first_non_finite() {
+            return Err(FunnelError::NonFiniteState { field });
+        }
+        z.features_into(self.config.use_contact_modes, out);
+        Ok(())
+    }
+
+    /// `ln phi_r(z)` for every region, into `out`.
+    #[track_caller]
+    pub fn region_log_densities(
+        &self,
+        z: &AugmentedState,
+        out: &mut Vec<f64>,
+    ) -> Result<(), FunnelError> {
+        let mut feat = Vec::with_capacity(self.feature_dim());
+        self.features_into(z, &mut feat)?;
+        self.region_log_densities_into(&feat, out);
+        Ok(())
+    }
+
+    /// The current region `argmax_r phi_r(z)` (ties: lowest index).
+    #[track_caller]
+    pub fn current_region(
+        &self,
+        z: &AugmentedState,
+        scratch: &mut QueryScratch,
+    ) -> Result<usize, FunnelError> {
+        self.features_into(z, &mut scratch.feat)?;
+        self.region_log_densities_into(&scratch.feat, &mut scratch.log_r);
+        Ok(argmax(&scratch.log_r))
+    }
+
+    fn skill_value(&self, s: usize, log_r: &[f64], buf: &mut Vec<(u32, f64)>) -> f64 {
+        normalise(
+            self.by_skill[s]
+                .1
+                .iter()
+                .map(|&i| (i, log_r[self.funnels[i as usize].region])),
+            0.0,
+            buf,
+        );
+        buf.iter()
+            .map(|&(i, w)| w * self.funnels[i as usize].q)
+            .sum()
+    }
+
+    /// `Q(z, a)` for every selectable skill at `z` (the gate decides which; see
+    /// [`SkillGate`]), ascending by skill id. The slice lives in `scratch`.
+    #[track_caller]
+    pub fn q_values<'s>(
+        &self,
+        z: &AugmentedState,
+        scratch: &'s mut QueryScratch,
+    ) -> Result<&'s [(SkillId, f64)], FunnelError> {
+        let region = self.current_region(z, scratch)?;
+        scratch.skills.clear();
+        match self.config.gate {
+            SkillGate::Region if !self.region_skills[region].is_empty() => {
+                scratch
+                    .skills
+                    .extend_from_slice(&self.region_skills[region]);
+            }
+            _ => scratch.skills.extend(0..self.by_skill.len()),
+        }
+        scratch.values.clear();
+        for k in 0..scratch.skills.len() {
+            let s = scratch.skills[k];
+            let v = self.skill_value(s, &scratch.log_r, &mut scratch.weights);
+            scratch.values.push((self.by_skill[s].0, v));
+        }
+        Ok(&scratch.values)
+    }
+
+    /// `Q(z, a)` for one skill with the literal normalised weights (whether or not the gate
+    /// allows it at `z`); `None` if the skill has no funnel.
+    #[track_caller]
+    pub fn q_value(
+        &self,
+        z: &AugmentedState,
+        skill: SkillId,
+        scratch: &mut QueryScratch,
+    ) -> Result<Option<f64>, FunnelError> {
+        let Some(s) = self.skill_index(skill) else {
+            return Ok(None);
+        };
+        self.current_region(z, scratch)?;
+        Ok(Some(self.skill_value(
+            s,
+            &scratch.log_r,
+            &mut scratch.weights,
+        )))
+    }
+
+    /// The locally weighted mixture weights of `P(z'|z, a)`: for each funnel `i` of skill `a`,
+    /// `phi_i(z) / sum_j phi_j(z)` (Sec. III-B), into `out` as (funnel index, weight).
+    #[track_caller]
+    pub fn transition_weights(
+        &self,
+        z: &AugmentedState,
+        skill: SkillId,
+        scratch: &mut QueryScratch,
+        out: &mut Vec<(usize, f64)>,
+    ) -> Result<(), FunnelError> {
+        out.clear();
+        let Some(s) = self.skill_index(skill) else {
+            return Ok(());
+        };
+        self.current_region(z, scratch)?;
+        normalise(
+            self.by_skill[s]
+                .1
+                .iter()
+                .map(|&i| (i, scratch.log_r[self.funnels[i as usize].region])),
+            0.0,
+            &mut scratch.weights,
+        );
+        out.extend(scratch.weights.iter().map(|&(i, w)| (i as usize, w)));
+        Ok(())
+    }
+
+    /// The reward function `r(z, a) = sum_i r_i phi_i(z) / sum_j phi_j(z)` over the funnels of
+    /// `a`; `None` if the skill has no funnel.
+    #[track_caller]
+    pub fn reward(
+        &self,
+        z: &AugmentedState,
+        skill: SkillId,
+        scratch: &mut QueryScratch,
+    ) -> Result<Option<f64>, FunnelError> {
+        let mut w = Vec::new();
+        self.transition_weights(z, skill, scratch, &mut w)?;
+        if w.is_empty() {
+            return Ok(None);
+        }
+        Ok(Some(
+            w.iter().map(|&(i, wt)| wt * self.funnels[i].reward).sum(),
+        ))
+    }
+
+    /// The greedy skill `argmax_a Q(z, a)` over the selectable skills (ties: lowest id);
+    /// `None` if the model has no funnels.
+    #[track_caller]
+    pub fn greedy(
+        &self,
+        z: &AugmentedState,
+        scratch: &mut QueryScratch,
+    ) -> Result<Option<SkillId>, FunnelError> {
+        let values = self.q_values(z, scratch)?;
+        let mut best: Option<(SkillId, f64)> = None;
+        for &(s, v) in values {
+            if best.is_none_or(|(_, b)| v > b) {
+                best = Some((s, v));
+            }
+        }
+        Ok(best.map(|(s, _)| s))
+    }
+
+    /// Draws a skill from the softmax policy `pi(a|z) ∝ exp(Q(z, a) / T)` over the selectable
+    /// skills, with the model's temperature `T`; `None` if the model has no funnels.
+    #[track_caller]
+    pub fn sample<R: Rng + ?Sized>(
+        &self,
+        z: &AugmentedState,
+        rng: &mut R,
+        scratch: &mut QueryScratch,
+    ) -> Result<Option<SkillId>, FunnelError> {
+        let temperature = self.config.temperature;
+        let values = self.q_values(z, scratch)?;
+        if values.is_empty() {
+            return Ok(None);
+        }
+        let max = values
+            .iter()
+            .map(|&(_, v)| v)
+            .fold(f64::NEG_INFINITY, f64::max);
+        let total: f64 = values
+            .iter()
+            .map(|&(_, v)| ((v - max) / temperature).exp())
+            .sum();
+        let mut u = rng.random::<f64>() * total;
+        for &(s, v) in values {
+            u -= ((v - max) / temperature).exp();
+            if u <= 0.0 {
+                return Ok(Some(s));
+            }
+        }
+        Ok(values.last().map(|&(s, _)| s))
+    }
+
+    /// The model as RON text (format version [`MODEL_FORMAT_VERSION`]).
+    pub fn to_ron(&self) -> Result<String, FunnelError> {
+        let file = ModelFile {
+            format_version: MODEL_FORMAT_VERSION,
+            params: self.config.params().clone(),
+            layout: self.layout,
+            experiences_seen: self.experiences_seen,
+            regions: self.regions.clone(),
+            funnels: self.funnels.clone(),
+        };
+        ron::ser::to_string_pretty(&file, ron::ser::PrettyConfig::default().struct_names(true))
+            .map_err(|e| FunnelError::Serialise {
+                message: e.to_string(),
+            })
+    }
+
+    /// Loads a model written by [`FunnelModel::to_ron`]. Everything is validated before the
+    /// model is returned: parameters, version, dimensions, indices and values; a malformed
+    /// file gives its line and column.
+    pub fn from_ron(text: &str) -> Result<Self, FunnelError> {
+        let file: ModelFile = ron::from_str(text).map_err(|e| FunnelError::ModelParse {
+            line: e.span.start.line,
+            col: e.span.start.col,
+            message: e.code.to_string(),
+        })?;
+        if file.format_version != MODEL_FORMAT_VERSION {
+            return Err(FunnelError::UnsupportedVersion {
+                found: file.format_version,
+                expected: MODEL_FORMAT_VERSION,
+            });
+        }
+        let config = file.params.check()?;
+        let d = file.layout.feature_dim(config.use_contact_modes);
+        let bad = |reason: String| FunnelError::InvalidModel { reason };
+        for (r, region) in file.regions.iter().enumerate() {
+            if region.gaussian.dim() != d {
+                return Err(bad(format!(
+                    "region {r} has dimension {}, layout gives {d}",
+                    region.gaussian.dim()
+                )));
+            }
+        }
+        let mut seen = std::collections::HashSet::new();
+        for (i, f) in file.funnels.iter().enumerate() {
+            if f.region >= file.regions.len() {
+                return Err(bad(format!(
+                    "funnel {i} names region {} of {}",
+                    f.region,
+                    file.regions.len()
+                )));
+            }
+            if !f.q.is_finite() || !f.reward.is_finite() {
+                return Err(bad(format!("funnel {i} has a non-finite q or reward")));
+            }
+            if !seen.insert((f.region, f.skill)) {
+                return Err(bad(format!(
+                    "funnel {i} repeats (region {}, skill {})",
+                    f.region, f.skill
+                )));
+            }
+        }
+        let mut model = Self {
+            config,
+            layout: file.layout,
+            regions: file.regions,
+            funnels: file.funnels,
+            experiences_seen: file.experiences_seen,
+            by_skill: Vec::new(),
+            region_skills: Vec::new(),
+        };
+        model.rebuild_index();
+        Ok(model)
+    }
+}
+
+fn argmax(v: &[f64]) -> usize {
+    let mut best = 0;
+    for (i, &x) in v.iter().enumerate() {
+        if x > v[best] {
+            best = i;
+        }
+    }
+    best
+}

@@ -1,0 +1,296 @@
+//! Hyperparameters: [`FunnelParams`] (plain data, serde, paper defaults) is checked into a
+//! [`FunnelConfig`] (private fields), the only type the algorithms accept.
+
+use serde::{Deserialize, Serialize};
+
+use crate::FunnelError;
+
+/// Form of the Q update swept over all experiences (DESIGN, open decision 4).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum QUpdate {
+    /// The paper's rule applied one experience at a time with constant `alpha`, in order.
+    /// Does not settle when rewards within a funnel differ (kept for the record).
+    PerSample,
+    /// Batch gradient: every `q_i` moved by `alpha` times the weighted sum of TD errors.
+    BatchGradient,
+    /// Batch averaging (default): every `q_i` moved by `alpha` times the weight-averaged TD
+    /// error of the experiences it explains. Reaches the fixed point.
+    BatchAverage,
+}
+
+/// Which skills are selectable in a state (DESIGN, open decision 2).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum SkillGate {
+    /// The paper's literal weights: every skill with any funnel is selectable everywhere.
+    /// Collapsed a prototype's policy to 0% success (kept for the record).
+    Literal,
+    /// Default: in the current region (argmax of the region densities) only skills that have
+    /// a funnel in that region are selectable; where the region has none, all skills are.
+    /// The same rule is used inside the max of the Q target.
+    Region,
+}
+
+/// Hyperparameters of funnel learning, value fitting and skill generation.
+///
+/// Plain data with the paper's defaults (Sec. III-B, IV); deserialisable from RON with any
+/// subset of fields. Call [`FunnelParams::check`] to get a usable [`FunnelConfig`].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FunnelParams {
+    /// DBSCAN radius `eps_s` for `D_z = ||s_i - s_j|| + w ||o_i - o_j||`, cm. Paper: 2.
+    pub eps_s: f64,
+    /// Bhattacharyya distance under which two input Gaussians merge. Paper: 0.05.
+    pub eps_phi: f64,
+    /// DBSCAN `min_samples` (points within `eps_s`, itself included, that make a core point).
+    /// Our choice, 3: the prototype found 1 gave 13-19 regions, 3-5 gave 7-10.
+    pub min_samples: usize,
+    /// Use the contact-mode observation in clustering and densities. `false` is the paper's
+    /// "without contact modes" ablation.
+    pub use_contact_modes: bool,
+    /// Weight `w` of the mode term in `D_z`. Paper: 1.
+    pub mode_distance_weight: f64,
+    /// Variance added to the pose and object diagonal of every fitted covariance, cm^2.
+    /// Our choice, 0.1 (sigma 0.3 cm): well under the 1 cm action noise, enough to keep a
+    /// coordinate pinned at a wall from dominating the densities.
+    pub cov_floor_pose: f64,
+    /// Variance added to the mode diagonal of every fitted covariance (dimensionless).
+    /// Our choice, 0.01 (sigma 0.1): free (about 1) and blocked (about 0) stay far apart.
+    pub cov_floor_mode: f64,
+    /// Discount `gamma`. Not given by the paper; our choice 0.95.
+    pub gamma: f64,
+    /// Step size `alpha` of the Q update. Not given by the paper; our choice 0.5.
+    pub alpha: f64,
+    /// Q fitting stops when the largest change of any `q_i` in a sweep is below this.
+    pub tolerance: f64,
+    /// Q fitting stops after this many sweeps whether or not it converged.
+    pub max_sweeps: usize,
+    /// Form of the Q update.
+    pub q_update: QUpdate,
+    /// Whether experiences that ended on the time limit bootstrap (their state is not a goal).
+    /// Our choice: true, a timeout is not a terminal state of the MDP.
+    pub bootstrap_timeouts: bool,
+    /// Which skills are selectable in a state.
+    pub gate: SkillGate,
+    /// Give an input state that is an outlier for every region a region of its own (DESIGN,
+    /// open decision 3). Our choice: true.
+    pub novelty: bool,
+    /// Chi-square quantile of the squared Mahalanobis distance beyond which a state is an
+    /// outlier for a region. Our choice: 0.999.
+    pub novelty_quantile: f64,
+    /// Pose/object variance of a novelty region, cm^2. Our choice: 1 (the action noise).
+    pub novelty_var_pose: f64,
+    /// Mode variance of a novelty region. Our choice: 0.01.
+    pub novelty_var_mode: f64,
+    /// Funnel weights below this are dropped when precomputing the weight matrix.
+    pub weight_floor: f64,
+    /// Softmax temperature of the policy. Paper: 1.
+    pub temperature: f64,
+    /// Successor threshold `h`. Paper: 0.1.
+    pub successor_threshold: f64,
+    /// Probability per skill selection of generating a recovery skill. Paper: 0.1.
+    pub p_gen: f64,
+}
+
+impl Default for FunnelParams {
+    fn default() -> Self {
+        Self {
+            eps_s: 2.0,
+            eps_phi: 0.05,
+            min_samples: 3,
+            use_contact_modes: true,
+            mode_distance_weight: 1.0,
+            cov_floor_pose: 0.1,
+            cov_floor_mode: 0.01,
+            gamma: 0.95,
+            alpha: 0.5,
+            tolerance: 1e-6,
+            max_sweeps: 10_000,
+            q_update: QUpdate::BatchAverage,
+            bootstrap_timeouts: true,
+            gate: SkillGate::Region,
+            novelty: true,
+            novelty_quantile: 0.999,
+            novelty_var_pose: 1.0,
+            novelty_var_mode: 0.01,
+            weight_floor: 1e-9,
+            temperature: 1.0,
+            successor_threshold: 0.1,
+            p_gen: 0.1,
+        }
+    }
+}
+
+macro_rules! setters {
+    ($($(#[$doc:meta])* $name:ident : $ty:ty),* $(,)?) => {
+        impl FunnelParams {
+            $(
+                $(#[$doc])*
+                #[must_use]
+                pub fn $name(mut self, value: $ty) -> Self {
+                    self.$name = value;
+                    self
+                }
+            )*
+        }
+    };
+}
+
+setters! {
+    /// Sets `eps_s`.
+    eps_s: f64,
+    /// Sets `eps_phi`.
+    eps_phi: f64,
+    /// Sets `min_samples`.
+    min_samples: usize,
+    /// Sets `use_contact_modes`.
+    use_contact_modes: bool,
+    /// Sets `mode_distance_weight`.
+    mode_distance_weight: f64,
+    /// Sets `cov_floor_pose`.
+    cov_floor_pose: f64,
+    /// Sets `cov_floor_mode`.
+    cov_floor_mode: f64,
+    /// Sets `gamma`.
+    gamma: f64,
+    /// Sets `alpha`.
+    alpha: f64,
+    /// Sets `tolerance`.
+    tolerance: f64,
+    /// Sets `max_sweeps`.
+    max_sweeps: usize,
+    /// Sets `q_update`.
+    q_update: QUpdate,
+    /// Sets `bootstrap_timeouts`.
+    bootstrap_timeouts: bool,
+    /// Sets `gate`.
+    gate: SkillGate,
+    /// Sets `novelty`.
+    novelty: bool,
+    /// Sets `novelty_quantile`.
+    novelty_quantile: f64,
+    /// Sets `novelty_var_pose`.
+    novelty_var_pose: f64,
+    /// Sets `novelty_var_mode`.
+    novelty_var_mode: f64,
+    /// Sets `weight_floor`.
+    weight_floor: f64,
+    /// Sets `temperature`.
+    temperature: f64,
+    /// Sets `successor_threshold`.
+    successor_threshold: f64,
+    /// Sets `p_gen`.
+    p_gen: f64,
+}
+
+fn invalid(
+    field: &'static str,
+    value: impl std::fmt::Display,
+    reason: &'static str,
+) -> FunnelError {
+    FunnelError::InvalidParam {
+        field,
+        value: value.to_string(),
+        reason,
+    }
+}
+
+fn positive(field: &'static str, v: f64) -> Result<(), FunnelError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(invalid(field, v, "must be finite and > 0"))
+    }
+}
+
+fn open_unit(field: &'static str, v: f64) -> Result<(), FunnelError> {
+    if v > 0.0 && v < 1.0 {
+        Ok(())
+    } else {
+        Err(invalid(field, v, "must lie in (0, 1)"))
+    }
+}
+
+impl FunnelParams {
+    /// Validates every field and returns the checked configuration.
+    pub fn check(self) -> Result<FunnelConfig, FunnelError> {
+        positive("eps_s", self.eps_s)?;
+        positive("eps_phi", self.eps_phi)?;
+        if self.min_samples == 0 {
+            return Err(invalid("min_samples", 0, "must be >= 1"));
+        }
+        if !(self.mode_distance_weight.is_finite() && self.mode_distance_weight >= 0.0) {
+            return Err(invalid(
+                "mode_distance_weight",
+                self.mode_distance_weight,
+                "must be finite and >= 0",
+            ));
+        }
+        positive("cov_floor_pose", self.cov_floor_pose)?;
+        positive("cov_floor_mode", self.cov_floor_mode)?;
+        if !(self.gamma >= 0.0 && self.gamma < 1.0) {
+            return Err(invalid("gamma", self.gamma, "must lie in [0, 1)"));
+        }
+        if !(self.alpha > 0.0 && self.alpha <= 1.0) {
+            return Err(invalid("alpha", self.alpha, "must lie in (0, 1]"));
+        }
+        positive("tolerance", self.tolerance)?;
+        if self.max_sweeps == 0 {
+            return Err(invalid("max_sweeps", 0, "must be >= 1"));
+        }
+        open_unit("novelty_quantile", self.novelty_quantile)?;
+        positive("novelty_var_pose", self.novelty_var_pose)?;
+        positive("novelty_var_mode", self.novelty_var_mode)?;
+        if !(self.weight_floor >= 0.0 && self.weight_floor < 1e-2) {
+            return Err(invalid(
+                "weight_floor",
+                self.weight_floor,
+                "must lie in [0, 0.01)",
+            ));
+        }
+        positive("temperature", self.temperature)?;
+        open_unit("successor_threshold", self.successor_threshold)?;
+        if !(0.0..=1.0).contains(&self.p_gen) {
+            return Err(invalid("p_gen", self.p_gen, "must lie in [0, 1]"));
+        }
+        Ok(FunnelConfig(self))
+    }
+}
+
+/// Checked hyperparameters. Obtained only through [`FunnelParams::check`] (also when
+/// deserialised), so an invalid value can never reach the algorithms.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "FunnelParams", into = "FunnelParams")]
+pub struct FunnelConfig(FunnelParams);
+
+impl TryFrom<FunnelParams> for FunnelConfig {
+    type Error = FunnelError;
+    fn try_from(p: FunnelParams) -> Result<Self, FunnelError> {
+        p.check()
+    }
+}
+
+impl From<FunnelConfig> for FunnelParams {
+    fn from(c: FunnelConfig) -> Self {
+        c.0
+    }
+}
+
+impl Default for FunnelConfig {
+    fn default() -> Self {
+        FunnelConfig(FunnelParams::default())
+    }
+}
+
+impl FunnelConfig {
+    /// The checked values, read-only.
+    pub fn params(&self) -> &FunnelParams {
+        &self.0
+    }
+}
+
+impl std::ops::Deref for FunnelConfig {
+    type Target = FunnelParams;
+    fn deref(&self) -> &FunnelParams {
+        &self.0
+    }
+}
