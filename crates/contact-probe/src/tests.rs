@@ -1,5 +1,6 @@
 //! Mock-based tests: a point whose position is the desired position clamped by rigid (very
 //! stiff) walls, so the expected `A` is known by hand.
+#![allow(clippy::needless_range_loop)] // index loops read like the matrix algebra they check
 
 use super::*;
 
