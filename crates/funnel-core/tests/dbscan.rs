@@ -1,0 +1,115 @@
+//! DBSCAN on small crafted sets (expected clusters worked out by hand) and properties.
+
+use funnel_core::dbscan::{BruteForce, GridIndex, Neighbours, dbscan};
+use proptest::prelude::*;
+
+fn one_d(points: &[f64], eps: f64, min_samples: usize) -> funnel_core::dbscan::Clustering {
+    dbscan(
+        &BruteForce::new(points.len(), eps, |i, j| (points[i] - points[j]).abs()),
+        min_samples,
+    )
+}
+
+#[test]
+fn two_clusters_and_noise() {
+    // {0, 0.5, 1.0} and {10, 10.4, 10.8} are chains with gaps < 1; 5.0 is alone.
+    let pts = [0.0, 0.5, 1.0, 5.0, 10.0, 10.4, 10.8];
+    let c = one_d(&pts, 0.6, 2);
+    assert_eq!(c.n_clusters, 2);
+    assert_eq!(c.members(), vec![vec![0, 1, 2], vec![4, 5, 6]]);
+    assert_eq!(c.noise(), vec![3]);
+}
+
+#[test]
+fn strict_radius_and_min_samples_count_the_point_itself() {
+    // Distance exactly eps is not a neighbour (the paper's D < eps).
+    let pts = [0.0, 1.0];
+    assert_eq!(one_d(&pts, 1.0, 2).n_clusters, 0);
+    assert_eq!(one_d(&pts, 1.0 + 1e-9, 2).n_clusters, 1);
+    // min_samples = 1: every point is a cluster of its own or joins one.
+    assert_eq!(one_d(&[0.0, 5.0, 10.0], 1.0, 1).n_clusters, 3);
+}
+
+#[test]
+fn border_point_joins_but_does_not_expand() {
+    // eps 0.6, min_samples 4: 0.2, 0.4 and 0.6 have four neighbours (core); 0.0 has three
+    // (0.6 is exactly eps away, not a neighbour) and 1.1 has three (0.6, itself, 1.6): both
+    // border points. 1.6 is reachable only through the border point 1.1: noise.
+    let pts = [0.0, 0.2, 0.4, 0.6, 1.1, 1.6];
+    let c = one_d(&pts, 0.6, 4);
+    assert_eq!(c.members(), vec![vec![0, 1, 2, 3, 4]]);
+    assert_eq!(c.core, vec![false, true, true, true, false, false]);
+    assert_eq!(c.noise(), vec![5]);
+}
+
+#[test]
+fn empty_input() {
+    let c = one_d(&[], 1.0, 3);
+    assert_eq!(c.n_clusters, 0);
+    assert!(c.labels.is_empty());
+}
+
+fn partition_of_cores(c: &funnel_core::dbscan::Clustering, order: &[usize]) -> Vec<Vec<usize>> {
+    // Map back to original indices; keep core points only; canonical form.
+    let n = order.len();
+    let mut groups: Vec<Vec<usize>> = vec![Vec::new(); c.n_clusters];
+    for k in 0..n {
+        if c.core[k] {
+            groups[c.labels[k].unwrap()].push(order[k]);
+        }
+    }
+    for g in &mut groups {
+        g.sort_unstable();
+    }
+    groups.retain(|g| !g.is_empty());
+    groups.sort();
+    groups
+}
+
+proptest! {
+    #[test]
+    fn core_partition_is_independent_of_order(
+        pts in prop::collection::vec((-10.0f64..10.0, -10.0f64..10.0), 1..60),
+        seed in any::<u64>(),
+    ) {
+        let n = pts.len();
+        let mut order: Vec<usize> = (0..n).collect();
+        // Deterministic shuffle from the seed.
+        let mut s = seed | 1;
+        for i in (1..n).rev() {
+            s ^= s << 13; s ^= s >> 7; s ^= s << 17;
+            order.swap(i, (s % (i as u64 + 1)) as usize);
+        }
+        let dist = |a: (f64, f64), b: (f64, f64)| ((a.0 - b.0).powi(2) + (a.1 - b.1).powi(2)).sqrt();
+        let id: Vec<usize> = (0..n).collect();
+        let c1 = dbscan(&BruteForce::new(n, 1.5, |i, j| dist(pts[i], pts[j])), 3);
+        let c2 = dbscan(&BruteForce::new(n, 1.5, |i, j| dist(pts[order[i]], pts[order[j]])), 3);
+        prop_assert_eq!(partition_of_cores(&c1, &id), partition_of_cores(&c2, &order));
+        // Core status itself does not depend on order.
+        for k in 0..n {
+            prop_assert_eq!(c2.core[k], c1.core[order[k]]);
+        }
+    }
+
+    #[test]
+    fn grid_index_returns_brute_force_neighbours(
+        pts in prop::collection::vec(prop::collection::vec(-6.0f64..6.0, 4), 1..80),
+        eps in 0.3f64..3.0,
+    ) {
+        let n = pts.len();
+        let dist = |i: usize, j: usize| {
+            let s: f64 = (0..2).map(|k| (pts[i][k] - pts[j][k]).powi(2)).sum::<f64>().sqrt();
+            let o: f64 = (2..4).map(|k| (pts[i][k] - pts[j][k]).powi(2)).sum::<f64>().sqrt();
+            s + o
+        };
+        let brute = BruteForce::new(n, eps, dist);
+        let grid = GridIndex::new(n, eps, |i| &pts[i][..], dist);
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        for i in 0..n {
+            brute.neighbours(i, &mut a);
+            grid.neighbours(i, &mut b);
+            prop_assert_eq!(&a, &b);
+        }
+        prop_assert_eq!(dbscan(&brute, 3), dbscan(&grid, 3));
+    }
+}

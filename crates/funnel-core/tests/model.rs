@@ -1,0 +1,495 @@
+//! The learned model: validation, a chain whose values are known by hand, an end-to-end task
+//! with two error modes, serialisation, and bad input.
+
+use funnel_core::{
+    AugmentedState, Experience, FunnelError, FunnelModel, FunnelParams, QUpdate, QueryScratch,
+    RegionOrigin, SkillGate, SkillId, Terminal,
+};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+
+fn st(pose: [f64; 2], mode: [f64; 2]) -> AugmentedState {
+    AugmentedState::new(pose.to_vec(), vec![], mode.to_vec())
+}
+
+fn exp(
+    z: AugmentedState,
+    skill: u32,
+    reward: f64,
+    zn: AugmentedState,
+    terminal: Option<Terminal>,
+) -> Experience {
+    Experience {
+        z,
+        skill: SkillId(skill),
+        reward,
+        z_next: zn,
+        duration: 1.0,
+        terminal,
+    }
+}
+
+/// Deterministic jitter of +/- 0.2 cm around a point, `k`-th sample.
+fn near(p: [f64; 2], k: usize) -> [f64; 2] {
+    let a = (k as f64) * 2.399_963; // golden angle
+    let r = 0.2 * ((k % 5) as f64 + 1.0) / 5.0;
+    [p[0] + r * a.cos(), p[1] + r * a.sin()]
+}
+
+const FREE: [f64; 2] = [1.0, 1.0];
+
+/// A (0,0) --a0, r=-1--> B (10,0) --a1, r=-2--> goal (20,0).
+fn chain() -> Vec<Experience> {
+    let mut v = Vec::new();
+    for k in 0..12 {
+        v.push(exp(
+            st(near([0.0, 0.0], k), FREE),
+            0,
+            -1.0,
+            st(near([10.0, 0.0], k + 3), FREE),
+            None,
+        ));
+        v.push(exp(
+            st(near([10.0, 0.0], k), FREE),
+            1,
+            -2.0,
+            st(near([20.0, 0.0], k), FREE),
+            Some(Terminal::Goal),
+        ));
+    }
+    v
+}
+
+#[test]
+fn q_fitting_reaches_the_hand_computed_fixed_point_of_a_chain() {
+    // q(B, a1) = -2 (terminal); q(A, a0) = -1 + 0.95 * -2 = -2.9.
+    for rule in [
+        QUpdate::BatchAverage,
+        QUpdate::BatchGradient,
+        QUpdate::PerSample,
+    ] {
+        for gate in [SkillGate::Region, SkillGate::Literal] {
+            let cfg = FunnelParams::default()
+                .q_update(rule)
+                .gate(gate)
+                .alpha(if rule == QUpdate::BatchGradient {
+                    0.05
+                } else {
+                    0.5
+                })
+                .tolerance(1e-12)
+                .check()
+                .unwrap();
+            let (model, report) = FunnelModel::fit(&chain(), &cfg).unwrap();
+            assert!(report.q_fit.converged, "{rule:?} {gate:?}: {report:?}");
+            assert_eq!(model.regions().len(), 2, "{rule:?}");
+            let mut s = QueryScratch::default();
+            let qa = model
+                .q_value(&st([0.0, 0.0], FREE), SkillId(0), &mut s)
+                .unwrap()
+                .unwrap();
+            let qb = model
+                .q_value(&st([10.0, 0.0], FREE), SkillId(1), &mut s)
+                .unwrap()
+                .unwrap();
+            assert!((qa + 2.9).abs() < 1e-8, "{rule:?} {gate:?}: q_A = {qa}");
+            assert!((qb + 2.0).abs() < 1e-8, "{rule:?} {gate:?}: q_B = {qb}");
+            let r = model
+                .reward(&st([0.0, 0.0], FREE), SkillId(0), &mut s)
+                .unwrap()
+                .unwrap();
+            assert!((r + 1.0).abs() < 1e-12);
+        }
+    }
+}
+
+#[test]
+fn timeouts_bootstrap_only_when_asked() {
+    // The last experience from B times out instead of reaching the goal.
+    let mut v = chain();
+    let last = v.len() - 1;
+    v[last].terminal = Some(Terminal::Timeout);
+    for (boot, expect_changed) in [(false, false), (true, true)] {
+        let cfg = FunnelParams::default()
+            .bootstrap_timeouts(boot)
+            .tolerance(1e-12)
+            .check()
+            .unwrap();
+        let (model, _) = FunnelModel::fit(&v, &cfg).unwrap();
+        let mut s = QueryScratch::default();
+        let qb = model
+            .q_value(&st([10.0, 0.0], FREE), SkillId(1), &mut s)
+            .unwrap()
+            .unwrap();
+        // Without bootstrap every experience of (B, a1) has target -2.
+        assert_eq!(
+            (qb + 2.0).abs() > 1e-6,
+            expect_changed,
+            "bootstrap {boot}: {qb}"
+        );
+    }
+}
+
+/// Start S --a0--> B (60%), E1 (25%: same pose as B, blocked contact) or E2 (15%: overshoot,
+/// 6 cm away, free). From B, a1 reaches the goal; from E1, a1 stays stuck and a2 frees it to B;
+/// from E2, a3 returns to B. a2 from B does nothing.
+fn two_error_task(seed: u64) -> Vec<Experience> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let noise = Normal::new(0.0, 0.3).unwrap();
+    let mode_noise = Normal::new(0.0, 0.03).unwrap();
+    let jit =
+        |p: [f64; 2], rng: &mut ChaCha8Rng| [p[0] + noise.sample(rng), p[1] + noise.sample(rng)];
+    let m = |m: [f64; 2], rng: &mut ChaCha8Rng| {
+        [m[0] + mode_noise.sample(rng), m[1] + mode_noise.sample(rng)]
+    };
+    let (s, b, e2, g) = ([0.0, 0.0], [10.0, 0.0], [10.0, 6.0], [20.0, 0.0]);
+    let blocked = [0.1, 1.0];
+    let mut v = Vec::new();
+    for _ in 0..60 {
+        let u: f64 = rng.random();
+        let (p, mode) = if u < 0.6 {
+            (b, FREE)
+        } else if u < 0.85 {
+            (b, blocked)
+        } else {
+            (e2, FREE)
+        };
+        let z = st(jit(s, &mut rng), m(FREE, &mut rng));
+        let zn = st(jit(p, &mut rng), m(mode, &mut rng));
+        v.push(exp(z, 0, -1.0, zn, None));
+    }
+    for _ in 0..25 {
+        // B and E1 share poses: only the contact mode tells them apart.
+        let pb = jit(b, &mut rng);
+        let z = st(pb, m(FREE, &mut rng));
+        v.push(exp(
+            z,
+            1,
+            -1.0,
+            st(jit(g, &mut rng), m(FREE, &mut rng)),
+            Some(Terminal::Goal),
+        ));
+        let z = st(pb, m(blocked, &mut rng));
+        v.push(exp(z.clone(), 1, -2.0, st(pb, m(blocked, &mut rng)), None));
+        v.push(exp(
+            z,
+            2,
+            -1.0,
+            st(jit(b, &mut rng), m(FREE, &mut rng)),
+            None,
+        ));
+        let z = st(pb, m(FREE, &mut rng));
+        v.push(exp(
+            z,
+            2,
+            -1.0,
+            st(jit(b, &mut rng), m(FREE, &mut rng)),
+            None,
+        ));
+    }
+    for _ in 0..15 {
+        let z = st(jit(e2, &mut rng), m(FREE, &mut rng));
+        v.push(exp(
+            z,
+            3,
+            -1.0,
+            st(jit(b, &mut rng), m(FREE, &mut rng)),
+            None,
+        ));
+    }
+    v
+}
+
+#[test]
+fn end_to_end_two_error_modes() {
+    for seed in 0..5u64 {
+        let data = two_error_task(seed);
+        let mut s = QueryScratch::default();
+        let (b, e1, e2) = (
+            st([10.0, 0.0], FREE),
+            st([10.0, 0.0], [0.1, 1.0]),
+            st([10.0, 6.0], FREE),
+        );
+
+        // With contact modes: B and E1 fall into different regions, and the greedy policy picks
+        // the skill with the higher true value in each (a1 at B: -1; a2 at E1: -1.95 vs a1's
+        // -2 + 0.95 * -1.95; a3 at E2).
+        let cfg = FunnelParams::default().check().unwrap();
+        let (model, report) = FunnelModel::fit(&data, &cfg).unwrap();
+        assert!(report.q_fit.converged);
+        let rb = model.current_region(&b, &mut s).unwrap();
+        let re1 = model.current_region(&e1, &mut s).unwrap();
+        let re2 = model.current_region(&e2, &mut s).unwrap();
+        assert!(
+            rb != re1 && rb != re2 && re1 != re2,
+            "seed {seed}: {rb} {re1} {re2}"
+        );
+        assert_eq!(
+            model.greedy(&b, &mut s).unwrap(),
+            Some(SkillId(1)),
+            "seed {seed}"
+        );
+        assert_eq!(
+            model.greedy(&e1, &mut s).unwrap(),
+            Some(SkillId(2)),
+            "seed {seed}"
+        );
+        assert_eq!(
+            model.greedy(&e2, &mut s).unwrap(),
+            Some(SkillId(3)),
+            "seed {seed}"
+        );
+
+        // Without contact modes: E1 is indistinguishable from B (same region), E2 still apart.
+        let cfg = FunnelParams::default()
+            .use_contact_modes(false)
+            .check()
+            .unwrap();
+        let (model, _) = FunnelModel::fit(&data, &cfg).unwrap();
+        let rb = model.current_region(&b, &mut s).unwrap();
+        assert_eq!(
+            rb,
+            model.current_region(&e1, &mut s).unwrap(),
+            "seed {seed}"
+        );
+        assert_ne!(
+            rb,
+            model.current_region(&e2, &mut s).unwrap(),
+            "seed {seed}"
+        );
+        assert_eq!(
+            model.greedy(&b, &mut s).unwrap(),
+            model.greedy(&e1, &mut s).unwrap()
+        );
+    }
+}
+
+#[test]
+fn literal_gate_makes_every_skill_selectable_everywhere() {
+    let data = two_error_task(1);
+    let mut s = QueryScratch::default();
+    let start = st([0.0, 0.0], FREE);
+    let lit = FunnelParams::default()
+        .gate(SkillGate::Literal)
+        .check()
+        .unwrap();
+    let (model, _) = FunnelModel::fit(&data, &lit).unwrap();
+    assert_eq!(model.q_values(&start, &mut s).unwrap().len(), 4);
+    let gated = FunnelParams::default().check().unwrap();
+    let (model, _) = FunnelModel::fit(&data, &gated).unwrap();
+    let v: Vec<SkillId> = model
+        .q_values(&start, &mut s)
+        .unwrap()
+        .iter()
+        .map(|p| p.0)
+        .collect();
+    assert_eq!(v, vec![SkillId(0)]);
+}
+
+#[test]
+fn novelty_gives_an_outlier_input_its_own_region() {
+    let mut data = chain();
+    let fit = |novelty: bool, data: &[Experience]| {
+        let cfg = FunnelParams::default().novelty(novelty).check().unwrap();
+        let (mut m, _) = FunnelModel::fit(&chain(), &cfg).unwrap();
+        m.update(data).unwrap();
+        m
+    };
+    // A skill executed from (40, 40), far from every region, gets stuck there.
+    data.push(exp(
+        st([40.0, 40.0], FREE),
+        1,
+        -5.0,
+        st([40.0, 40.0], FREE),
+        None,
+    ));
+    let with = fit(true, &data);
+    let without = fit(false, &data);
+    assert_eq!(with.regions().len(), 3);
+    assert!(matches!(
+        with.regions()[2].origin,
+        RegionOrigin::Novel { experience: 24 }
+    ));
+    assert_eq!(without.regions().len(), 2);
+    let mut s = QueryScratch::default();
+    let far = st([40.0, 40.0], FREE);
+    assert_eq!(with.current_region(&far, &mut s).unwrap(), 2);
+    // The stuck skill's value lives in the novel region; the chain's values are untouched.
+    let q_b = with
+        .q_value(&st([10.0, 0.0], FREE), SkillId(1), &mut s)
+        .unwrap()
+        .unwrap();
+    assert!((q_b + 2.0).abs() < 1e-4, "{q_b}");
+}
+
+#[test]
+fn fitting_is_deterministic_and_ron_round_trips() {
+    let data = two_error_task(7);
+    let cfg = FunnelParams::default().check().unwrap();
+    let (a, _) = FunnelModel::fit(&data, &cfg).unwrap();
+    let (b, _) = FunnelModel::fit(&data, &cfg).unwrap();
+    let text = a.to_ron().unwrap();
+    assert_eq!(text, b.to_ron().unwrap());
+    let back = FunnelModel::from_ron(&text).unwrap();
+    assert_eq!(back, a);
+    assert_eq!(back.to_ron().unwrap(), text);
+}
+
+#[test]
+fn malformed_model_files_are_rejected_with_position() {
+    let data = chain();
+    let (m, _) = FunnelModel::fit(&data, &FunnelParams::default().check().unwrap()).unwrap();
+    let text = m.to_ron().unwrap();
+    let truncated = &text[..text.len() / 2];
+    match FunnelModel::from_ron(truncated) {
+        Err(FunnelError::ModelParse { line, .. }) => assert!(line > 1),
+        other => panic!("{other:?}"),
+    }
+    let wrong_version = text.replacen("format_version: 1", "format_version: 99", 1);
+    assert_eq!(
+        FunnelModel::from_ron(&wrong_version),
+        Err(FunnelError::UnsupportedVersion {
+            found: 99,
+            expected: 1
+        })
+    );
+    let bad_gamma = text.replacen("gamma: 0.95", "gamma: 1.5", 1);
+    assert!(matches!(
+        FunnelModel::from_ron(&bad_gamma),
+        Err(FunnelError::InvalidParam { field: "gamma", .. })
+    ));
+    let bad_region = text.replacen("region: 1,", "region: 7,", 1);
+    assert!(matches!(
+        FunnelModel::from_ron(&bad_region),
+        Err(FunnelError::InvalidModel { .. })
+    ));
+    let bad_cov = text.replacen("cov: [", "cov: [-", 1);
+    assert!(FunnelModel::from_ron(&bad_cov).is_err());
+}
+
+#[test]
+fn bad_experiences_name_the_index_and_leave_the_model_unchanged() {
+    let cfg = FunnelParams::default().check().unwrap();
+    assert_eq!(
+        FunnelModel::fit(&[], &cfg).unwrap_err(),
+        FunnelError::EmptyExperiences
+    );
+    let mut data = chain();
+    data[5].z_next.mode[1] = f64::NAN;
+    assert_eq!(
+        FunnelModel::fit(&data, &cfg).unwrap_err(),
+        FunnelError::NonFiniteExperience {
+            index: 5,
+            field: "z_next.mode"
+        }
+    );
+    let mut data = chain();
+    data[3].reward = f64::INFINITY;
+    assert_eq!(
+        FunnelModel::fit(&data, &cfg).unwrap_err(),
+        FunnelError::NonFiniteExperience {
+            index: 3,
+            field: "reward"
+        }
+    );
+    let mut data = chain();
+    data[4].z.pose.push(1.0);
+    assert_eq!(
+        FunnelModel::fit(&data, &cfg).unwrap_err(),
+        FunnelError::DimensionMismatch {
+            index: 4,
+            field: "z.pose",
+            expected: 2,
+            found: 3
+        }
+    );
+    let (mut model, _) = FunnelModel::fit(&chain(), &cfg).unwrap();
+    let before = model.clone();
+    let mut more = chain();
+    more.push(exp(
+        st([0.0, f64::NAN], FREE),
+        0,
+        -1.0,
+        st([1.0, 1.0], FREE),
+        None,
+    ));
+    assert!(matches!(
+        model.update(&more),
+        Err(FunnelError::NonFiniteExperience {
+            index: 24,
+            field: "z.pose"
+        })
+    ));
+    assert_eq!(model, before);
+    let mut s = QueryScratch::default();
+    assert_eq!(
+        model.greedy(&st([f64::NAN, 0.0], FREE), &mut s),
+        Err(FunnelError::NonFiniteState { field: "pose" })
+    );
+}
+
+#[test]
+fn all_noise_without_novelty_is_an_error() {
+    // Three experiences far apart with min_samples 3: every point is noise.
+    let v = vec![
+        exp(st([0.0, 0.0], FREE), 0, -1.0, st([50.0, 0.0], FREE), None),
+        exp(
+            st([100.0, 0.0], FREE),
+            0,
+            -1.0,
+            st([150.0, 0.0], FREE),
+            None,
+        ),
+        exp(
+            st([200.0, 0.0], FREE),
+            0,
+            -1.0,
+            st([250.0, 0.0], FREE),
+            None,
+        ),
+    ];
+    let cfg = FunnelParams::default().novelty(false).check().unwrap();
+    assert!(matches!(
+        FunnelModel::fit(&v, &cfg),
+        Err(FunnelError::InvalidModel { .. })
+    ));
+    // With novelty each start becomes a region of its own; values stay finite.
+    let cfg = FunnelParams::default().check().unwrap();
+    let (m, _) = FunnelModel::fit(&v, &cfg).unwrap();
+    assert_eq!(m.regions().len(), 3);
+    assert!(m.funnels().iter().all(|f| f.q.is_finite()));
+}
+
+#[test]
+fn softmax_sampling_follows_the_values() {
+    let data = two_error_task(3);
+    let cfg = FunnelParams::default()
+        .gate(SkillGate::Literal)
+        .temperature(1.0)
+        .check()
+        .unwrap();
+    let (model, _) = FunnelModel::fit(&data, &cfg).unwrap();
+    let mut s = QueryScratch::default();
+    let z = st([10.0, 0.0], [0.1, 1.0]);
+    let values: Vec<(SkillId, f64)> = model.q_values(&z, &mut s).unwrap().to_vec();
+    let max = values.iter().map(|v| v.1).fold(f64::NEG_INFINITY, f64::max);
+    let total: f64 = values.iter().map(|v| (v.1 - max).exp()).sum();
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let n = 20_000;
+    let mut counts = vec![0usize; values.len()];
+    for _ in 0..n {
+        let a = model.sample(&z, &mut rng, &mut s).unwrap().unwrap();
+        counts[values.iter().position(|v| v.0 == a).unwrap()] += 1;
+    }
+    for (k, (_, v)) in values.iter().enumerate() {
+        let p = (v - max).exp() / total;
+        let freq = counts[k] as f64 / n as f64;
+        // 5 standard errors of a binomial proportion.
+        let se = (p * (1.0 - p) / n as f64).sqrt();
+        assert!(
+            (freq - p).abs() < 5.0 * se + 1e-3,
+            "skill {k}: {freq} vs {p}"
+        );
+    }
+}

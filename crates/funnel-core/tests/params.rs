@@ -1,0 +1,81 @@
+//! One test per validation rule of `FunnelParams::check`, matching the field named.
+
+use funnel_core::{FunnelConfig, FunnelError, FunnelParams};
+
+fn field_of(p: FunnelParams) -> &'static str {
+    match p.check() {
+        Err(FunnelError::InvalidParam { field, .. }) => field,
+        other => panic!("expected InvalidParam, got {other:?}"),
+    }
+}
+
+#[test]
+fn defaults_are_the_papers_and_valid() {
+    let c = FunnelParams::default().check().unwrap();
+    assert_eq!(
+        (
+            c.eps_s,
+            c.eps_phi,
+            c.successor_threshold,
+            c.p_gen,
+            c.temperature
+        ),
+        (2.0, 0.05, 0.1, 0.1, 1.0)
+    );
+}
+
+#[test]
+fn each_rule_names_its_field() {
+    let d = FunnelParams::default;
+    assert_eq!(field_of(d().eps_s(0.0)), "eps_s");
+    assert_eq!(field_of(d().eps_s(f64::NAN)), "eps_s");
+    assert_eq!(field_of(d().eps_phi(-1.0)), "eps_phi");
+    assert_eq!(field_of(d().eps_phi(f64::INFINITY)), "eps_phi");
+    assert_eq!(field_of(d().min_samples(0)), "min_samples");
+    assert_eq!(
+        field_of(d().mode_distance_weight(-0.5)),
+        "mode_distance_weight"
+    );
+    assert_eq!(field_of(d().cov_floor_pose(0.0)), "cov_floor_pose");
+    assert_eq!(field_of(d().cov_floor_mode(f64::NAN)), "cov_floor_mode");
+    assert_eq!(field_of(d().gamma(1.0)), "gamma");
+    assert_eq!(field_of(d().gamma(-0.1)), "gamma");
+    assert_eq!(field_of(d().gamma(f64::NAN)), "gamma");
+    assert_eq!(field_of(d().alpha(0.0)), "alpha");
+    assert_eq!(field_of(d().alpha(1.5)), "alpha");
+    assert_eq!(field_of(d().tolerance(0.0)), "tolerance");
+    assert_eq!(field_of(d().max_sweeps(0)), "max_sweeps");
+    assert_eq!(field_of(d().novelty_quantile(1.0)), "novelty_quantile");
+    assert_eq!(field_of(d().novelty_var_pose(-1.0)), "novelty_var_pose");
+    assert_eq!(field_of(d().novelty_var_mode(0.0)), "novelty_var_mode");
+    assert_eq!(field_of(d().weight_floor(0.5)), "weight_floor");
+    assert_eq!(field_of(d().temperature(0.0)), "temperature");
+    assert_eq!(field_of(d().temperature(-1.0)), "temperature");
+    assert_eq!(
+        field_of(d().successor_threshold(0.0)),
+        "successor_threshold"
+    );
+    assert_eq!(
+        field_of(d().successor_threshold(1.0)),
+        "successor_threshold"
+    );
+    assert_eq!(field_of(d().p_gen(1.1)), "p_gen");
+    assert_eq!(field_of(d().p_gen(f64::NAN)), "p_gen");
+}
+
+#[test]
+fn config_files_cannot_skip_validation() {
+    // A partial file takes the defaults for the rest.
+    let c: FunnelConfig = ron::from_str("(eps_s: 3.0)").unwrap();
+    assert_eq!(c.eps_s, 3.0);
+    assert_eq!(c.eps_phi, 0.05);
+    let err = ron::from_str::<FunnelConfig>("(gamma: 1.0)").unwrap_err();
+    assert!(err.to_string().contains("gamma"), "{err}");
+    let err = ron::from_str::<FunnelParams>("(eps_z: 3.0)").unwrap_err();
+    assert!(err.to_string().contains("eps_z"), "{err}");
+    let text = ron::to_string(&FunnelParams::default().check().unwrap()).unwrap();
+    assert_eq!(
+        ron::from_str::<FunnelConfig>(&text).unwrap(),
+        FunnelConfig::default()
+    );
+}
