@@ -12,6 +12,7 @@ mod model;
 mod params;
 pub mod qfit;
 mod state;
+pub mod synthetic;
 
 pub use env::{SkillEnvironment, Transition};
 pub use error::FunnelError;
