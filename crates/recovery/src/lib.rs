@@ -1,2 +1,23 @@
 #![doc = include_str!("../README.md")]
 #![warn(missing_docs)]
+
+mod config;
+mod episode;
+mod error;
+mod graph;
+pub mod heuristic;
+mod library;
+mod seed;
+pub mod toy;
+mod trainer;
+
+pub use config::{EvaluationPolicy, TrainerConfig, TrainerParams};
+pub use episode::{EpisodeEnd, EpisodeRecord};
+pub use error::RecoveryError;
+pub use graph::{Node, SuccessorGraph, SuccessorWeighting};
+pub use heuristic::{Candidate, CandidateFilter, CandidateReport, Proposal, Rejection};
+pub use library::{LIBRARY_FORMAT_VERSION, SkillLibrary};
+pub use seed::Phase;
+pub use trainer::{
+    Checkpoint, Evaluation, Event, NoObserver, Observer, RUN_FORMAT_VERSION, Step, Trainer,
+};

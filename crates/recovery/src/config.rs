@@ -1,0 +1,258 @@
+//! The run configuration: [`TrainerParams`] (plain data, serde, defaults) is checked into a
+//! [`TrainerConfig`], the only type the [`crate::Trainer`] accepts.
+
+use funnel_core::{FunnelConfig, FunnelParams};
+use serde::{Deserialize, Serialize};
+
+use crate::{CandidateFilter, RecoveryError, SuccessorWeighting};
+
+/// How frozen policies choose skills at the checkpoints.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum EvaluationPolicy {
+    /// Default: `argmax_a Q(z, a)`. A frozen policy is judged by what it has learned, not by
+    /// its exploration noise; the softmax at temperature 1 keeps choosing clearly worse
+    /// skills when Q-values differ by less than a few units.
+    Greedy,
+    /// The training policy's softmax `pi(a|z) ∝ exp(Q(z, a) / T)` without skill generation.
+    Softmax,
+}
+
+/// Everything a run needs, with defaults. Deserialisable from RON with any subset of fields;
+/// call [`TrainerParams::check`] to get a usable [`TrainerConfig`].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrainerParams {
+    /// Model, value and heuristic hyperparameters (`successor_threshold` h, `p_gen`,
+    /// `temperature`, `gamma`, `gate`, `novelty`, `q_update`, ...).
+    pub funnel: FunnelParams,
+    /// Seed of the run; every random stream is derived from it (per phase and episode).
+    pub seed: u64,
+    /// `N`: episodes executing the demonstrated sequence before the first model. Not given
+    /// by the paper; our choice 50 (the DESIGN prototype's figure).
+    pub exploration_episodes: usize,
+    /// Training episodes with the softmax policy and skill generation. Paper: 40 / 100 / 100.
+    pub training_episodes: usize,
+    /// `K`: a checkpoint every this many training episodes (plus one right after the initial
+    /// model, and one at the end if the count is not a multiple). Paper: 25.
+    pub checkpoint_every: usize,
+    /// `M`: frozen evaluation episodes per checkpoint. Paper: 100.
+    pub evaluation_episodes: usize,
+    /// How frozen policies choose skills.
+    pub evaluation_policy: EvaluationPolicy,
+    /// Also evaluate the demonstrated sequence on the same `M` evaluation episodes.
+    pub evaluate_demonstration: bool,
+    /// Safety cap on skills per policy episode (the environment's time limit normally ends
+    /// it first); an episode that reaches it ends as a failure, its last experience marked
+    /// as a timeout.
+    pub max_steps: usize,
+    /// The heuristic's value filter.
+    pub candidate_filter: CandidateFilter,
+    /// How experiences weigh in the successor relation.
+    pub successor_weighting: SuccessorWeighting,
+}
+
+impl Default for TrainerParams {
+    fn default() -> Self {
+        Self {
+            funnel: FunnelParams::default(),
+            seed: 0,
+            exploration_episodes: 50,
+            training_episodes: 100,
+            checkpoint_every: 25,
+            evaluation_episodes: 100,
+            evaluation_policy: EvaluationPolicy::Greedy,
+            evaluate_demonstration: true,
+            max_steps: 200,
+            candidate_filter: CandidateFilter::Discounted,
+            successor_weighting: SuccessorWeighting::Responsibility,
+        }
+    }
+}
+
+macro_rules! setters {
+    ($($(#[$doc:meta])* $name:ident : $ty:ty),* $(,)?) => {
+        impl TrainerParams {
+            $(
+                $(#[$doc])*
+                #[must_use]
+                pub fn $name(mut self, value: $ty) -> Self {
+                    self.$name = value;
+                    self
+                }
+            )*
+        }
+    };
+}
+
+setters! {
+    /// Sets `funnel`.
+    funnel: FunnelParams,
+    /// Sets `seed`.
+    seed: u64,
+    /// Sets `exploration_episodes`.
+    exploration_episodes: usize,
+    /// Sets `training_episodes`.
+    training_episodes: usize,
+    /// Sets `checkpoint_every`.
+    checkpoint_every: usize,
+    /// Sets `evaluation_episodes`.
+    evaluation_episodes: usize,
+    /// Sets `evaluation_policy`.
+    evaluation_policy: EvaluationPolicy,
+    /// Sets `evaluate_demonstration`.
+    evaluate_demonstration: bool,
+    /// Sets `max_steps`.
+    max_steps: usize,
+    /// Sets `candidate_filter`.
+    candidate_filter: CandidateFilter,
+    /// Sets `successor_weighting`.
+    successor_weighting: SuccessorWeighting,
+}
+
+fn at_least_one(field: &'static str, v: usize) -> Result<(), RecoveryError> {
+    if v == 0 {
+        Err(RecoveryError::InvalidParam {
+            field,
+            value: "0".into(),
+            reason: "must be >= 1",
+        })
+    } else {
+        Ok(())
+    }
+}
+
+impl TrainerParams {
+    /// Validates every field (the funnel parameters through [`FunnelParams::check`]) and
+    /// returns the checked configuration.
+    pub fn check(self) -> Result<TrainerConfig, RecoveryError> {
+        let funnel = self.funnel.clone().check()?;
+        at_least_one("exploration_episodes", self.exploration_episodes)?;
+        at_least_one("checkpoint_every", self.checkpoint_every)?;
+        at_least_one("evaluation_episodes", self.evaluation_episodes)?;
+        at_least_one("max_steps", self.max_steps)?;
+        Ok(TrainerConfig {
+            params: self,
+            funnel,
+        })
+    }
+}
+
+/// Checked run configuration. Obtained only through [`TrainerParams::check`] (also when
+/// deserialised), so an invalid value never reaches the loop.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "TrainerParams", into = "TrainerParams")]
+pub struct TrainerConfig {
+    params: TrainerParams,
+    funnel: FunnelConfig,
+}
+
+impl TryFrom<TrainerParams> for TrainerConfig {
+    type Error = RecoveryError;
+    fn try_from(p: TrainerParams) -> Result<Self, RecoveryError> {
+        p.check()
+    }
+}
+
+impl From<TrainerConfig> for TrainerParams {
+    fn from(c: TrainerConfig) -> Self {
+        c.params
+    }
+}
+
+impl TrainerConfig {
+    /// The checked values, read-only.
+    pub fn params(&self) -> &TrainerParams {
+        &self.params
+    }
+
+    /// The checked funnel configuration.
+    pub fn funnel(&self) -> &FunnelConfig {
+        &self.funnel
+    }
+
+    /// Number of checkpoints a complete run evaluates.
+    pub fn checkpoints(&self) -> usize {
+        self.checkpoints_after(self.params.training_episodes)
+    }
+
+    /// Checkpoints due once `trained` training episodes are done: one after the initial
+    /// model, one every `checkpoint_every` episodes, and one at the end of training if the
+    /// count is not a multiple of `checkpoint_every`.
+    pub fn checkpoints_after(&self, trained: usize) -> usize {
+        let p = &self.params;
+        let trained = trained.min(p.training_episodes);
+        let mut n = 1 + trained / p.checkpoint_every;
+        if trained == p.training_episodes && trained % p.checkpoint_every != 0 {
+            n += 1;
+        }
+        n
+    }
+
+    /// Training episodes done when checkpoint `index` is evaluated.
+    pub fn checkpoint_episodes(&self, index: usize) -> usize {
+        (index * self.params.checkpoint_every).min(self.params.training_episodes)
+    }
+}
+
+impl std::ops::Deref for TrainerConfig {
+    type Target = TrainerParams;
+    fn deref(&self) -> &TrainerParams {
+        &self.params
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn field_of(p: TrainerParams) -> &'static str {
+        match p.check() {
+            Err(RecoveryError::InvalidParam { field, .. }) => field,
+            Err(RecoveryError::Model(funnel_core::FunnelError::InvalidParam { field, .. })) => {
+                field
+            }
+            other => panic!("expected an invalid parameter, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn each_rule_names_its_field() {
+        let d = TrainerParams::default;
+        assert_eq!(field_of(d().exploration_episodes(0)), "exploration_episodes");
+        assert_eq!(field_of(d().checkpoint_every(0)), "checkpoint_every");
+        assert_eq!(field_of(d().evaluation_episodes(0)), "evaluation_episodes");
+        assert_eq!(field_of(d().max_steps(0)), "max_steps");
+        assert_eq!(
+            field_of(d().funnel(FunnelParams::default().p_gen(1.5))),
+            "p_gen"
+        );
+    }
+
+    #[test]
+    fn config_file_cannot_skip_validation() {
+        let ok: TrainerConfig = ron::from_str("(training_episodes: 40)").unwrap();
+        assert_eq!(ok.training_episodes, 40);
+        assert_eq!(ok.checkpoint_every, 25);
+        assert!(ron::from_str::<TrainerConfig>("(checkpoint_every: 0)").is_err());
+        assert!(ron::from_str::<TrainerConfig>("(funnel: (gamma: 1.5))").is_err());
+        assert!(ron::from_str::<TrainerConfig>("(no_such_field: 1)").is_err());
+    }
+
+    #[test]
+    fn checkpoint_schedule() {
+        let c = TrainerParams::default()
+            .training_episodes(40)
+            .checkpoint_every(25)
+            .check()
+            .unwrap();
+        assert_eq!(c.checkpoints_after(0), 1);
+        assert_eq!(c.checkpoints_after(24), 1);
+        assert_eq!(c.checkpoints_after(25), 2);
+        assert_eq!(c.checkpoints_after(39), 2);
+        assert_eq!(c.checkpoints_after(40), 3);
+        assert_eq!(c.checkpoints(), 3);
+        assert_eq!(c.checkpoint_episodes(2), 40);
+        let c = TrainerParams::default().training_episodes(50).check().unwrap();
+        assert_eq!(c.checkpoints(), 3);
+    }
+}

@@ -1,0 +1,666 @@
+//! The training and evaluation loop, generic over [`SkillEnvironment`].
+
+use funnel_core::{
+    Experience, FitReport, FunnelModel, QueryScratch, Skill, SkillEnvironment, StateLayout,
+};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::episode::{run_demonstration, run_policy, Generation, Selection};
+use crate::error::{parse_error, ser_error};
+use crate::heuristic::CandidateReport;
+use crate::seed::episode_streams;
+use crate::{
+    EpisodeRecord, EvaluationPolicy, Phase, RecoveryError, SkillLibrary, SuccessorGraph,
+    TrainerConfig,
+};
+
+/// Version of the run file format written by [`Trainer::save`].
+pub const RUN_FORMAT_VERSION: u32 = 1;
+
+/// The next unit of work of a run, in the order they happen.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Step {
+    /// Exploration episode `episode`: the demonstrated sequence.
+    Explore {
+        /// Index of the episode.
+        episode: usize,
+    },
+    /// Learn the initial model from the exploration data.
+    FitInitialModel,
+    /// Evaluate the demonstrated sequence on the evaluation episodes (the baseline).
+    EvaluateDemonstration,
+    /// Evaluate the frozen policy at checkpoint `checkpoint`.
+    Evaluate {
+        /// Index of the checkpoint (0 = the initial model).
+        checkpoint: usize,
+    },
+    /// Training episode `episode`, then a model update.
+    Train {
+        /// Index of the episode.
+        episode: usize,
+    },
+    /// The run is complete.
+    Done,
+}
+
+/// The episodes of one frozen evaluation.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Evaluation {
+    /// One record per evaluation episode, by episode index.
+    pub episodes: Vec<EpisodeRecord>,
+}
+
+impl Evaluation {
+    /// Number of episodes that reached the goal.
+    pub fn successes(&self) -> usize {
+        self.episodes.iter().filter(|e| e.success()).count()
+    }
+
+    /// Fraction of episodes that reached the goal.
+    pub fn success_rate(&self) -> f64 {
+        if self.episodes.is_empty() {
+            0.0
+        } else {
+            self.successes() as f64 / self.episodes.len() as f64
+        }
+    }
+
+    /// Mean return (sum of rewards) per episode.
+    pub fn mean_return(&self) -> f64 {
+        mean(self.episodes.iter().map(|e| e.total_reward))
+    }
+
+    /// Mean duration per episode, seconds.
+    pub fn mean_duration(&self) -> f64 {
+        mean(self.episodes.iter().map(|e| e.duration))
+    }
+
+    /// Number of episodes the environment ended with an error.
+    pub fn environment_errors(&self) -> usize {
+        self.episodes
+            .iter()
+            .filter(|e| matches!(e.end, crate::EpisodeEnd::EnvironmentError { .. }))
+            .count()
+    }
+}
+
+fn mean(it: impl Iterator<Item = f64>) -> f64 {
+    let (mut n, mut s) = (0usize, 0.0);
+    for v in it {
+        n += 1;
+        s += v;
+    }
+    if n == 0 { 0.0 } else { s / n as f64 }
+}
+
+/// A frozen evaluation of the policy during training.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Checkpoint {
+    /// Index of the checkpoint (0 = right after the initial model).
+    pub index: usize,
+    /// Training episodes done before it.
+    pub training_episodes: usize,
+    /// Skills in the library at that point (demonstrated + generated).
+    pub skills: usize,
+    /// Regions of the model at that point.
+    pub regions: usize,
+    /// The evaluation.
+    pub evaluation: Evaluation,
+}
+
+/// What a run reports while it progresses.
+#[derive(Debug)]
+#[non_exhaustive]
+pub enum Event<'a> {
+    /// A step is about to run.
+    StepStarted {
+        /// The step.
+        step: Step,
+    },
+    /// An exploration or training episode finished.
+    EpisodeFinished {
+        /// Its record.
+        record: &'a EpisodeRecord,
+    },
+    /// The heuristic generated a skill during a training episode (reported after the episode,
+    /// before the model update, with the graph and model it was generated from).
+    SkillGenerated {
+        /// The new skill.
+        skill: &'a Skill,
+        /// The candidates it was chosen from.
+        report: &'a CandidateReport,
+        /// The successor graph in use when it was generated.
+        graph: &'a SuccessorGraph,
+        /// The model in use when it was generated.
+        model: &'a FunnelModel,
+    },
+    /// The model was fitted (initial) or updated (after a training episode).
+    ModelUpdated {
+        /// What the update did.
+        report: &'a FitReport,
+        /// The new model.
+        model: &'a FunnelModel,
+        /// The new successor graph.
+        graph: &'a SuccessorGraph,
+    },
+    /// A checkpoint was evaluated.
+    CheckpointEvaluated {
+        /// The checkpoint.
+        checkpoint: &'a Checkpoint,
+    },
+    /// The demonstrated sequence was evaluated.
+    DemonstrationEvaluated {
+        /// The evaluation.
+        evaluation: &'a Evaluation,
+    },
+}
+
+/// Receives a run's [`Event`]s (progress bars, logs, checks in tests).
+pub trait Observer {
+    /// Called for every event, on the thread that calls [`Trainer::step`].
+    fn observe(&mut self, event: &Event<'_>);
+}
+
+impl<F: FnMut(&Event<'_>)> Observer for F {
+    fn observe(&mut self, event: &Event<'_>) {
+        self(event)
+    }
+}
+
+/// An observer that ignores everything.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct NoObserver;
+
+impl Observer for NoObserver {
+    fn observe(&mut self, _: &Event<'_>) {}
+}
+
+/// A run of the framework: exploration with the demonstration, the initial model, training
+/// episodes with skill generation, and frozen evaluations at the checkpoints.
+///
+/// The trainer is plain data plus the model; environments are passed in. Every random draw
+/// comes from a stream seeded by (run seed, phase, episode), so a run gives the same result
+/// on any number of threads, and [`Trainer::save`] / [`Trainer::load`] after any step resume
+/// it with identical results.
+#[derive(Clone, Debug)]
+pub struct Trainer {
+    config: TrainerConfig,
+    library: SkillLibrary,
+    layout: Option<StateLayout>,
+    experiences: Vec<Experience>,
+    model: Option<FunnelModel>,
+    graph: Option<SuccessorGraph>,
+    exploration: Vec<EpisodeRecord>,
+    training: Vec<EpisodeRecord>,
+    checkpoints: Vec<Checkpoint>,
+    demonstration: Option<Evaluation>,
+}
+
+#[derive(Serialize, Deserialize)]
+struct RunFile {
+    format_version: u32,
+    params: crate::TrainerParams,
+    layout: Option<StateLayout>,
+    library: SkillLibrary,
+    experiences: Vec<Experience>,
+    model: Option<String>,
+    exploration: Vec<EpisodeRecord>,
+    training: Vec<EpisodeRecord>,
+    checkpoints: Vec<Checkpoint>,
+    demonstration: Option<Evaluation>,
+}
+
+fn internal(reason: &str) -> RecoveryError {
+    RecoveryError::Invalid {
+        what: "run state",
+        reason: reason.into(),
+    }
+}
+
+impl Trainer {
+    /// A new run of `demonstration` (skill `k` with id `k` and origin `Demonstration { index:
+    /// k }`).
+    pub fn new(config: TrainerConfig, demonstration: Vec<Skill>) -> Result<Self, RecoveryError> {
+        Ok(Self {
+            config,
+            library: SkillLibrary::from_demonstration(demonstration)?,
+            layout: None,
+            experiences: Vec::new(),
+            model: None,
+            graph: None,
+            exploration: Vec::new(),
+            training: Vec::new(),
+            checkpoints: Vec::new(),
+            demonstration: None,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &TrainerConfig {
+        &self.config
+    }
+
+    /// The skill library (demonstrated and generated skills).
+    pub fn library(&self) -> &SkillLibrary {
+        &self.library
+    }
+
+    /// Every experience so far (exploration and training; never evaluation).
+    pub fn experiences(&self) -> &[Experience] {
+        &self.experiences
+    }
+
+    /// The current model, once fitted.
+    pub fn model(&self) -> Option<&FunnelModel> {
+        self.model.as_ref()
+    }
+
+    /// The current successor graph, once the model is fitted.
+    pub fn graph(&self) -> Option<&SuccessorGraph> {
+        self.graph.as_ref()
+    }
+
+    /// Records of the exploration episodes.
+    pub fn exploration(&self) -> &[EpisodeRecord] {
+        &self.exploration
+    }
+
+    /// Records of the training episodes.
+    pub fn training(&self) -> &[EpisodeRecord] {
+        &self.training
+    }
+
+    /// The checkpoints evaluated so far.
+    pub fn checkpoints(&self) -> &[Checkpoint] {
+        &self.checkpoints
+    }
+
+    /// The demonstration baseline, once evaluated.
+    pub fn demonstration_baseline(&self) -> Option<&Evaluation> {
+        self.demonstration.as_ref()
+    }
+
+    /// The success curve: (training episodes, success rate) per checkpoint.
+    pub fn success_curve(&self) -> Vec<(usize, f64)> {
+        self.checkpoints
+            .iter()
+            .map(|c| (c.training_episodes, c.evaluation.success_rate()))
+            .collect()
+    }
+
+    /// What [`Trainer::step`] will do next.
+    pub fn next_step(&self) -> Step {
+        let p = self.config.params();
+        if self.exploration.len() < p.exploration_episodes {
+            return Step::Explore {
+                episode: self.exploration.len(),
+            };
+        }
+        if self.model.is_none() {
+            return Step::FitInitialModel;
+        }
+        if p.evaluate_demonstration && self.demonstration.is_none() {
+            return Step::EvaluateDemonstration;
+        }
+        if self.checkpoints.len() < self.config.checkpoints_after(self.training.len()) {
+            return Step::Evaluate {
+                checkpoint: self.checkpoints.len(),
+            };
+        }
+        if self.training.len() < p.training_episodes {
+            return Step::Train {
+                episode: self.training.len(),
+            };
+        }
+        Step::Done
+    }
+
+    fn check_layout(&mut self, layout: StateLayout) -> Result<(), RecoveryError> {
+        match self.layout {
+            None => {
+                if layout.pose != self.library.pose_dim() {
+                    return Err(RecoveryError::InvalidDemonstration {
+                        index: 0,
+                        reason: format!(
+                            "goals have {} entries, the environment's pose has {}",
+                            self.library.pose_dim(),
+                            layout.pose
+                        ),
+                    });
+                }
+                self.layout = Some(layout);
+                Ok(())
+            }
+            Some(l) if l == layout => Ok(()),
+            Some(l) => Err(internal(&format!(
+                "the environment's layout {layout:?} differs from the run's {l:?}"
+            ))),
+        }
+    }
+
+    /// Runs the whole remaining run with one environment from `factory` for the sequential
+    /// phases, and one per worker for the evaluations.
+    pub fn run<E, F, O>(&mut self, factory: &F, observer: &mut O) -> Result<(), RecoveryError>
+    where
+        E: SkillEnvironment,
+        F: Fn() -> E + Sync,
+        O: Observer + ?Sized,
+    {
+        let mut env = factory();
+        while self.next_step() != Step::Done {
+            self.step(&mut env, factory, observer)?;
+        }
+        Ok(())
+    }
+
+    /// Runs the next unit of work (see [`Trainer::next_step`]) and returns what it was.
+    ///
+    /// Exploration and training episodes run on `env`; evaluations run in parallel on the
+    /// current rayon pool with one environment per worker from `factory`.
+    ///
+    /// # Errors
+    /// A model that cannot be fitted or updated, or an environment whose layout does not
+    /// match the demonstration. An environment error inside an episode is not an error: it
+    /// ends that episode as a recorded failure. After an error the trainer is unchanged.
+    pub fn step<E, F, O>(
+        &mut self,
+        env: &mut E,
+        factory: &F,
+        observer: &mut O,
+    ) -> Result<Step, RecoveryError>
+    where
+        E: SkillEnvironment,
+        F: Fn() -> E + Sync,
+        O: Observer + ?Sized,
+    {
+        let step = self.next_step();
+        if step == Step::Done {
+            return Ok(step);
+        }
+        self.check_layout(env.layout())?;
+        observer.observe(&Event::StepStarted { step });
+        let seed = self.config.seed;
+        match step {
+            Step::Explore { episode } => {
+                let (env_seed, _) = episode_streams(seed, Phase::Exploration, episode);
+                let record = run_demonstration(
+                    env,
+                    self.library.demonstration(),
+                    Phase::Exploration,
+                    episode,
+                    env_seed,
+                    &mut self.experiences,
+                );
+                observer.observe(&Event::EpisodeFinished { record: &record });
+                self.exploration.push(record);
+            }
+            Step::FitInitialModel => {
+                if self.experiences.is_empty() {
+                    return Err(RecoveryError::NoExperiences);
+                }
+                let (model, report) = FunnelModel::fit(&self.experiences, self.config.funnel())?;
+                let graph = SuccessorGraph::build(
+                    &model,
+                    &self.experiences,
+                    self.config.successor_weighting,
+                )?;
+                observer.observe(&Event::ModelUpdated {
+                    report: &report,
+                    model: &model,
+                    graph: &graph,
+                });
+                self.model = Some(model);
+                self.graph = Some(graph);
+            }
+            Step::EvaluateDemonstration => {
+                let evaluation = self.evaluate(factory, Phase::DemoBaseline, None)?;
+                observer.observe(&Event::DemonstrationEvaluated {
+                    evaluation: &evaluation,
+                });
+                self.demonstration = Some(evaluation);
+            }
+            Step::Evaluate { checkpoint } => {
+                let model = self.model.as_ref().ok_or_else(|| internal("no model"))?;
+                let evaluation =
+                    self.evaluate(factory, Phase::Evaluation { checkpoint }, Some(model))?;
+                let c = Checkpoint {
+                    index: checkpoint,
+                    training_episodes: self.config.checkpoint_episodes(checkpoint),
+                    skills: self.library.len(),
+                    regions: model.regions().len(),
+                    evaluation,
+                };
+                observer.observe(&Event::CheckpointEvaluated { checkpoint: &c });
+                self.checkpoints.push(c);
+            }
+            Step::Train { episode } => self.train(env, episode, observer)?,
+            Step::Done => {}
+        }
+        Ok(step)
+    }
+
+    fn train<E, O>(
+        &mut self,
+        env: &mut E,
+        episode: usize,
+        observer: &mut O,
+    ) -> Result<(), RecoveryError>
+    where
+        E: SkillEnvironment,
+        O: Observer + ?Sized,
+    {
+        let (Some(model), Some(graph)) = (self.model.as_ref(), self.graph.as_ref()) else {
+            return Err(internal("training before the model was fitted"));
+        };
+        let cfg = &self.config;
+        let (env_seed, mut rng) = episode_streams(cfg.seed, Phase::Training, episode);
+        let mut experiences = Vec::new();
+        let mut reports = Vec::new();
+        let skills_before = self.library.len();
+        let mut scratch = QueryScratch::default();
+        let record = run_policy(
+            env,
+            model,
+            &mut self.library,
+            Some(Generation {
+                graph,
+                filter: cfg.candidate_filter,
+                p_gen: cfg.funnel().p_gen,
+                reports: &mut reports,
+            }),
+            Selection::Softmax,
+            cfg.max_steps,
+            Phase::Training,
+            episode,
+            env_seed,
+            &mut rng,
+            &mut scratch,
+            &mut experiences,
+        );
+        let record = match record {
+            Ok(r) => r,
+            Err(e) => {
+                self.library.truncate(skills_before);
+                return Err(e);
+            }
+        };
+        for (id, report) in record.generated.iter().zip(&reports) {
+            if let Some(skill) = self.library.get(*id) {
+                observer.observe(&Event::SkillGenerated {
+                    skill,
+                    report,
+                    graph,
+                    model,
+                });
+            }
+        }
+        observer.observe(&Event::EpisodeFinished { record: &record });
+
+        let before = self.experiences.len();
+        self.experiences.extend(experiences);
+        let mut model = model.clone();
+        let updated = model.update(&self.experiences).and_then(|report| {
+            SuccessorGraph::build(&model, &self.experiences, self.config.successor_weighting)
+                .map(|g| (report, g))
+        });
+        match updated {
+            Ok((report, graph)) => {
+                observer.observe(&Event::ModelUpdated {
+                    report: &report,
+                    model: &model,
+                    graph: &graph,
+                });
+                self.model = Some(model);
+                self.graph = Some(graph);
+                self.training.push(record);
+                Ok(())
+            }
+            Err(e) => {
+                self.experiences.truncate(before);
+                self.library.truncate(skills_before);
+                Err(e.into())
+            }
+        }
+    }
+
+    fn evaluate<E, F>(
+        &self,
+        factory: &F,
+        phase: Phase,
+        model: Option<&FunnelModel>,
+    ) -> Result<Evaluation, RecoveryError>
+    where
+        E: SkillEnvironment,
+        F: Fn() -> E + Sync,
+    {
+        let cfg = &self.config;
+        let selection = match cfg.evaluation_policy {
+            EvaluationPolicy::Greedy => Selection::Greedy,
+            EvaluationPolicy::Softmax => Selection::Softmax,
+        };
+        let episodes = (0..cfg.evaluation_episodes)
+            .into_par_iter()
+            .map_init(
+                || {
+                    (
+                        factory(),
+                        self.library.clone(),
+                        QueryScratch::default(),
+                        Vec::new(),
+                    )
+                },
+                |(env, library, scratch, experiences), e| {
+                    let (env_seed, mut rng) = episode_streams(cfg.seed, phase, e);
+                    experiences.clear();
+                    match model {
+                        None => Ok(run_demonstration(
+                            env,
+                            library.demonstration(),
+                            phase,
+                            e,
+                            env_seed,
+                            experiences,
+                        )),
+                        Some(model) => run_policy(
+                            env,
+                            model,
+                            library,
+                            None,
+                            selection,
+                            cfg.max_steps,
+                            phase,
+                            e,
+                            env_seed,
+                            &mut rng,
+                            scratch,
+                            experiences,
+                        ),
+                    }
+                },
+            )
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(Evaluation { episodes })
+    }
+
+    /// The whole run state as RON text: configuration, library, experiences, model and all
+    /// records. [`Trainer::load`] resumes from it with identical results.
+    pub fn save(&self) -> Result<String, RecoveryError> {
+        let model = self.model.as_ref().map(FunnelModel::to_ron).transpose()?;
+        let file = RunFile {
+            format_version: RUN_FORMAT_VERSION,
+            params: self.config.params().clone(),
+            layout: self.layout,
+            library: self.library.clone(),
+            experiences: self.experiences.clone(),
+            model,
+            exploration: self.exploration.clone(),
+            training: self.training.clone(),
+            checkpoints: self.checkpoints.clone(),
+            demonstration: self.demonstration.clone(),
+        };
+        ron::ser::to_string_pretty(&file, ron::ser::PrettyConfig::default())
+            .map_err(|e| ser_error("run state", e))
+    }
+
+    /// Loads a run written by [`Trainer::save`]; everything is validated and the successor
+    /// graph is recomputed from the model and the experiences.
+    pub fn load(text: &str) -> Result<Self, RecoveryError> {
+        let file: RunFile = ron::from_str(text).map_err(|e| parse_error("run state", e))?;
+        if file.format_version != RUN_FORMAT_VERSION {
+            return Err(internal(&format!(
+                "format version {}, this build reads {RUN_FORMAT_VERSION}",
+                file.format_version
+            )));
+        }
+        let config = file.params.check()?;
+        file.library.validate()?;
+        if file.exploration.len() > config.exploration_episodes
+            || file.training.len() > config.training_episodes
+            || file.checkpoints.len() > config.checkpoints()
+        {
+            return Err(internal("more episodes or checkpoints than configured"));
+        }
+        let model = file.model.as_deref().map(FunnelModel::from_ron).transpose()?;
+        if let Some(m) = &model {
+            if Some(m.layout()) != file.layout {
+                return Err(internal("the model's layout differs from the run's"));
+            }
+            if m.skills().any(|s| file.library.get(s).is_none()) {
+                return Err(internal("the model names a skill the library lacks"));
+            }
+        }
+        if let Some(layout) = file.layout {
+            funnel_core::validate_experiences(&file.experiences, Some(layout))
+                .or_else(|e| match e {
+                    funnel_core::FunnelError::EmptyExperiences => Ok(layout),
+                    e => Err(e),
+                })?;
+        } else if !file.experiences.is_empty() {
+            return Err(internal("experiences without a layout"));
+        }
+        if file
+            .experiences
+            .iter()
+            .any(|e| file.library.get(e.skill).is_none())
+        {
+            return Err(internal("an experience names a skill the library lacks"));
+        }
+        let graph = model
+            .as_ref()
+            .map(|m| SuccessorGraph::build(m, &file.experiences, config.successor_weighting))
+            .transpose()?;
+        Ok(Self {
+            config,
+            library: file.library,
+            layout: file.layout,
+            experiences: file.experiences,
+            model,
+            graph,
+            exploration: file.exploration,
+            training: file.training,
+            checkpoints: file.checkpoints,
+            demonstration: file.demonstration,
+        })
+    }
+}
