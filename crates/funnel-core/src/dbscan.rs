@@ -19,6 +19,21 @@ pub trait Neighbours {
     /// Writes the indices `j` with `D(i, j) < eps` (including `i`) into `out`, ascending.
     /// `out` is cleared first.
     fn neighbours(&self, i: usize, out: &mut Vec<usize>);
+
+    /// Like [`Neighbours::neighbours`], but only the `j` with `keep(j)`; `keep` is tested
+    /// before the distance, so excluded points cost nothing.
+    fn neighbours_where(&self, i: usize, keep: &dyn Fn(usize) -> bool, out: &mut Vec<usize>) {
+        self.neighbours(i, out);
+        out.retain(|&j| keep(j));
+    }
+
+    /// Whether point `i` has at least `k` neighbours (itself included); may stop counting at
+    /// `k`.
+    fn has_at_least(&self, i: usize, k: usize) -> bool {
+        let mut out = Vec::new();
+        self.neighbours(i, &mut out);
+        out.len() >= k
+    }
 }
 
 /// All-pairs neighbour search over a distance closure: `O(n)` per query.
@@ -40,8 +55,23 @@ impl<F: Fn(usize, usize) -> f64> Neighbours for BruteForce<F> {
         self.n
     }
     fn neighbours(&self, i: usize, out: &mut Vec<usize>) {
+        self.neighbours_where(i, &|_| true, out);
+    }
+    fn neighbours_where(&self, i: usize, keep: &dyn Fn(usize) -> bool, out: &mut Vec<usize>) {
         out.clear();
-        out.extend((0..self.n).filter(|&j| j == i || (self.dist)(i, j) < self.eps));
+        out.extend((0..self.n).filter(|&j| keep(j) && (j == i || (self.dist)(i, j) < self.eps)));
+    }
+    fn has_at_least(&self, i: usize, k: usize) -> bool {
+        let mut count = 0;
+        for j in 0..self.n {
+            if j == i || (self.dist)(i, j) < self.eps {
+                count += 1;
+                if count >= k {
+                    return true;
+                }
+            }
+        }
+        false
     }
 }
 
@@ -85,12 +115,9 @@ impl<F: Fn(usize, usize) -> f64> GridIndex<F> {
     }
 }
 
-impl<F: Fn(usize, usize) -> f64> Neighbours for GridIndex<F> {
-    fn len(&self) -> usize {
-        self.keys.len()
-    }
-    fn neighbours(&self, i: usize, out: &mut Vec<usize>) {
-        out.clear();
+impl<F: Fn(usize, usize) -> f64> GridIndex<F> {
+    /// Calls `visit(j)` for every candidate in the cells around `i` until it returns false.
+    fn scan(&self, i: usize, mut visit: impl FnMut(usize) -> bool) {
         let base = self.keys[i];
         let span = |k: usize| if k < self.dims { -1..=1 } else { 0..=0 };
         for dx in span(0) {
@@ -98,16 +125,44 @@ impl<F: Fn(usize, usize) -> f64> Neighbours for GridIndex<F> {
                 for dz in span(2) {
                     let key = [base[0] + dx, base[1] + dy, base[2] + dz];
                     if let Some(cell) = self.cells.get(&key) {
-                        out.extend(
-                            cell.iter()
-                                .copied()
-                                .filter(|&j| j == i || (self.dist)(i, j) < self.eps),
-                        );
+                        for &j in cell {
+                            if !visit(j) {
+                                return;
+                            }
+                        }
                     }
                 }
             }
         }
+    }
+}
+
+impl<F: Fn(usize, usize) -> f64> Neighbours for GridIndex<F> {
+    fn len(&self) -> usize {
+        self.keys.len()
+    }
+    fn neighbours(&self, i: usize, out: &mut Vec<usize>) {
+        self.neighbours_where(i, &|_| true, out);
+    }
+    fn neighbours_where(&self, i: usize, keep: &dyn Fn(usize) -> bool, out: &mut Vec<usize>) {
+        out.clear();
+        self.scan(i, |j| {
+            if keep(j) && (j == i || (self.dist)(i, j) < self.eps) {
+                out.push(j);
+            }
+            true
+        });
         out.sort_unstable();
+    }
+    fn has_at_least(&self, i: usize, k: usize) -> bool {
+        let mut count = 0;
+        self.scan(i, |j| {
+            if j == i || (self.dist)(i, j) < self.eps {
+                count += 1;
+            }
+            count < k
+        });
+        count >= k
     }
 }
 
@@ -155,13 +210,16 @@ pub fn dbscan<N: Neighbours>(points: &N, min_samples: usize) -> Clustering {
     let mut n_clusters = 0;
     let mut buf = Vec::new();
     let mut queue = Vec::new();
+    // Points are labelled when they are queued. Only unlabelled points are looked up when a
+    // core point expands, and core status stops counting at `min_samples`: the clusters are
+    // those of the textbook algorithm (same expansion order, same border assignment), at a
+    // fraction of the distance evaluations inside dense clusters.
     for start in 0..n {
         if visited[start] {
             continue;
         }
         visited[start] = true;
-        points.neighbours(start, &mut buf);
-        if buf.len() < min_samples {
+        if !points.has_at_least(start, min_samples) {
             continue;
         }
         let c = n_clusters;
@@ -169,26 +227,26 @@ pub fn dbscan<N: Neighbours>(points: &N, min_samples: usize) -> Clustering {
         core[start] = true;
         labels[start] = Some(c);
         queue.clear();
-        queue.extend(buf.iter().copied().filter(|&j| j != start));
+        points.neighbours_where(start, &|k| labels[k].is_none(), &mut buf);
+        for &k in &buf {
+            labels[k] = Some(c);
+            queue.push(k);
+        }
         let mut head = 0;
         while head < queue.len() {
             let j = queue[head];
             head += 1;
-            if labels[j].is_none() {
-                labels[j] = Some(c);
-            }
             if visited[j] {
                 continue;
             }
             visited[j] = true;
-            points.neighbours(j, &mut buf);
-            if buf.len() >= min_samples {
+            if points.has_at_least(j, min_samples) {
                 core[j] = true;
-                queue.extend(
-                    buf.iter()
-                        .copied()
-                        .filter(|&k| !visited[k] || labels[k].is_none()),
-                );
+                points.neighbours_where(j, &|k| labels[k].is_none(), &mut buf);
+                for &k in &buf {
+                    labels[k] = Some(c);
+                    queue.push(k);
+                }
             }
         }
     }

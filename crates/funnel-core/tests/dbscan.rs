@@ -113,3 +113,64 @@ proptest! {
         prop_assert_eq!(dbscan(&brute, 3), dbscan(&grid, 3));
     }
 }
+
+/// Textbook DBSCAN (Ester et al. 1996): full neighbour lists, labels assigned when popped.
+fn reference_dbscan(
+    n: usize,
+    eps: f64,
+    min_samples: usize,
+    d: impl Fn(usize, usize) -> f64,
+) -> Vec<Option<usize>> {
+    let nb = |i: usize| {
+        (0..n)
+            .filter(|&j| j == i || d(i, j) < eps)
+            .collect::<Vec<_>>()
+    };
+    let mut labels = vec![None; n];
+    let mut visited = vec![false; n];
+    let mut c = 0;
+    for p in 0..n {
+        if visited[p] {
+            continue;
+        }
+        visited[p] = true;
+        let np = nb(p);
+        if np.len() < min_samples {
+            continue;
+        }
+        labels[p] = Some(c);
+        let mut queue: std::collections::VecDeque<usize> =
+            np.into_iter().filter(|&j| j != p).collect();
+        while let Some(q) = queue.pop_front() {
+            if labels[q].is_none() {
+                labels[q] = Some(c);
+            }
+            if visited[q] {
+                continue;
+            }
+            visited[q] = true;
+            let nq = nb(q);
+            if nq.len() >= min_samples {
+                queue.extend(nq);
+            }
+        }
+        c += 1;
+    }
+    labels
+}
+
+proptest! {
+    #[test]
+    fn labels_equal_the_textbook_algorithm(
+        pts in prop::collection::vec((-8.0f64..8.0, -8.0f64..8.0), 1..120),
+        eps in 0.5f64..2.5,
+        min_samples in 1usize..6,
+    ) {
+        let n = pts.len();
+        let d = |i: usize, j: usize| ((pts[i].0 - pts[j].0).powi(2) + (pts[i].1 - pts[j].1).powi(2)).sqrt();
+        let want = reference_dbscan(n, eps, min_samples, d);
+        prop_assert_eq!(&dbscan(&BruteForce::new(n, eps, d), min_samples).labels, &want);
+        let coords: Vec<[f64; 2]> = pts.iter().map(|p| [p.0, p.1]).collect();
+        prop_assert_eq!(&dbscan(&GridIndex::new(n, eps, |i| &coords[i][..], d), min_samples).labels, &want);
+    }
+}
