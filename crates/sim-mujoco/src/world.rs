@@ -1,0 +1,783 @@
+//! A MuJoCo world with one robot: reset, skills, probing, state in task-frame centimetres.
+
+use std::path::Path;
+
+use contact_probe::{Perturb, ProbeError, ProbeResult, Vec3};
+use mujoco_rs::mujoco_c::{mjtIntegrator, mjtJoint, mjtWarning};
+use mujoco_rs::prelude::{MjModel, MjModelError, MjtObjBase};
+use rand::Rng;
+use rand_distr::{Distribution, StandardNormal};
+use serde::{Deserialize, Serialize};
+
+use crate::config::{Integrator, SimConfig};
+use crate::error::{Divergence, LoadError, SimError};
+use crate::frame::TaskFrame;
+use crate::robot::{Data, EeState, Robot, Target, find_id};
+
+/// An end-effector pose in the task frame.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Pose {
+    /// Position, cm.
+    pub position_cm: [f64; 3],
+    /// Yaw about the task z axis relative to the reset orientation, rad (ignored by robots
+    /// without yaw).
+    pub yaw_rad: f64,
+}
+
+impl Pose {
+    /// A pose at `position_cm` with zero yaw.
+    pub fn at(position_cm: [f64; 3]) -> Self {
+        Self {
+            position_cm,
+            yaw_rad: 0.0,
+        }
+    }
+}
+
+/// A gripper command carried by a skill.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum GripperCommand {
+    /// Open (the `open` control value).
+    Open,
+    /// Close (the `closed` control value).
+    Close,
+}
+
+/// A skill: a straight-line move of the end-effector to `goal` (task frame), with an optional
+/// gripper command applied at its start.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Skill {
+    /// Goal pose (before action noise).
+    pub goal: Pose,
+    /// Gripper command, if any.
+    pub gripper: Option<GripperCommand>,
+}
+
+impl Skill {
+    /// A move to `position_cm` without a gripper command.
+    pub fn to(position_cm: [f64; 3]) -> Self {
+        Self {
+            goal: Pose::at(position_cm),
+            gripper: None,
+        }
+    }
+}
+
+/// The quasi-static state: end-effector pose in the task frame plus object coordinates.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct State {
+    /// End-effector position, cm.
+    pub position_cm: [f64; 3],
+    /// End-effector yaw, rad (`None` for robots without yaw).
+    pub yaw_rad: Option<f64>,
+    /// Positions of `SimParams::object_joints`, in order: slide joints in cm, hinges in rad.
+    pub objects: Vec<f64>,
+}
+
+impl State {
+    /// The state vector `s`: position (cm), then yaw if any, then the object coordinates.
+    pub fn to_vec(&self) -> Vec<f64> {
+        let mut v = self.position_cm.to_vec();
+        v.extend(self.yaw_rad);
+        v.extend_from_slice(&self.objects);
+        v
+    }
+}
+
+/// The augmented state `z = <s, o_m>` after a probe.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Observation {
+    /// The state `s` (before the probe; the probe returns to it).
+    pub state: State,
+    /// The contact-mode observation `o_m = diag(A)`, dimensionless.
+    pub mode: Vec3,
+    /// The whole probe: full `A`, residual, samples.
+    pub probe: ProbeResult,
+    /// Simulated time the probe took, s (counts toward the episode budget).
+    pub probe_duration_s: f64,
+}
+
+impl Observation {
+    /// `z` as one vector: `s` then `o_m`.
+    pub fn to_vec(&self) -> Vec<f64> {
+        let mut v = self.state.to_vec();
+        v.extend_from_slice(&self.mode);
+        v
+    }
+}
+
+/// Why a skill ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Stop {
+    /// The desired pose reached the goal and the end-effector settled (or its settle timeout
+    /// passed). The end-effector may still be short of the goal if something blocks it.
+    Settled,
+    /// The end-effector stalled in contact before the desired pose reached the goal.
+    Stalled,
+    /// The time budget ran out.
+    TimedOut,
+}
+
+/// Non-fatal MuJoCo warnings seen during a skill (fatal ones are [`SimError::Diverged`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct Health {
+    /// `mjWARN_CONTACTFULL` + `mjWARN_CNSTRFULL` counts (arena full: contacts dropped).
+    pub arena_full: i32,
+    /// `mjWARN_INERTIA` count.
+    pub bad_inertia: i32,
+}
+
+impl Health {
+    /// No warning at all.
+    pub fn is_clean(&self) -> bool {
+        self.arena_full == 0 && self.bad_inertia == 0
+    }
+}
+
+/// What a skill execution returns.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SkillOutcome {
+    /// The end state.
+    pub state: State,
+    /// The goal after action noise (task frame).
+    pub noisy_goal: Pose,
+    /// Simulated duration, s.
+    pub duration_s: f64,
+    /// Path length of the end-effector during the skill, cm (probing not included).
+    pub distance_cm: f64,
+    /// Why it ended.
+    pub stop: Stop,
+    /// Non-fatal warnings.
+    pub health: Health,
+    /// Physics steps taken.
+    pub steps: u64,
+}
+
+/// A probe's result and cost.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ProbeOutcome {
+    /// The fit and samples.
+    pub result: ProbeResult,
+    /// Simulated time, s.
+    pub duration_s: f64,
+    /// Physics steps taken.
+    pub steps: u64,
+}
+
+/// A MuJoCo model and data, one robot under impedance control, and the skill machinery.
+///
+/// Every random draw comes from the generator passed to [`World::execute`]; the world holds
+/// no random state, so the same seed gives the same trajectory bit for bit, also after
+/// [`World::reset`] (which restores all of MuJoCo's state, warm start included).
+pub struct World<R: Robot> {
+    data: Data,
+    robot: R,
+    config: SimConfig,
+    frame: TaskFrame,
+    frame_site: Option<usize>,
+    keyframe: Option<usize>,
+    robot_geom: Vec<bool>,
+    objects: Vec<(usize, bool)>,
+    gripper: Option<(Vec<usize>, f64, f64)>,
+    target: Target,
+    ee: EeState,
+    diverged: bool,
+    steps: u64,
+    record: Option<Vec<f64>>,
+}
+
+impl<R: Robot> std::fmt::Debug for World<R> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("World")
+            .field("robot", &R::KIND)
+            .field("time_s", &self.data.time())
+            .field("diverged", &self.diverged)
+            .finish_non_exhaustive()
+    }
+}
+
+fn load_error(source_name: String, e: MjModelError) -> LoadError {
+    match e {
+        MjModelError::LoadFailed(message) => LoadError::Mujoco {
+            source_name,
+            message,
+        },
+        MjModelError::AllocationFailed => LoadError::Allocation,
+        other => LoadError::Mujoco {
+            source_name,
+            message: other.to_string(),
+        },
+    }
+}
+
+impl<R: Robot> World<R> {
+    /// Loads an MJCF file (relative includes resolve against its directory).
+    pub fn from_xml_path(
+        path: impl AsRef<Path>,
+        robot: &R::Params,
+        config: SimConfig,
+    ) -> Result<Self, LoadError> {
+        let path = path.as_ref();
+        if path.to_str().is_none() {
+            return Err(LoadError::Path(path.to_path_buf()));
+        }
+        let model =
+            MjModel::from_xml(path).map_err(|e| load_error(path.display().to_string(), e))?;
+        Self::from_model(model, robot, config)
+    }
+
+    /// Loads MJCF from a string (it cannot include files).
+    pub fn from_xml_str(
+        xml: &str,
+        robot: &R::Params,
+        config: SimConfig,
+    ) -> Result<Self, LoadError> {
+        let model = MjModel::from_xml_string(xml).map_err(|e| load_error("<string>".into(), e))?;
+        Self::from_model(model, robot, config)
+    }
+
+    /// Wraps a loaded model; the configuration's timestep and integrator replace the
+    /// model's. The world starts reset.
+    pub fn from_model(
+        mut model: MjModel,
+        robot: &R::Params,
+        config: SimConfig,
+    ) -> Result<Self, LoadError> {
+        {
+            let opt = model.opt_mut();
+            opt.timestep = config.timestep_s();
+            opt.integrator = match config.params().integrator {
+                Integrator::Euler => mjtIntegrator::mjINT_EULER,
+                Integrator::ImplicitFast => mjtIntegrator::mjINT_IMPLICITFAST,
+                Integrator::Implicit => mjtIntegrator::mjINT_IMPLICIT,
+            } as i32;
+        }
+        let robot = R::bind(&model, robot, config.impedance())?;
+        let p = config.params();
+        let frame_site = match &p.task_frame_site {
+            Some(name) => Some(find_id(
+                &model,
+                MjtObjBase::mjOBJ_SITE,
+                name,
+                "SimParams.task_frame_site",
+            )?),
+            None => None,
+        };
+        let keyframe = match &p.keyframe {
+            Some(name) => Some(find_id(
+                &model,
+                MjtObjBase::mjOBJ_KEY,
+                name,
+                "SimParams.keyframe",
+            )?),
+            None => None,
+        };
+        let mut objects = Vec::with_capacity(p.object_joints.len());
+        for name in &p.object_joints {
+            let j = find_id(
+                &model,
+                MjtObjBase::mjOBJ_JOINT,
+                name,
+                "SimParams.object_joints",
+            )?;
+            let ty = model.jnt_type()[j];
+            let slide = match ty {
+                mjtJoint::mjJNT_SLIDE => true,
+                mjtJoint::mjJNT_HINGE => false,
+                _ => {
+                    return Err(LoadError::JointType {
+                        name: name.clone(),
+                        expected: "slide or hinge",
+                        needed_by: "SimParams.object_joints",
+                    });
+                }
+            };
+            objects.push((model.jnt_qposadr()[j] as usize, slide));
+        }
+        let gripper = match &p.gripper {
+            Some(g) => {
+                let mut ids = Vec::with_capacity(g.actuators.len());
+                for a in &g.actuators {
+                    ids.push(find_id(
+                        &model,
+                        MjtObjBase::mjOBJ_ACTUATOR,
+                        a,
+                        "SimParams.gripper.actuators",
+                    )?);
+                }
+                Some((ids, g.open, g.closed))
+            }
+            None => None,
+        };
+        // Robot bodies: every body at or below a body that carries a robot joint.
+        let nbody = model.ffi().nbody as usize;
+        let parent = model.body_parentid();
+        let jnt_body = model.jnt_bodyid();
+        let mut carries = vec![false; nbody];
+        for &j in robot.joints() {
+            carries[jnt_body[j] as usize] = true;
+        }
+        let robot_body: Vec<bool> = (0..nbody)
+            .map(|mut b| {
+                loop {
+                    if carries[b] {
+                        break true;
+                    }
+                    if b == 0 {
+                        break false;
+                    }
+                    b = parent[b] as usize;
+                }
+            })
+            .collect();
+        let robot_geom = model
+            .geom_bodyid()
+            .iter()
+            .map(|&b| robot_body[b as usize])
+            .collect();
+
+        let data = Data::try_new(Box::new(model)).map_err(|_| LoadError::Allocation)?;
+        let mut world = Self {
+            data,
+            robot,
+            config,
+            frame: TaskFrame::world(),
+            frame_site,
+            keyframe,
+            robot_geom,
+            objects,
+            gripper,
+            target: Target {
+                pos: [0.0; 3],
+                vel: [0.0; 3],
+                yaw: 0.0,
+            },
+            ee: EeState::default(),
+            diverged: false,
+            steps: 0,
+            record: None,
+        };
+        world.reset();
+        Ok(world)
+    }
+
+    /// Restores the initial state: all of MuJoCo's data (time, warm start, warnings,
+    /// contacts) from `mj_resetData` or the configured keyframe, the robot's home posture,
+    /// and a hold target at the resulting end-effector pose. Clears a divergence.
+    pub fn reset(&mut self) {
+        match self.keyframe {
+            Some(k) => {
+                // The id was resolved against this model, so it is in range.
+                let _ = self.data.reset_keyframe(k);
+            }
+            None => {
+                self.data.reset();
+                self.robot.set_home(self.data.qpos_mut());
+            }
+        }
+        self.data.forward();
+        if let Some(site) = self.frame_site {
+            self.frame = TaskFrame::new(self.data.site_xpos()[site], self.data.site_xmat()[site]);
+        }
+        let r = self.frame.rotation();
+        let x_axis = [r[0], r[3], r[6]];
+        self.robot
+            .set_reference(&self.data, self.frame.z_axis(), x_axis);
+        self.ee = self.robot.sense(&self.data);
+        self.target = Target {
+            pos: self.ee.pos,
+            vel: [0.0; 3],
+            yaw: self.ee.yaw,
+        };
+        self.diverged = false;
+        self.steps = 0;
+    }
+
+    /// The validated configuration.
+    pub fn config(&self) -> &SimConfig {
+        &self.config
+    }
+
+    /// The task frame (fixed at reset).
+    pub fn frame(&self) -> &TaskFrame {
+        &self.frame
+    }
+
+    /// The robot.
+    pub fn robot(&self) -> &R {
+        &self.robot
+    }
+
+    /// MuJoCo's data (read access for tasks: object poses, contacts).
+    pub fn data(&self) -> &Data {
+        &self.data
+    }
+
+    /// MuJoCo's data, mutable: an escape hatch for tasks (placing objects after a reset).
+    /// Call [`World::refresh`] after changing positions.
+    pub fn data_mut(&mut self) -> &mut Data {
+        &mut self.data
+    }
+
+    /// Simulated time since the last reset, s.
+    pub fn time_s(&self) -> f64 {
+        self.data.time()
+    }
+
+    /// Physics steps since the last reset.
+    pub fn steps(&self) -> u64 {
+        self.steps
+    }
+
+    /// Whether a divergence is waiting for a reset.
+    pub fn is_diverged(&self) -> bool {
+        self.diverged
+    }
+
+    /// Recomputes derived quantities (`mj_forward`) and re-reads the end-effector.
+    pub fn refresh(&mut self) {
+        self.data.forward();
+        self.ee = self.robot.sense(&self.data);
+    }
+
+    /// Re-anchors the hold target at the current end-effector pose (releases any push).
+    pub fn hold_here(&mut self) {
+        self.target = Target {
+            pos: self.ee.pos,
+            vel: [0.0; 3],
+            yaw: self.ee.yaw,
+        };
+    }
+
+    /// The current state in task-frame units.
+    pub fn state(&self) -> State {
+        let qpos = self.data.qpos();
+        State {
+            position_cm: self.frame.point_to_task_cm(&self.ee.pos),
+            yaw_rad: self.robot.has_yaw().then_some(self.ee.yaw),
+            objects: self
+                .objects
+                .iter()
+                .map(|&(adr, slide)| {
+                    if slide {
+                        TaskFrame::m_to_cm(qpos[adr])
+                    } else {
+                        qpos[adr]
+                    }
+                })
+                .collect(),
+        }
+    }
+
+    /// The desired (hold) position in the task frame, cm.
+    pub fn hold_position_cm(&self) -> [f64; 3] {
+        self.frame.point_to_task_cm(&self.target.pos)
+    }
+
+    /// Starts (`true`) or stops recording `qfrc_applied` after every control update, for
+    /// replaying the same trajectory with bare `mj_step` (the benchmark does this).
+    pub fn record_forces(&mut self, on: bool) {
+        self.record = on.then(|| Vec::with_capacity(1 << 20));
+    }
+
+    /// Takes the recorded forces (`nv` values per step, in order).
+    pub fn take_recorded_forces(&mut self) -> Vec<f64> {
+        self.record.as_mut().map(std::mem::take).unwrap_or_default()
+    }
+
+    fn divergence(&self) -> Option<Divergence> {
+        let w = self.data.warning();
+        if w[mjtWarning::mjWARN_BADQPOS as usize].number > 0 {
+            Some(Divergence::BadQpos)
+        } else if w[mjtWarning::mjWARN_BADQVEL as usize].number > 0 {
+            Some(Divergence::BadQvel)
+        } else if w[mjtWarning::mjWARN_BADQACC as usize].number > 0 {
+            Some(Divergence::BadQacc)
+        } else if !(self.ee.pos.iter().all(|v| v.is_finite())
+            && self.ee.vel.iter().all(|v| v.is_finite()))
+        {
+            Some(Divergence::NonFinite)
+        } else {
+            None
+        }
+    }
+
+    fn health(&self) -> Health {
+        let w = self.data.warning();
+        Health {
+            arena_full: w[mjtWarning::mjWARN_CONTACTFULL as usize].number
+                + w[mjtWarning::mjWARN_CNSTRFULL as usize].number,
+            bad_inertia: w[mjtWarning::mjWARN_INERTIA as usize].number,
+        }
+    }
+
+    /// One physics step under the controller. No allocation.
+    fn step(&mut self) -> Result<(), SimError> {
+        self.data.step1();
+        self.ee = self.robot.control(&mut self.data, &self.target);
+        if let Some(rec) = &mut self.record {
+            rec.extend_from_slice(self.data.qfrc_applied());
+        }
+        self.data.step2();
+        self.steps += 1;
+        match self.divergence() {
+            None => Ok(()),
+            Some(kind) => {
+                self.diverged = true;
+                Err(SimError::Diverged {
+                    kind,
+                    time_s: self.data.time(),
+                })
+            }
+        }
+    }
+
+    fn in_contact(&self) -> bool {
+        self.data.contact().iter().any(|c| {
+            [c.geom1, c.geom2]
+                .iter()
+                .any(|&g| g >= 0 && self.robot_geom.get(g as usize).copied().unwrap_or(false))
+        })
+    }
+
+    fn speed_m_s(&self) -> f64 {
+        let v = self.ee.vel;
+        (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
+    }
+
+    /// Steps with a fixed target until the end-effector settles or the settle timeout (or
+    /// `max_steps`) passes. Returns the steps taken.
+    fn settle(&mut self, max_steps: u64) -> Result<u64, SimError> {
+        let s = self.config.skill();
+        let dt = self.config.timestep_s();
+        let v_tol = TaskFrame::cm_to_m(s.settle_speed_cm_s);
+        let window = (s.settle_window_s / dt).round() as u64;
+        let limit = ((s.settle_timeout_s / dt).round() as u64).min(max_steps);
+        self.target.vel = [0.0; 3];
+        let mut calm = 0;
+        let mut n = 0;
+        while n < limit {
+            self.step()?;
+            n += 1;
+            if self.speed_m_s() < v_tol {
+                calm += 1;
+                if calm > window {
+                    break;
+                }
+            } else {
+                calm = 0;
+            }
+        }
+        self.refresh();
+        Ok(n)
+    }
+
+    /// Executes `skill` with action noise: its goal position gets `N(0, sigma^2 I)` added
+    /// (`skill.noise_sigma_cm`), drawn from `rng` (three standard normals, then one for
+    /// the yaw on robots with yaw). At most `budget_s` of simulated time is used.
+    pub fn execute<G: Rng + ?Sized>(
+        &mut self,
+        skill: &Skill,
+        rng: &mut G,
+        budget_s: f64,
+    ) -> Result<SkillOutcome, SimError> {
+        let s = self.config.skill();
+        let mut goal = skill.goal;
+        for p in goal.position_cm.iter_mut() {
+            let n: f64 = StandardNormal.sample(rng);
+            *p += s.noise_sigma_cm * n;
+        }
+        if self.robot.has_yaw() {
+            let n: f64 = StandardNormal.sample(rng);
+            goal.yaw_rad += s.noise_sigma_yaw_rad * n;
+        }
+        self.run(goal, skill.gripper, budget_s)
+    }
+
+    /// Executes `skill` exactly, without action noise (resets to a start pose, scripted
+    /// moves).
+    pub fn execute_exact(
+        &mut self,
+        skill: &Skill,
+        budget_s: f64,
+    ) -> Result<SkillOutcome, SimError> {
+        self.run(skill.goal, skill.gripper, budget_s)
+    }
+
+    fn run(
+        &mut self,
+        goal: Pose,
+        gripper: Option<GripperCommand>,
+        budget_s: f64,
+    ) -> Result<SkillOutcome, SimError> {
+        if self.diverged {
+            return Err(SimError::NeedsReset);
+        }
+        let g = [
+            goal.position_cm[0],
+            goal.position_cm[1],
+            goal.position_cm[2],
+            goal.yaw_rad,
+        ];
+        if g.iter().any(|v| !v.is_finite()) {
+            return Err(SimError::NonFiniteGoal(g));
+        }
+        if let Some(cmd) = gripper {
+            let Some((ids, open, closed)) = &self.gripper else {
+                return Err(SimError::NoGripper);
+            };
+            let value = match cmd {
+                GripperCommand::Open => *open,
+                GripperCommand::Close => *closed,
+            };
+            let ctrl = self.data.ctrl_mut();
+            for &a in ids {
+                ctrl[a] = value;
+            }
+        }
+        let s = self.config.skill().clone();
+        let dt = self.config.timestep_s();
+        let has_yaw = self.robot.has_yaw();
+        let budget_steps = if budget_s.is_finite() && budget_s > 0.0 {
+            (budget_s / dt).floor() as u64
+        } else if budget_s > 0.0 {
+            u64::MAX
+        } else {
+            0
+        };
+        let start = self.ee.pos;
+        let yaw0 = self.ee.yaw;
+        let end = self.frame.point_to_world_m(&goal.position_cm);
+        let dyaw = if has_yaw { goal.yaw_rad - yaw0 } else { 0.0 };
+        let delta = [end[0] - start[0], end[1] - start[1], end[2] - start[2]];
+        let len = (delta[0] * delta[0] + delta[1] * delta[1] + delta[2] * delta[2]).sqrt();
+        let t_line = (len / TaskFrame::cm_to_m(s.speed_cm_s)).max(dyaw.abs() / s.yaw_speed_rad_s);
+        let line_steps = ((t_line / dt).ceil() as u64).max(1);
+        let t_line = line_steps as f64 * dt;
+        let vel = [delta[0] / t_line, delta[1] / t_line, delta[2] / t_line];
+        let stall_v = TaskFrame::cm_to_m(s.stall_speed_cm_s);
+        let stall_lag = TaskFrame::cm_to_m(s.stall_lag_cm);
+        let stall_steps = ((s.stall_window_s / dt).round() as u64).max(1);
+
+        let t0 = self.data.time();
+        let steps0 = self.steps;
+        let mut distance = 0.0;
+        let mut prev = self.ee.pos;
+        let mut stop = Stop::Settled;
+        let mut stalled_for = 0;
+        let mut taken = 0u64;
+
+        for i in 1..=line_steps {
+            if taken >= budget_steps {
+                stop = Stop::TimedOut;
+                break;
+            }
+            let f = i as f64 / line_steps as f64;
+            for k in 0..3 {
+                self.target.pos[k] = start[k] + f * delta[k];
+            }
+            self.target.vel = if i < line_steps { vel } else { [0.0; 3] };
+            self.target.yaw = yaw0 + f * dyaw;
+            self.step()?;
+            taken += 1;
+            distance += dist(&prev, &self.ee.pos);
+            prev = self.ee.pos;
+            let lag = dist(&self.target.pos, &self.ee.pos);
+            if self.speed_m_s() < stall_v && lag > stall_lag && self.in_contact() {
+                stalled_for += 1;
+                if stalled_for >= stall_steps {
+                    stop = Stop::Stalled;
+                    break;
+                }
+            } else {
+                stalled_for = 0;
+            }
+        }
+        if stop == Stop::Settled {
+            let left = budget_steps.saturating_sub(taken);
+            let n = self.settle(left)?;
+            taken += n;
+            if n >= left && left < u64::MAX {
+                // Budget exhausted while settling.
+                let limit = (s.settle_timeout_s / dt).round() as u64;
+                if left < limit {
+                    stop = Stop::TimedOut;
+                }
+            }
+        } else {
+            self.target.vel = [0.0; 3];
+            self.refresh();
+        }
+        distance += dist(&prev, &self.ee.pos);
+        debug_assert_eq!(taken, self.steps - steps0);
+        Ok(SkillOutcome {
+            state: self.state(),
+            noisy_goal: goal,
+            duration_s: self.data.time() - t0,
+            distance_cm: TaskFrame::m_to_cm(distance),
+            stop,
+            health: self.health(),
+            steps: self.steps - steps0,
+        })
+    }
+
+    /// Probes the local contact constraints at the current hold pose (perturbations from
+    /// the configuration, each settled out and back) and fits `dx = A dx_d`.
+    pub fn probe(&mut self) -> Result<ProbeOutcome, ProbeError<SimError>> {
+        if self.diverged {
+            return Err(ProbeError::Target {
+                index: 0,
+                dx_d: [0.0; 3],
+                source: SimError::NeedsReset,
+            });
+        }
+        let t0 = self.data.time();
+        let steps0 = self.steps;
+        let config = self.config.probe().clone();
+        let result = contact_probe::probe(&mut Prober { world: self }, &config)?;
+        Ok(ProbeOutcome {
+            result,
+            duration_s: self.data.time() - t0,
+            steps: self.steps - steps0,
+        })
+    }
+
+    /// The augmented state `z = <s, o_m>`: the state, then a probe.
+    pub fn observe(&mut self) -> Result<Observation, ProbeError<SimError>> {
+        let state = self.state();
+        let probe = self.probe()?;
+        Ok(Observation {
+            state,
+            mode: probe.result.mode(),
+            probe: probe.result,
+            probe_duration_s: probe.duration_s,
+        })
+    }
+}
+
+fn dist(a: &[f64; 3], b: &[f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
+
+/// The world as a probe target: displace the hold target, settle, measure, go back, settle.
+struct Prober<'a, R: Robot> {
+    world: &'a mut World<R>,
+}
+
+impl<R: Robot> Perturb for Prober<'_, R> {
+    type Error = SimError;
+
+    fn perturb(&mut self, dx_d: Vec3) -> Result<Vec3, SimError> {
+        let w = &mut *self.world;
+        let hold = w.target;
+        let x0 = w.ee.pos;
+        let d = w.frame.vector_to_world_m(&dx_d);
+        w.target.pos = [hold.pos[0] + d[0], hold.pos[1] + d[1], hold.pos[2] + d[2]];
+        w.settle(u64::MAX)?;
+        let x1 = w.ee.pos;
+        w.target = hold;
+        w.settle(u64::MAX)?;
+        let dx = [x1[0] - x0[0], x1[1] - x0[1], x1[2] - x0[2]];
+        Ok(w.frame.vector_to_task_cm(&dx))
+    }
+}
