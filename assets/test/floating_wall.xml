@@ -1,5 +1,6 @@
-<!-- Test scene for sim-mujoco: a floating rod end-effector (3 slides + yaw hinge) in front of
-     a wall whose face is at x = 0.11 m (the rod's axis stops at x = 0.10 m). -->
+<!-- Test scene for sim-mujoco: a floating rod end-effector (3 slides + yaw hinge). The task
+     frame (site "task") is at the end-effector's start; a wall's face is at task x = 5 cm,
+     so the rod (radius 1 cm) stops with its axis at task x = 4 cm. -->
 <mujoco model="floating-wall">
   <compiler angle="radian" autolimits="true"/>
   <worldbody>
@@ -13,6 +14,7 @@
       <geom name="handle" type="box" pos="0 0 0.1" size="0.005 0.03 0.005" mass="0.1"/>
       <site name="ee"/>
     </body>
-    <geom name="wall" type="box" pos="0.13 0 0.25" size="0.02 0.2 0.2"/>
+    <site name="task" pos="0 0 0.2"/>
+    <geom name="wall" type="box" pos="0.07 0 0.25" size="0.02 0.2 0.2"/>
   </worldbody>
 </mujoco>

@@ -90,6 +90,11 @@ pub struct SkillParams {
     pub stall_window_s: f64,
     /// ... while the desired position leads the actual one by more than this, cm. Default 0.3.
     pub stall_lag_cm: f64,
+    /// After a stall the controller holds the actual position pushed this far further along
+    /// the lag (less if the lag is smaller), cm. Default 0.5 (our choice: equal to the probe
+    /// size, so a probe of the blocked axis reads about 0 whatever the stall timing; the lag
+    /// itself depends on the speed and the stall window).
+    pub stall_press_cm: f64,
 }
 
 impl Default for SkillParams {
@@ -105,6 +110,7 @@ impl Default for SkillParams {
             stall_speed_cm_s: 0.5,
             stall_window_s: 0.1,
             stall_lag_cm: 0.3,
+            stall_press_cm: 0.5,
         }
     }
 }
@@ -239,6 +245,7 @@ impl SimParams {
         positive("skill.stall_speed_cm_s", s.stall_speed_cm_s)?;
         positive("skill.stall_window_s", s.stall_window_s)?;
         non_negative("skill.stall_lag_cm", s.stall_lag_cm)?;
+        non_negative("skill.stall_press_cm", s.stall_press_cm)?;
         if s.settle_window_s >= s.settle_timeout_s {
             return Err(ConfigError::OutOfRange {
                 field: "skill.settle_window_s",

@@ -572,17 +572,12 @@ impl<R: Robot> World<R> {
         Ok(n)
     }
 
-    /// Executes `skill` with action noise: its goal position gets `N(0, sigma^2 I)` added
-    /// (`skill.noise_sigma_cm`), drawn from `rng` (three standard normals, then one for
-    /// the yaw on robots with yaw). At most `budget_s` of simulated time is used.
-    pub fn execute<G: Rng + ?Sized>(
-        &mut self,
-        skill: &Skill,
-        rng: &mut G,
-        budget_s: f64,
-    ) -> Result<SkillOutcome, SimError> {
+    /// The goal after action noise: `N(0, sigma^2 I)` added to the position
+    /// (`skill.noise_sigma_cm`), then, on robots with yaw, `N(0, sigma_yaw^2)` to the yaw.
+    /// Draws three standard normals from `rng`, plus one on robots with yaw, in that order.
+    pub fn noisy_goal<G: Rng + ?Sized>(&self, goal: &Pose, rng: &mut G) -> Pose {
         let s = self.config.skill();
-        let mut goal = skill.goal;
+        let mut goal = *goal;
         for p in goal.position_cm.iter_mut() {
             let n: f64 = StandardNormal.sample(rng);
             *p += s.noise_sigma_cm * n;
@@ -591,6 +586,21 @@ impl<R: Robot> World<R> {
             let n: f64 = StandardNormal.sample(rng);
             goal.yaw_rad += s.noise_sigma_yaw_rad * n;
         }
+        goal
+    }
+
+    /// Executes `skill` with action noise ([`World::noisy_goal`], drawn from `rng`): the
+    /// desired pose moves from the current end-effector pose along a straight line at
+    /// `skill.speed_cm_s` to the noisy goal, then the end-effector settles; the skill stops
+    /// early when the end-effector stalls in contact, or when `budget_s` of simulated time
+    /// is used up. Afterwards the controller holds the last desired pose.
+    pub fn execute<G: Rng + ?Sized>(
+        &mut self,
+        skill: &Skill,
+        rng: &mut G,
+        budget_s: f64,
+    ) -> Result<SkillOutcome, SimError> {
+        let goal = self.noisy_goal(&skill.goal, rng);
         self.run(goal, skill.gripper, budget_s)
     }
 
@@ -705,6 +715,21 @@ impl<R: Robot> World<R> {
                 }
             }
         } else {
+            if stop == Stop::Stalled {
+                // Hold the contact with a bounded push (see `skill.stall_press_cm`).
+                let lag = [
+                    self.target.pos[0] - self.ee.pos[0],
+                    self.target.pos[1] - self.ee.pos[1],
+                    self.target.pos[2] - self.ee.pos[2],
+                ];
+                let n = (lag[0] * lag[0] + lag[1] * lag[1] + lag[2] * lag[2]).sqrt();
+                let press = TaskFrame::cm_to_m(s.stall_press_cm).min(n);
+                if n > 0.0 {
+                    for (k, l) in lag.iter().enumerate() {
+                        self.target.pos[k] = self.ee.pos[k] + l / n * press;
+                    }
+                }
+            }
             self.target.vel = [0.0; 3];
             self.refresh();
         }
