@@ -1,1 +1,197 @@
-fn main() {}
+//! Measures each open decision on the toy environment: the default configuration against
+//! one changed setting at a time, over many seeds, with paired differences.
+//!
+//! ```text
+//! cargo run --release -p recovery --example decisions -- --seeds 20
+//! ```
+//!
+//! Options: `--seeds N` (20), `--exploration N` (50), `--training N` (100), `--eval M` (100),
+//! `--every K` (25), `--only NAME` (run one condition besides the default).
+
+use funnel_core::{FunnelParams, QUpdate, SkillGate};
+use rayon::prelude::*;
+use recovery::toy::{ToyEnv, demonstration};
+use recovery::{
+    CandidateFilter, EvaluationPolicy, NoObserver, SuccessorWeighting, Trainer, TrainerParams,
+};
+
+struct Args {
+    seeds: u64,
+    exploration: usize,
+    training: usize,
+    eval: usize,
+    every: usize,
+    only: Option<String>,
+}
+
+fn parse() -> Result<Args, String> {
+    let mut a = Args {
+        seeds: 20,
+        exploration: 50,
+        training: 100,
+        eval: 100,
+        every: 25,
+        only: None,
+    };
+    let mut it = std::env::args().skip(1);
+    while let Some(flag) = it.next() {
+        let mut value = || it.next().ok_or(format!("{flag} needs a value"));
+        let num = |v: String| v.parse::<usize>().map_err(|e| format!("{flag}: {e}"));
+        match flag.as_str() {
+            "--seeds" => a.seeds = num(value()?)? as u64,
+            "--exploration" => a.exploration = num(value()?)?,
+            "--training" => a.training = num(value()?)?,
+            "--eval" => a.eval = num(value()?)?,
+            "--every" => a.every = num(value()?)?,
+            "--only" => a.only = Some(value()?),
+            other => return Err(format!("unknown option {other}")),
+        }
+    }
+    Ok(a)
+}
+
+/// One condition: a name, and how it changes the default parameters.
+type Condition = (&'static str, fn(TrainerParams) -> TrainerParams);
+
+fn conditions() -> Vec<Condition> {
+    fn funnel(p: TrainerParams, f: impl FnOnce(FunnelParams) -> FunnelParams) -> TrainerParams {
+        let fp = f(p.funnel.clone());
+        p.funnel(fp)
+    }
+    vec![
+        ("default", |p| p),
+        ("gate=Literal", |p| {
+            funnel(p, |f| f.gate(SkillGate::Literal))
+        }),
+        ("novelty=off", |p| funnel(p, |f| f.novelty(false))),
+        ("q_update=PerSample", |p| {
+            funnel(p, |f| f.q_update(QUpdate::PerSample))
+        }),
+        ("q_update=BatchGradient", |p| {
+            funnel(p, |f| f.q_update(QUpdate::BatchGradient))
+        }),
+        ("bootstrap_timeouts=false", |p| {
+            funnel(p, |f| f.bootstrap_timeouts(false))
+        }),
+        ("candidate_filter=Improving", |p| {
+            p.candidate_filter(CandidateFilter::Improving)
+        }),
+        ("successor_weighting=Literal", |p| {
+            p.successor_weighting(SuccessorWeighting::Literal)
+        }),
+        ("evaluation=Softmax", |p| {
+            p.evaluation_policy(EvaluationPolicy::Softmax)
+        }),
+        ("p_gen=0 (no recovery skills)", |p| {
+            funnel(p, |f| f.p_gen(0.0))
+        }),
+        ("contact_modes=off", |p| {
+            funnel(p, |f| f.use_contact_modes(false))
+        }),
+    ]
+}
+
+/// Per seed: demo baseline, initial model (checkpoint 0), final checkpoint; None if the run
+/// failed with an error.
+#[derive(Clone, Copy)]
+struct Outcome {
+    demo: f64,
+    initial: f64,
+    last: f64,
+    skills: usize,
+}
+
+fn run(params: TrainerParams) -> Result<Outcome, String> {
+    let config = params.check().map_err(|e| e.to_string())?;
+    let mut trainer = Trainer::new(config, demonstration()).map_err(|e| e.to_string())?;
+    trainer
+        .run(&ToyEnv::default, &mut NoObserver)
+        .map_err(|e| e.to_string())?;
+    let curve = trainer.success_curve();
+    Ok(Outcome {
+        demo: trainer
+            .demonstration_baseline()
+            .map_or(f64::NAN, |e| e.success_rate()),
+        initial: curve.first().map_or(f64::NAN, |c| c.1),
+        last: curve.last().map_or(f64::NAN, |c| c.1),
+        skills: trainer.library().recoveries().len(),
+    })
+}
+
+fn mean_sd(v: &[f64]) -> (f64, f64) {
+    let n = v.len() as f64;
+    let m = v.iter().sum::<f64>() / n;
+    let var = if v.len() > 1 {
+        v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0)
+    } else {
+        0.0
+    };
+    (m, var.sqrt())
+}
+
+fn main() {
+    let args = match parse() {
+        Ok(a) => a,
+        Err(e) => {
+            eprintln!("decisions: {e}");
+            std::process::exit(2);
+        }
+    };
+    let base = |seed: u64| {
+        TrainerParams::default()
+            .seed(seed)
+            .exploration_episodes(args.exploration)
+            .training_episodes(args.training)
+            .evaluation_episodes(args.eval)
+            .checkpoint_every(args.every)
+    };
+    let conds: Vec<Condition> = conditions()
+        .into_iter()
+        .filter(|(n, _)| *n == "default" || args.only.as_deref().is_none_or(|o| o == *n))
+        .collect();
+    println!(
+        "toy environment, {} seeds, {} exploration + {} training episodes, {} evaluation \
+         episodes per checkpoint (greedy unless stated)\n",
+        args.seeds, args.exploration, args.training, args.eval
+    );
+    let mut default: Vec<Option<Outcome>> = Vec::new();
+    for (name, change) in conds {
+        let start = std::time::Instant::now();
+        let outcomes: Vec<Option<Outcome>> = (0..args.seeds)
+            .into_par_iter()
+            .map(|s| {
+                run(change(base(s)))
+                    .map_err(|e| eprintln!("{name}, seed {s}: {e}"))
+                    .ok()
+            })
+            .collect();
+        let ok: Vec<Outcome> = outcomes.iter().flatten().copied().collect();
+        let errors = outcomes.len() - ok.len();
+        let (dm, ds) = mean_sd(&ok.iter().map(|o| o.demo).collect::<Vec<_>>());
+        let (im, is) = mean_sd(&ok.iter().map(|o| o.initial).collect::<Vec<_>>());
+        let (lm, ls) = mean_sd(&ok.iter().map(|o| o.last).collect::<Vec<_>>());
+        let (km, _) = mean_sd(&ok.iter().map(|o| o.skills as f64).collect::<Vec<_>>());
+        print!(
+            "{name:<30} demo {dm:.3} +/- {ds:.3} | initial {im:.3} +/- {is:.3} | final {lm:.3} +/- {ls:.3} | {km:.1} skills generated"
+        );
+        if errors > 0 {
+            print!(" | {errors} runs failed");
+        }
+        if name == "default" {
+            default = outcomes;
+        } else {
+            let diffs: Vec<f64> = outcomes
+                .iter()
+                .zip(&default)
+                .filter_map(|(o, d)| Some(o.as_ref()?.last - d.as_ref()?.last))
+                .collect();
+            let (pm, ps) = mean_sd(&diffs);
+            let se = ps / (diffs.len() as f64).sqrt();
+            print!(
+                " | final - default: {pm:+.3} +/- {ps:.3} (se {se:.3}, n {})",
+                diffs.len()
+            );
+        }
+        println!(" [{:.1} s]", start.elapsed().as_secs_f64());
+    }
+}

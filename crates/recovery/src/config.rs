@@ -182,7 +182,7 @@ impl TrainerConfig {
         let p = &self.params;
         let trained = trained.min(p.training_episodes);
         let mut n = 1 + trained / p.checkpoint_every;
-        if trained == p.training_episodes && trained % p.checkpoint_every != 0 {
+        if trained == p.training_episodes && !trained.is_multiple_of(p.checkpoint_every) {
             n += 1;
         }
         n
@@ -218,7 +218,10 @@ mod tests {
     #[test]
     fn each_rule_names_its_field() {
         let d = TrainerParams::default;
-        assert_eq!(field_of(d().exploration_episodes(0)), "exploration_episodes");
+        assert_eq!(
+            field_of(d().exploration_episodes(0)),
+            "exploration_episodes"
+        );
         assert_eq!(field_of(d().checkpoint_every(0)), "checkpoint_every");
         assert_eq!(field_of(d().evaluation_episodes(0)), "evaluation_episodes");
         assert_eq!(field_of(d().max_steps(0)), "max_steps");
@@ -252,7 +255,10 @@ mod tests {
         assert_eq!(c.checkpoints_after(40), 3);
         assert_eq!(c.checkpoints(), 3);
         assert_eq!(c.checkpoint_episodes(2), 40);
-        let c = TrainerParams::default().training_episodes(50).check().unwrap();
+        let c = TrainerParams::default()
+            .training_episodes(50)
+            .check()
+            .unwrap();
         assert_eq!(c.checkpoints(), 3);
     }
 }

@@ -9,7 +9,7 @@ use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::heuristic::{propose, CandidateReport};
+use crate::heuristic::{CandidateReport, propose};
 use crate::{CandidateFilter, Phase, RecoveryError, SkillLibrary, SuccessorGraph};
 
 /// How an episode ended.
@@ -292,10 +292,10 @@ pub(crate) fn run_policy<E: SkillEnvironment>(
         }
     }
     // Cut by the step cap: the episode ended without reaching the goal.
-    if experiences.len() > start {
-        if let Some(last) = experiences.last_mut() {
-            last.terminal.get_or_insert(Terminal::Timeout);
-        }
+    if experiences.len() > start
+        && let Some(last) = experiences.last_mut()
+    {
+        last.terminal.get_or_insert(Terminal::Timeout);
     }
     record.end = EpisodeEnd::StepLimit;
     Ok(record)

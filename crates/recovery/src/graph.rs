@@ -143,12 +143,13 @@ impl SuccessorGraph {
         let mut a = Vec::with_capacity(nr);
         let mut b = Vec::with_capacity(nr);
         let mut feat = Vec::new();
-        let log_densities = |z: &funnel_core::AugmentedState, feat: &mut Vec<f64>, out: &mut Vec<f64>| {
-            model.features_into(z, feat)?;
-            out.clear();
-            out.extend(model.regions().iter().map(|r| r.gaussian.log_pdf(feat)));
-            Ok::<(), FunnelError>(())
-        };
+        let log_densities =
+            |z: &funnel_core::AugmentedState, feat: &mut Vec<f64>, out: &mut Vec<f64>| {
+                model.features_into(z, feat)?;
+                out.clear();
+                out.extend(model.regions().iter().map(|r| r.gaussian.log_pdf(feat)));
+                Ok::<(), FunnelError>(())
+            };
         let mut dest: Vec<(usize, f64)> = Vec::with_capacity(nodes);
         for e in experiences {
             log_densities(&e.z, &mut feat, &mut a)?;

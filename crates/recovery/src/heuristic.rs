@@ -18,6 +18,17 @@ pub enum CandidateFilter {
     Improving,
 }
 
+impl CandidateFilter {
+    /// Whether the filter drops a candidate of value `candidate` seen from a current region
+    /// of value `current`, with discount `gamma`.
+    pub fn rejects(self, current: f64, candidate: f64, gamma: f64) -> bool {
+        match self {
+            CandidateFilter::Discounted => current > gamma * candidate,
+            CandidateFilter::Improving => current >= candidate,
+        }
+    }
+}
+
 /// A region the heuristic considered as a target.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Candidate {
@@ -147,27 +158,27 @@ pub fn candidates(
             rule,
             value: model.region_value(region),
         };
-        let rejection = if let Some(skill) = graph.skills_reaching(current, Node::Region(region)).next()
-        {
-            Some(Rejection::Reachable { skill })
-        } else if let Some(skill) = library.recovery_between(current, region) {
-            Some(Rejection::AlreadyGenerated { skill })
-        } else {
-            match (current_value, candidate.value) {
-                (_, None) => Some(Rejection::NoValue),
-                (None, Some(_)) => None,
-                (Some(q), Some(qc)) => {
-                    let drop = match filter {
-                        CandidateFilter::Discounted => q > gamma * qc,
-                        CandidateFilter::Improving => q >= qc,
-                    };
-                    drop.then_some(Rejection::NotValuable {
-                        current: q,
-                        candidate: qc,
-                    })
+        let rejection =
+            if let Some(skill) = graph.skills_reaching(current, Node::Region(region)).next() {
+                Some(Rejection::Reachable { skill })
+            } else if let Some(skill) = library.recovery_between(current, region) {
+                Some(Rejection::AlreadyGenerated { skill })
+            } else {
+                match (current_value, candidate.value) {
+                    (_, None) => Some(Rejection::NoValue),
+                    (None, Some(_)) => None,
+                    (Some(q), Some(qc)) => {
+                        let drop = match filter {
+                            CandidateFilter::Discounted => q > gamma * qc,
+                            CandidateFilter::Improving => q >= qc,
+                        };
+                        drop.then_some(Rejection::NotValuable {
+                            current: q,
+                            candidate: qc,
+                        })
+                    }
                 }
-            }
-        };
+            };
         match rejection {
             Some(r) => report.rejected.push((candidate, r)),
             None => report.kept.push(candidate),

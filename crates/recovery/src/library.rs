@@ -3,8 +3,8 @@
 use funnel_core::{RecoveryRule, Skill, SkillId, SkillOrigin};
 use serde::{Deserialize, Serialize};
 
-use crate::error::{parse_error, ser_error};
 use crate::RecoveryError;
+use crate::error::{parse_error, ser_error};
 
 /// Version of the library file format written by [`SkillLibrary::to_ron`].
 pub const LIBRARY_FORMAT_VERSION: u32 = 1;
@@ -46,13 +46,19 @@ impl SkillLibrary {
             if s.origin != (SkillOrigin::Demonstration { index: k }) {
                 return Err(bad(
                     k,
-                    format!("origin is {:?}, expected Demonstration {{ index: {k} }}", s.origin),
+                    format!(
+                        "origin is {:?}, expected Demonstration {{ index: {k} }}",
+                        s.origin
+                    ),
                 ));
             }
             if s.goal.is_empty() || s.goal.len() != pose_dim {
                 return Err(bad(
                     k,
-                    format!("goal has {} entries, expected {pose_dim} (> 0)", s.goal.len()),
+                    format!(
+                        "goal has {} entries, expected {pose_dim} (> 0)",
+                        s.goal.len()
+                    ),
                 ));
             }
             if s.goal.iter().chain(&s.gripper).any(|v| !v.is_finite()) {
@@ -166,8 +172,7 @@ impl SkillLibrary {
 
     /// Loads a library written by [`SkillLibrary::to_ron`], validating it.
     pub fn from_ron(text: &str) -> Result<Self, RecoveryError> {
-        let file: LibraryFile =
-            ron::from_str(text).map_err(|e| parse_error("skill library", e))?;
+        let file: LibraryFile = ron::from_str(text).map_err(|e| parse_error("skill library", e))?;
         if file.format_version != LIBRARY_FORMAT_VERSION {
             return Err(RecoveryError::Invalid {
                 what: "skill library",
@@ -202,9 +207,12 @@ impl SkillLibrary {
                 return Err(invalid(format!("skill {k} has id {}", s.id)));
             }
             if !matches!(s.origin, SkillOrigin::Recovery { .. }) {
-                return Err(invalid(format!("skill {k} after the demonstration is not a recovery skill")));
+                return Err(invalid(format!(
+                    "skill {k} after the demonstration is not a recovery skill"
+                )));
             }
-            if s.goal.len() != self.pose_dim || s.goal.iter().chain(&s.gripper).any(|v| !v.is_finite())
+            if s.goal.len() != self.pose_dim
+                || s.goal.iter().chain(&s.gripper).any(|v| !v.is_finite())
             {
                 return Err(invalid(format!("skill {k} has a malformed goal")));
             }
@@ -272,6 +280,13 @@ mod tests {
     #[test]
     fn malformed_file_reports_its_position() {
         let err = SkillLibrary::from_ron("(format_version: 1, library: (").unwrap_err();
-        assert!(matches!(err, RecoveryError::Parse { what: "skill library", line: 1, .. }));
+        assert!(matches!(
+            err,
+            RecoveryError::Parse {
+                what: "skill library",
+                line: 1,
+                ..
+            }
+        ));
     }
 }

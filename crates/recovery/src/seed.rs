@@ -94,8 +94,18 @@ mod tests {
 
     #[test]
     fn evaluation_environments_are_shared_across_checkpoints() {
-        let e0 = stream_seed(1, Phase::Evaluation { checkpoint: 0 }, 5, Stream::Environment);
-        let e2 = stream_seed(1, Phase::Evaluation { checkpoint: 2 }, 5, Stream::Environment);
+        let e0 = stream_seed(
+            1,
+            Phase::Evaluation { checkpoint: 0 },
+            5,
+            Stream::Environment,
+        );
+        let e2 = stream_seed(
+            1,
+            Phase::Evaluation { checkpoint: 2 },
+            5,
+            Stream::Environment,
+        );
         let demo = stream_seed(1, Phase::DemoBaseline, 5, Stream::Environment);
         assert_eq!(e0, e2);
         assert_eq!(e0, demo);

@@ -213,8 +213,13 @@ impl ToyEnv {
             }
             if first.is_none_or(|(f, _)| s < f) {
                 let mut stop = [0.0; 2];
-                stop[axis] = at - STANDOFF * d[axis].signum();
-                stop[other] = c;
+                if (p[axis] - at).abs() <= TOUCH {
+                    // Already pressed against this wall: friction holds the robot in place.
+                    stop = p;
+                } else {
+                    stop[axis] = at - STANDOFF * d[axis].signum();
+                    stop[other] = c;
+                }
                 first = Some((s, stop));
             }
         }
@@ -329,7 +334,10 @@ mod tests {
             .filter(|r| !r.0 && (r.1[0] - 24.95).abs() < 1e-9)
             .count();
         let failures = results.iter().filter(|r| !r.0).count();
-        assert!(at_post * 10 >= failures * 7, "{at_post} of {failures} at the post");
+        assert!(
+            at_post * 10 >= failures * 7,
+            "{at_post} of {failures} at the post"
+        );
     }
 
     #[test]
@@ -350,9 +358,11 @@ mod tests {
         let t = env.execute(&go([40.0, -2.0])).unwrap();
         assert!((env.position()[0] - 24.95).abs() < 1e-12);
         assert_eq!(t.next.mode, vec![0.05, 1.0]);
-        // Pushing on in +x does not move; backing off does.
-        let t = env.execute(&go([40.0, -2.0])).unwrap();
-        assert!(t.distance < 0.01, "moved {}", t.distance);
+        // Pushing on in +x does not move at all; backing off does.
+        let before = env.position();
+        let t = env.execute(&go([40.0, 10.0])).unwrap();
+        assert_eq!(t.distance, 0.0);
+        assert_eq!(env.position(), before);
         env.execute(&go([15.0, 0.0])).unwrap();
         assert_eq!(env.position(), [15.0, 0.0]);
     }

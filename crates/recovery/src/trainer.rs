@@ -6,7 +6,7 @@ use funnel_core::{
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::episode::{run_demonstration, run_policy, Generation, Selection};
+use crate::episode::{Generation, Selection, run_demonstration, run_policy};
 use crate::error::{parse_error, ser_error};
 use crate::heuristic::CandidateReport;
 use crate::seed::episode_streams;
@@ -621,7 +621,11 @@ impl Trainer {
         {
             return Err(internal("more episodes or checkpoints than configured"));
         }
-        let model = file.model.as_deref().map(FunnelModel::from_ron).transpose()?;
+        let model = file
+            .model
+            .as_deref()
+            .map(FunnelModel::from_ron)
+            .transpose()?;
         if let Some(m) = &model {
             if Some(m.layout()) != file.layout {
                 return Err(internal("the model's layout differs from the run's"));
@@ -631,11 +635,12 @@ impl Trainer {
             }
         }
         if let Some(layout) = file.layout {
-            funnel_core::validate_experiences(&file.experiences, Some(layout))
-                .or_else(|e| match e {
+            funnel_core::validate_experiences(&file.experiences, Some(layout)).or_else(
+                |e| match e {
                     funnel_core::FunnelError::EmptyExperiences => Ok(layout),
                     e => Err(e),
-                })?;
+                },
+            )?;
         } else if !file.experiences.is_empty() {
             return Err(internal("experiences without a layout"));
         }

@@ -1,0 +1,315 @@
+//! The whole loop on the toy environment (see `recovery::toy` for its task graph).
+
+use funnel_core::{RecoveryRule, Skill, SkillId, SkillOrigin};
+use recovery::toy::{ToyEnv, demonstration};
+use recovery::{
+    CandidateFilter, Event, NoObserver, Node, RecoveryError, Step, Trainer, TrainerParams,
+};
+
+fn params(seed: u64) -> TrainerParams {
+    TrainerParams::default()
+        .seed(seed)
+        .exploration_episodes(30)
+        .training_episodes(40)
+        .checkpoint_every(20)
+        .evaluation_episodes(50)
+}
+
+fn trainer(p: TrainerParams) -> Trainer {
+    Trainer::new(p.check().unwrap(), demonstration()).unwrap()
+}
+
+/// Every generated skill, checked against the rules on the graph and model it was made from.
+#[derive(Default)]
+struct RuleChecker {
+    generated: Vec<(Skill, [f64; 2], [f64; 2])>,
+    violations: Vec<String>,
+}
+
+impl RuleChecker {
+    fn observe(&mut self, event: &Event<'_>) {
+        let Event::SkillGenerated {
+            skill,
+            report,
+            graph,
+            model,
+        } = event
+        else {
+            return;
+        };
+        let SkillOrigin::Recovery {
+            from_region,
+            to_region,
+            rule,
+            ..
+        } = skill.origin
+        else {
+            self.violations
+                .push(format!("{}: not a recovery skill", skill.id));
+            return;
+        };
+        let ok_rule = match rule {
+            RecoveryRule::Backtrack => graph.is_successor(to_region, Node::Region(from_region)),
+            RecoveryRule::Skip => graph.successors(from_region).any(|s| match s {
+                Node::Region(s) => graph.is_successor(s, Node::Region(to_region)),
+                Node::Goal => false,
+            }),
+        };
+        if !ok_rule || from_region == to_region {
+            self.violations.push(format!(
+                "{}: {rule:?} {from_region} -> {to_region} not allowed",
+                skill.id
+            ));
+        }
+        if graph
+            .skills_reaching(from_region, Node::Region(to_region))
+            .next()
+            .is_some()
+        {
+            self.violations
+                .push(format!("{}: target already reachable", skill.id));
+        }
+        let gamma = model.config().gamma;
+        if let (Some(q), Some(qc)) = (
+            model.region_value(from_region),
+            model.region_value(to_region),
+        ) && CandidateFilter::Discounted.rejects(q, qc, gamma)
+        {
+            self.violations
+                .push(format!("{}: fails the value filter", skill.id));
+        }
+        let mean = |r: usize| {
+            let m = model.regions()[r].gaussian.mean();
+            [m[0], m[1]]
+        };
+        if skill.goal != mean(to_region).to_vec() {
+            self.violations
+                .push(format!("{}: goal is not the target's mean", skill.id));
+        }
+        if report.current != from_region || report.best().map(|c| c.region) != Some(to_region) {
+            self.violations
+                .push(format!("{}: not the best candidate", skill.id));
+        }
+        self.generated
+            .push(((*skill).clone(), mean(from_region), mean(to_region)));
+    }
+}
+
+#[test]
+fn recovery_skills_repair_the_error_and_skip_the_detour() {
+    let mut t = trainer(params(5));
+    let mut checker = RuleChecker::default();
+    t.run(&ToyEnv::default, &mut |e: &Event<'_>| checker.observe(e))
+        .unwrap();
+    assert!(checker.violations.is_empty(), "{:?}", checker.violations);
+    assert!(!checker.generated.is_empty());
+
+    // The backtrack that repairs the error: from against the post (x = 24.95) back to B.
+    let near = |p: [f64; 2], q: [f64; 2], tol: f64| (p[0] - q[0]).hypot(p[1] - q[1]) < tol;
+    let backtrack: Vec<SkillId> = checker
+        .generated
+        .iter()
+        .filter(|(s, from, to)| {
+            matches!(
+                s.origin,
+                SkillOrigin::Recovery {
+                    rule: RecoveryRule::Backtrack,
+                    ..
+                }
+            ) && (from[0] - 24.95).abs() < 0.2
+                && from[1] < -0.5
+                && near(*to, [15.0, 0.0], 2.5)
+        })
+        .map(|(s, ..)| s.id)
+        .collect();
+    assert!(
+        !backtrack.is_empty(),
+        "no backtrack from the post to B: {:?}",
+        checker
+            .generated
+            .iter()
+            .map(|(s, f, t)| (s.origin.clone(), *f, *t))
+            .collect::<Vec<_>>()
+    );
+    // The skip that removes the detour: from the start straight past A.
+    let skip = checker.generated.iter().any(|(s, from, to)| {
+        matches!(
+            s.origin,
+            SkillOrigin::Recovery {
+                rule: RecoveryRule::Skip,
+                ..
+            }
+        ) && near(*from, [0.0, 0.0], 1.0)
+            && to[0] > 10.0
+    });
+    assert!(skip, "no skip from the start region");
+
+    let demo = t.demonstration_baseline().unwrap();
+    let curve = t.success_curve();
+    let last = &t.checkpoints().last().unwrap().evaluation;
+    // The frozen final policy no longer takes the detour d0 ...
+    let detours = last
+        .episodes
+        .iter()
+        .filter(|e| e.skills.first() == Some(&SkillId(0)))
+        .count();
+    assert!(detours * 10 <= last.episodes.len(), "{detours} detours");
+    // ... uses the backtrack to recover, and succeeds in those episodes.
+    let repaired = last
+        .episodes
+        .iter()
+        .filter(|e| e.success() && e.skills.iter().any(|s| backtrack.contains(s)))
+        .count();
+    assert!(repaired > 0, "the backtrack never repaired an episode");
+    // Success rises from the demonstration's to near 100%.
+    assert!(demo.success_rate() < 0.9, "demo {}", demo.success_rate());
+    assert!(curve.last().unwrap().1 >= 0.95, "curve {curve:?}");
+    assert!(curve.last().unwrap().1 >= demo.success_rate() + 0.08);
+}
+
+#[test]
+fn checkpoint_curve_is_identical_on_one_and_two_threads() {
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let mut t = trainer(params(11).training_episodes(20).checkpoint_every(10));
+            t.run(&ToyEnv::default, &mut NoObserver).unwrap();
+            (t.success_curve(), t.save().unwrap())
+        })
+    };
+    let (curve1, state1) = run(1);
+    let (curve2, state2) = run(2);
+    assert_eq!(curve1.len(), 3);
+    assert_eq!(curve1, curve2);
+    assert!(
+        state1 == state2,
+        "run states differ between 1 and 2 threads"
+    );
+}
+
+#[test]
+fn resume_after_save_gives_identical_results() {
+    let p = params(5)
+        .training_episodes(12)
+        .checkpoint_every(6)
+        .evaluation_episodes(20);
+    let mut straight = trainer(p.clone());
+    straight.run(&ToyEnv::default, &mut NoObserver).unwrap();
+
+    // Save and reload after every step (mid-exploration, after the fit, between training
+    // episodes, after checkpoints).
+    let mut t = trainer(p);
+    let mut env = ToyEnv::default();
+    let mut steps = 0;
+    while t.next_step() != Step::Done {
+        t.step(&mut env, &ToyEnv::default, &mut NoObserver).unwrap();
+        let text = t.save().unwrap();
+        t = Trainer::load(&text).unwrap();
+        assert_eq!(
+            t.save().unwrap(),
+            text,
+            "save/load/save is not a fixed point"
+        );
+        // A fresh environment each time: all randomness comes from the reset seeds.
+        env = ToyEnv::default();
+        steps += 1;
+    }
+    assert!(steps > 40);
+    assert!(
+        t.save().unwrap() == straight.save().unwrap(),
+        "resumed run differs"
+    );
+    assert_eq!(t.success_curve(), straight.success_curve());
+}
+
+/// An environment that fails: at reset in some episodes, in the middle of others.
+struct Flaky {
+    inner: ToyEnv,
+    seed: u64,
+    steps: usize,
+}
+
+#[derive(Debug, thiserror::Error)]
+#[error("simulation diverged")]
+struct Diverged;
+
+impl funnel_core::SkillEnvironment for Flaky {
+    type Error = Diverged;
+    fn layout(&self) -> funnel_core::StateLayout {
+        self.inner.layout()
+    }
+    fn reset(&mut self, seed: u64) -> Result<funnel_core::AugmentedState, Diverged> {
+        self.seed = seed;
+        self.steps = 0;
+        if seed.is_multiple_of(7) {
+            return Err(Diverged);
+        }
+        self.inner.reset(seed).map_err(|_| Diverged)
+    }
+    fn execute(&mut self, skill: &Skill) -> Result<funnel_core::Transition, Diverged> {
+        self.steps += 1;
+        if self.seed.is_multiple_of(5) && self.steps == 2 {
+            return Err(Diverged);
+        }
+        let mut t = self.inner.execute(skill).map_err(|_| Diverged)?;
+        if self.seed.is_multiple_of(11) && self.steps == 3 {
+            t.next.pose[0] = f64::NAN;
+        }
+        Ok(t)
+    }
+}
+
+#[test]
+fn environment_errors_end_episodes_as_recorded_failures() {
+    let factory = || Flaky {
+        inner: ToyEnv::default(),
+        seed: 0,
+        steps: 0,
+    };
+    let mut t = trainer(params(2).training_episodes(10).checkpoint_every(10));
+    t.run(&factory, &mut NoObserver).unwrap();
+    let errors = |records: &[recovery::EpisodeRecord]| {
+        records
+            .iter()
+            .filter(|r| matches!(r.end, recovery::EpisodeEnd::EnvironmentError { .. }))
+            .count()
+    };
+    assert!(errors(t.exploration()) > 0);
+    let last = &t.checkpoints().last().unwrap().evaluation;
+    assert!(last.environment_errors() > 0);
+    assert!(
+        t.experiences()
+            .iter()
+            .all(|e| e.z_next.first_non_finite().is_none())
+    );
+    let failed = t
+        .exploration()
+        .iter()
+        .find(|r| matches!(r.end, recovery::EpisodeEnd::EnvironmentError { .. }))
+        .unwrap();
+    assert!(!failed.success());
+    let recovery::EpisodeEnd::EnvironmentError { message } = &failed.end else {
+        unreachable!()
+    };
+    assert!(
+        message.contains("diverged") || message.contains("not finite"),
+        "{message}"
+    );
+}
+
+#[test]
+fn mismatched_environment_is_a_typed_error() {
+    let mut demo = demonstration();
+    for s in &mut demo {
+        s.goal.push(0.0);
+    }
+    let mut t = Trainer::new(params(0).check().unwrap(), demo).unwrap();
+    let err = t.run(&ToyEnv::default, &mut NoObserver).unwrap_err();
+    assert!(
+        matches!(err, RecoveryError::InvalidDemonstration { .. }),
+        "{err}"
+    );
+}
