@@ -318,3 +318,199 @@ impl SimConfig {
         &self.params.skill
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn field_of(p: &SimParams) -> &'static str {
+        match p.check() {
+            Err(ConfigError::OutOfRange { field, .. })
+            | Err(ConfigError::Unstable { field, .. })
+            | Err(ConfigError::Empty { field }) => field,
+            Err(ConfigError::Probe(_)) => "probe",
+            Ok(_) => "ok",
+        }
+    }
+
+    #[test]
+    fn defaults_are_valid() {
+        let c = SimConfig::default();
+        assert_eq!(c.timestep_s(), 0.002);
+        assert_eq!(c.skill().noise_sigma_cm, 1.0);
+        assert_eq!(c.probe().perturbations().len(), 6);
+    }
+
+    #[test]
+    fn each_rule_names_its_field() {
+        let d = SimParams::default;
+        let cases: Vec<(SimParams, &str)> = vec![
+            (
+                SimParams {
+                    timestep_s: 0.0,
+                    ..d()
+                },
+                "timestep_s",
+            ),
+            (
+                SimParams {
+                    timestep_s: 0.02,
+                    ..d()
+                },
+                "timestep_s",
+            ),
+            (
+                SimParams {
+                    timestep_s: f64::NAN,
+                    ..d()
+                },
+                "timestep_s",
+            ),
+            (
+                SimParams {
+                    impedance: ImpedanceParams {
+                        omega: 300.0,
+                        ..Default::default()
+                    },
+                    ..d()
+                },
+                "impedance.omega",
+            ),
+            (
+                SimParams {
+                    impedance: ImpedanceParams {
+                        omega_rot: -1.0,
+                        ..Default::default()
+                    },
+                    ..d()
+                },
+                "impedance.omega_rot",
+            ),
+            (
+                SimParams {
+                    impedance: ImpedanceParams {
+                        zeta: 6.0,
+                        ..Default::default()
+                    },
+                    ..d()
+                },
+                "impedance.zeta",
+            ),
+            (
+                SimParams {
+                    impedance: ImpedanceParams {
+                        max_force_n: 0.0,
+                        ..Default::default()
+                    },
+                    ..d()
+                },
+                "impedance.max_force_n",
+            ),
+            (
+                SimParams {
+                    impedance: ImpedanceParams {
+                        posture_damping: -1.0,
+                        ..Default::default()
+                    },
+                    ..d()
+                },
+                "impedance.posture_damping",
+            ),
+            (
+                SimParams {
+                    skill: SkillParams {
+                        speed_cm_s: 0.0,
+                        ..Default::default()
+                    },
+                    ..d()
+                },
+                "skill.speed_cm_s",
+            ),
+            (
+                SimParams {
+                    skill: SkillParams {
+                        noise_sigma_cm: -0.1,
+                        ..Default::default()
+                    },
+                    ..d()
+                },
+                "skill.noise_sigma_cm",
+            ),
+            (
+                SimParams {
+                    skill: SkillParams {
+                        settle_window_s: 0.5,
+                        ..Default::default()
+                    },
+                    ..d()
+                },
+                "skill.settle_window_s",
+            ),
+            (
+                SimParams {
+                    skill: SkillParams {
+                        stall_press_cm: -1.0,
+                        ..Default::default()
+                    },
+                    ..d()
+                },
+                "skill.stall_press_cm",
+            ),
+            (
+                SimParams {
+                    probe: ProbeParams::default().size_cm(0.0),
+                    ..d()
+                },
+                "probe",
+            ),
+            (
+                SimParams {
+                    gripper: Some(GripperParams {
+                        actuators: vec![],
+                        open: 0.0,
+                        closed: 1.0,
+                    }),
+                    ..d()
+                },
+                "gripper.actuators",
+            ),
+            (
+                SimParams {
+                    gripper: Some(GripperParams {
+                        actuators: vec!["g".into()],
+                        open: 0.0,
+                        closed: f64::INFINITY,
+                    }),
+                    ..d()
+                },
+                "gripper.closed",
+            ),
+        ];
+        for (p, field) in cases {
+            assert_eq!(field_of(&p), field, "{p:?}");
+        }
+        // The instability rule is its own variant.
+        let p = SimParams {
+            impedance: ImpedanceParams {
+                omega: 300.0,
+                ..Default::default()
+            },
+            ..d()
+        };
+        assert!(matches!(p.check(), Err(ConfigError::Unstable { .. })));
+    }
+
+    #[test]
+    fn params_round_trip_through_ron_and_fill_defaults() {
+        let p = SimParams {
+            task_frame_site: Some("task".into()),
+            ..SimParams::default()
+        };
+        let text = ron::to_string(&p).unwrap();
+        assert_eq!(ron::from_str::<SimParams>(&text).unwrap(), p);
+        let partial: SimParams = ron::from_str("(skill: (speed_cm_s: 8.0))").unwrap();
+        assert_eq!(partial.skill.speed_cm_s, 8.0);
+        assert_eq!(partial.skill.noise_sigma_cm, 1.0);
+        assert!(ron::from_str::<SimParams>("(skil: ())").is_err());
+    }
+}
