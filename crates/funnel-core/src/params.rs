@@ -258,7 +258,7 @@ impl FunnelParams {
 
 /// Checked hyperparameters. Obtained only through [`FunnelParams::check`] (also when
 /// deserialised), so an invalid value can never reach the algorithms.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
 #[serde(try_from = "FunnelParams", into = "FunnelParams")]
 pub struct FunnelConfig(FunnelParams);
 
@@ -272,12 +272,6 @@ impl TryFrom<FunnelParams> for FunnelConfig {
 impl From<FunnelConfig> for FunnelParams {
     fn from(c: FunnelConfig) -> Self {
         c.0
-    }
-}
-
-impl Default for FunnelConfig {
-    fn default() -> Self {
-        FunnelConfig(FunnelParams::default())
     }
 }
 

@@ -53,9 +53,9 @@ fn partition_of_cores(c: &funnel_core::dbscan::Clustering, order: &[usize]) -> V
     // Map back to original indices; keep core points only; canonical form.
     let n = order.len();
     let mut groups: Vec<Vec<usize>> = vec![Vec::new(); c.n_clusters];
-    for k in 0..n {
+    for (k, &o) in order.iter().enumerate() {
         if c.core[k] {
-            groups[c.labels[k].unwrap()].push(order[k]);
+            groups[c.labels[k].unwrap()].push(o);
         }
     }
     for g in &mut groups {
@@ -86,8 +86,8 @@ proptest! {
         let c2 = dbscan(&BruteForce::new(n, 1.5, |i, j| dist(pts[order[i]], pts[order[j]])), 3);
         prop_assert_eq!(partition_of_cores(&c1, &id), partition_of_cores(&c2, &order));
         // Core status itself does not depend on order.
-        for k in 0..n {
-            prop_assert_eq!(c2.core[k], c1.core[order[k]]);
+        for (k, &o) in order.iter().enumerate() {
+            prop_assert_eq!(c2.core[k], c1.core[o]);
         }
     }
 

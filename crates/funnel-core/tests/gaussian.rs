@@ -145,10 +145,11 @@ proptest! {
         for c in 0..d {
             let p = (c..d).max_by(|&i, &j| m[i][c].abs().total_cmp(&m[j][c].abs())).unwrap();
             m.swap(c, p);
-            for r in 0..d {
+            let pivot = m[c].clone();
+            for (r, row) in m.iter_mut().enumerate() {
                 if r != c {
-                    let f = m[r][c] / m[c][c];
-                    for k in c..=d { m[r][k] -= f * m[c][k]; }
+                    let f = row[c] / pivot[c];
+                    for (x, p) in row.iter_mut().zip(&pivot).skip(c) { *x -= f * p; }
                 }
             }
         }

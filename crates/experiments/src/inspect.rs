@@ -1,0 +1,132 @@
+//! Human-readable summaries of a learned model, and Graphviz DOT of its structure.
+
+use std::fmt::Write;
+
+use funnel_core::{Experience, FunnelModel, QueryScratch, RegionOrigin};
+
+fn fmt_vec(v: &[f64]) -> String {
+    let parts: Vec<String> = v.iter().map(|x| format!("{x:.2}")).collect();
+    format!("[{}]", parts.join(", "))
+}
+
+/// A text summary: parameters, regions (origin, mean), funnels (reward, value).
+pub fn summary(model: &FunnelModel) -> String {
+    let mut s = String::new();
+    let l = model.layout();
+    let p = model.config();
+    let _ = writeln!(
+        s,
+        "model: {} regions, {} funnels, {} skills; layout pose {} object {} mode {}; contact modes {}",
+        model.regions().len(),
+        model.funnels().len(),
+        model.skills().count(),
+        l.pose,
+        l.object,
+        l.mode,
+        if p.use_contact_modes { "on" } else { "off" }
+    );
+    let _ = writeln!(
+        s,
+        "params: eps_s {} eps_phi {} min_samples {} gamma {} gate {:?} novelty {} q_update {:?}",
+        p.eps_s, p.eps_phi, p.min_samples, p.gamma, p.gate, p.novelty, p.q_update
+    );
+    let _ = writeln!(s, "\nregions:");
+    for (r, region) in model.regions().iter().enumerate() {
+        let origin = match region.origin {
+            RegionOrigin::Clustered { samples } => format!("Algorithm 1, {samples} samples"),
+            RegionOrigin::Novel { experience } => format!("novel, experience {experience}"),
+        };
+        let value = model
+            .region_value(r)
+            .map_or("-".to_string(), |v| format!("{v:.3}"));
+        let _ = writeln!(
+            s,
+            "  R{r:<3} value {value:>9}  mean {}  ({origin})",
+            fmt_vec(region.gaussian.mean())
+        );
+    }
+    let _ = writeln!(s, "\nfunnels:");
+    for (i, f) in model.funnels().iter().enumerate() {
+        let _ = writeln!(
+            s,
+            "  F{i:<3} R{:<3} {:<4} r {:>9.3}  q {:>9.3}",
+            f.region, f.skill, f.reward, f.q
+        );
+    }
+    s
+}
+
+/// Graphviz DOT in the spirit of the paper's Fig. 1: regions are circles, funnels diamonds
+/// (region -> skill). With experiences, each funnel also points at the regions its next
+/// states fall into (argmax region), labelled with the share of its experiences; transitions
+/// into the goal point at a `goal` node.
+pub fn dot(
+    model: &FunnelModel,
+    experiences: Option<&[Experience]>,
+) -> Result<String, funnel_core::FunnelError> {
+    let mut s =
+        String::from("digraph funnels {\n  rankdir=LR;\n  node [fontname=\"Helvetica\"];\n");
+    for (r, _) in model.regions().iter().enumerate() {
+        let value = model
+            .region_value(r)
+            .map_or("-".to_string(), |v| format!("{v:.2}"));
+        let _ = writeln!(s, "  R{r} [shape=circle, label=\"R{r}\\nV={value}\"];");
+    }
+    for (i, f) in model.funnels().iter().enumerate() {
+        let _ = writeln!(
+            s,
+            "  F{i} [shape=diamond, label=\"{}\\nq={:.2}\"];",
+            f.skill, f.q
+        );
+        let _ = writeln!(s, "  R{} -> F{i};", f.region);
+    }
+    if let Some(exps) = experiences {
+        let mut scratch = QueryScratch::default();
+        let nf = model.funnels().len();
+        let nr = model.regions().len();
+        // counts[funnel][region or goal]
+        let mut counts = vec![vec![0usize; nr + 1]; nf];
+        for e in exps {
+            let r = model.current_region(&e.z, &mut scratch)?;
+            let Some(i) = model
+                .funnels()
+                .iter()
+                .position(|f| f.region == r && f.skill == e.skill)
+            else {
+                continue;
+            };
+            let to = if e.terminal == Some(funnel_core::Terminal::Goal) {
+                nr
+            } else {
+                model.current_region(&e.z_next, &mut scratch)?
+            };
+            counts[i][to] += 1;
+        }
+        let mut goal = false;
+        for (i, row) in counts.iter().enumerate() {
+            let total: usize = row.iter().sum();
+            for (to, &c) in row.iter().enumerate() {
+                if c == 0 {
+                    continue;
+                }
+                let p = c as f64 / total as f64;
+                let target = if to == nr {
+                    goal = true;
+                    "goal".to_string()
+                } else {
+                    format!("R{to}")
+                };
+                let _ = writeln!(
+                    s,
+                    "  F{i} -> {target} [label=\"{p:.2}\", penwidth={:.1}];",
+                    0.5 + 3.0 * p
+                );
+            }
+        }
+        if goal {
+            s.push_str("  goal [shape=doublecircle];\n");
+        }
+    }
+    s.push_str("}\n");
+    Ok(s)
+}

@@ -1,0 +1,370 @@
+//! Experience logs on disk: CSV with a documented header, or RON (`Vec<Experience>`).
+//!
+//! CSV format (one experience per line; blank lines and lines starting with `#` ignored):
+//!
+//! ```text
+//! skill,reward,duration,terminal,z.pose.0,z.pose.1,z.mode.0,z.mode.1,z_next.pose.0,z_next.pose.1,z_next.mode.0,z_next.mode.1
+//! 0,-12.3,2.1,,0.0,0.0,1.0,1.0,10.2,0.1,1.0,0.98
+//! 1,-8.0,1.9,goal,10.2,0.1,1.0,0.98,20.0,0.0,1.0,1.0
+//! ```
+//!
+//! - `skill`: non-negative integer id; `reward`; `duration` in seconds; `terminal`: empty,
+//!   `goal` or `timeout`.
+//! - State columns `z.PART.K` and `z_next.PART.K` with PART in `pose`, `object`, `mode` and
+//!   K = 0, 1, ... without gaps; each PART has the same width in `z` and `z_next`. Any column
+//!   order. Positions in cm in the task frame, modes dimensionless.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use funnel_core::{AugmentedState, Experience, SkillId, Terminal, validate_experiences};
+
+/// What can go wrong reading or writing a log or model file.
+#[derive(Debug, thiserror::Error)]
+pub enum LogError {
+    /// The file could not be read or written.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The CSV header is malformed.
+    #[error("{path}: header: {message}")]
+    Header {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+    /// A CSV cell is malformed.
+    #[error("{path}:{line}: column {column} (`{name}`): {message}")]
+    Cell {
+        /// The file.
+        path: PathBuf,
+        /// 1-based line.
+        line: usize,
+        /// 1-based column.
+        column: usize,
+        /// Column name from the header.
+        name: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// A RON log failed to parse.
+    #[error("{path}:{line}:{col}: {message}")]
+    Ron {
+        /// The file.
+        path: PathBuf,
+        /// 1-based line.
+        line: usize,
+        /// 1-based column.
+        col: usize,
+        /// The parser's message.
+        message: String,
+    },
+    /// The experiences parsed but are not usable (NaN, inconsistent dimensions, empty).
+    #[error("{path}: {source}")]
+    Invalid {
+        /// The file.
+        path: PathBuf,
+        /// The cause, naming the experience index.
+        #[source]
+        source: funnel_core::FunnelError,
+    },
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, Hash, Debug)]
+enum Col {
+    Skill,
+    Reward,
+    Duration,
+    Terminal,
+    State { next: bool, part: u8, k: usize },
+}
+
+fn parse_header(path: &Path, header: &str) -> Result<(Vec<Col>, [usize; 3]), LogError> {
+    let err = |message: String| LogError::Header {
+        path: path.to_path_buf(),
+        message,
+    };
+    let mut cols = Vec::new();
+    let mut seen = HashMap::new();
+    let mut width = [[0usize; 3]; 2];
+    for (i, name) in header.split(',').map(str::trim).enumerate() {
+        let col = match name {
+            "skill" => Col::Skill,
+            "reward" => Col::Reward,
+            "duration" => Col::Duration,
+            "terminal" => Col::Terminal,
+            _ => {
+                let mut it = name.split('.');
+                let (Some(which), Some(part), Some(k), None) =
+                    (it.next(), it.next(), it.next(), it.next())
+                else {
+                    return Err(err(format!(
+                        "column {} `{name}` is not a known column",
+                        i + 1
+                    )));
+                };
+                let next = match which {
+                    "z" => false,
+                    "z_next" => true,
+                    _ => {
+                        return Err(err(format!(
+                            "column {} `{name}`: expected `z.` or `z_next.`",
+                            i + 1
+                        )));
+                    }
+                };
+                let part = match part {
+                    "pose" => 0,
+                    "object" => 1,
+                    "mode" => 2,
+                    _ => {
+                        return Err(err(format!(
+                            "column {} `{name}`: part must be pose, object or mode",
+                            i + 1
+                        )));
+                    }
+                };
+                let k: usize = k.parse().map_err(|_| {
+                    err(format!("column {} `{name}`: index is not a number", i + 1))
+                })?;
+                let w = &mut width[next as usize][part as usize];
+                *w = (*w).max(k + 1);
+                Col::State { next, part, k }
+            }
+        };
+        if seen.insert(col, i).is_some() {
+            return Err(err(format!("column {} `{name}` appears twice", i + 1)));
+        }
+        cols.push(col);
+    }
+    for c in [Col::Skill, Col::Reward, Col::Duration, Col::Terminal] {
+        if !seen.contains_key(&c) {
+            return Err(err(format!("missing column `{c:?}`").to_lowercase()));
+        }
+    }
+    let names = ["pose", "object", "mode"];
+    for part in 0..3 {
+        if width[0][part] != width[1][part] {
+            return Err(err(format!(
+                "z.{0} has {1} columns but z_next.{0} has {2}",
+                names[part], width[0][part], width[1][part]
+            )));
+        }
+        for next in [false, true] {
+            for k in 0..width[next as usize][part] {
+                if !seen.contains_key(&Col::State {
+                    next,
+                    part: part as u8,
+                    k,
+                }) {
+                    let w = if next { "z_next" } else { "z" };
+                    return Err(err(format!("missing column `{w}.{}.{k}`", names[part])));
+                }
+            }
+        }
+    }
+    if width[0][0] == 0 {
+        return Err(err("no `z.pose.K` columns".into()));
+    }
+    Ok((cols, width[0]))
+}
+
+/// Parses CSV text (see the module docs); `path` is used in error messages.
+pub fn parse_csv(path: &Path, text: &str) -> Result<Vec<Experience>, LogError> {
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty() && !l.trim_start().starts_with('#'));
+    let Some((_, header)) = lines.next() else {
+        return Err(LogError::Header {
+            path: path.to_path_buf(),
+            message: "file is empty".into(),
+        });
+    };
+    let (cols, width) = parse_header(path, header)?;
+    let header_names: Vec<&str> = header.split(',').map(str::trim).collect();
+    let mut out = Vec::new();
+    for (ln, line) in lines {
+        let cells: Vec<&str> = line.split(',').map(str::trim).collect();
+        let cell_err = |column: usize, message: String| LogError::Cell {
+            path: path.to_path_buf(),
+            line: ln + 1,
+            column: column + 1,
+            name: header_names.get(column).unwrap_or(&"").to_string(),
+            message,
+        };
+        if cells.len() != cols.len() {
+            return Err(cell_err(
+                cells.len().min(cols.len()),
+                format!("{} cells, header has {}", cells.len(), cols.len()),
+            ));
+        }
+        let mut z = AugmentedState::new(
+            vec![0.0; width[0]],
+            vec![0.0; width[1]],
+            vec![0.0; width[2]],
+        );
+        let mut zn = z.clone();
+        let (mut skill, mut reward, mut duration, mut terminal) = (0u32, 0.0, 0.0, None);
+        for (i, (col, cell)) in cols.iter().zip(&cells).enumerate() {
+            let num = || -> Result<f64, LogError> {
+                let v: f64 = cell
+                    .parse()
+                    .map_err(|_| cell_err(i, format!("`{cell}` is not a number")))?;
+                if v.is_finite() {
+                    Ok(v)
+                } else {
+                    Err(cell_err(i, format!("`{cell}` is not finite")))
+                }
+            };
+            match *col {
+                Col::Skill => {
+                    skill = cell.parse().map_err(|_| {
+                        cell_err(i, format!("`{cell}` is not a skill id (0, 1, ...)"))
+                    })?
+                }
+                Col::Reward => reward = num()?,
+                Col::Duration => duration = num()?,
+                Col::Terminal => {
+                    terminal = match *cell {
+                        "" => None,
+                        "goal" => Some(Terminal::Goal),
+                        "timeout" => Some(Terminal::Timeout),
+                        _ => {
+                            return Err(cell_err(
+                                i,
+                                format!("`{cell}`: expected empty, `goal` or `timeout`"),
+                            ));
+                        }
+                    }
+                }
+                Col::State { next, part, k } => {
+                    let s = if next { &mut zn } else { &mut z };
+                    let v = num()?;
+                    match part {
+                        0 => s.pose[k] = v,
+                        1 => s.object[k] = v,
+                        _ => s.mode[k] = v,
+                    }
+                }
+            }
+        }
+        out.push(Experience {
+            z,
+            skill: SkillId(skill),
+            reward,
+            z_next: zn,
+            duration,
+            terminal,
+        });
+    }
+    validate_experiences(&out, None).map_err(|source| LogError::Invalid {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    Ok(out)
+}
+
+/// Writes experiences as CSV text in the format [`parse_csv`] reads.
+pub fn to_csv(experiences: &[Experience]) -> String {
+    let Some(first) = experiences.first() else {
+        return "skill,reward,duration,terminal,z.pose.0,z_next.pose.0\n".into();
+    };
+    let l = first.z.layout();
+    let mut cols = vec![
+        "skill".to_string(),
+        "reward".into(),
+        "duration".into(),
+        "terminal".into(),
+    ];
+    for w in ["z", "z_next"] {
+        for (part, n) in [("pose", l.pose), ("object", l.object), ("mode", l.mode)] {
+            cols.extend((0..n).map(|k| format!("{w}.{part}.{k}")));
+        }
+    }
+    let mut s = cols.join(",");
+    s.push('\n');
+    for e in experiences {
+        let t = match e.terminal {
+            None => "",
+            Some(Terminal::Goal) => "goal",
+            Some(Terminal::Timeout) => "timeout",
+        };
+        let mut row = vec![
+            e.skill.0.to_string(),
+            e.reward.to_string(),
+            e.duration.to_string(),
+            t.to_string(),
+        ];
+        for z in [&e.z, &e.z_next] {
+            row.extend(
+                z.pose
+                    .iter()
+                    .chain(&z.object)
+                    .chain(&z.mode)
+                    .map(|v| v.to_string()),
+            );
+        }
+        s.push_str(&row.join(","));
+        s.push('\n');
+    }
+    s
+}
+
+/// Reads an experience log: RON if the file name ends in `.ron`, CSV otherwise.
+pub fn read_experiences(path: &Path) -> Result<Vec<Experience>, LogError> {
+    let text = std::fs::read_to_string(path).map_err(|source| LogError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    if path.extension().is_some_and(|e| e == "ron") {
+        let v: Vec<Experience> = ron::from_str(&text).map_err(|e| LogError::Ron {
+            path: path.to_path_buf(),
+            line: e.span.start.line,
+            col: e.span.start.col,
+            message: e.code.to_string(),
+        })?;
+        validate_experiences(&v, None).map_err(|source| LogError::Invalid {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Ok(v)
+    } else {
+        parse_csv(path, &text)
+    }
+}
+
+/// Writes `contents` to `path` atomically: a temporary file in the same folder, flushed to
+/// disk, then renamed over the target. A crash leaves either the old file or the new one.
+pub fn write_atomic(path: &Path, contents: &str) -> Result<(), LogError> {
+    use std::io::Write;
+    let io = |source| LogError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
+    let result = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(contents.as_bytes())?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result.map_err(io)
+}

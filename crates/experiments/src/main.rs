@@ -1,0 +1,139 @@
+//! The `experiments` command line.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+use experiments::{inspect, log};
+use funnel_core::{FunnelConfig, FunnelModel, FunnelParams};
+
+#[derive(Parser)]
+#[command(
+    name = "experiments",
+    version,
+    about = "Funnels, contact modes and recovery skills: experiments and tools"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Learn a model from a logged experience file (CSV with the documented header, or RON).
+    Fit {
+        /// The experience log (`.csv`, or `.ron` holding a list of experiences).
+        #[arg(long)]
+        experiences: PathBuf,
+        /// Where to write the model (RON), atomically.
+        #[arg(long)]
+        out: PathBuf,
+        /// Hyperparameters (RON, any subset of `FunnelParams` fields); paper defaults otherwise.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// The paper's ablation: ignore the contact-mode observation.
+        #[arg(long)]
+        no_contact_modes: bool,
+    },
+    /// Print a model's regions, funnels and values, or Graphviz DOT of its structure.
+    Inspect {
+        /// The model file.
+        model: PathBuf,
+        /// Print Graphviz DOT instead of text.
+        #[arg(long)]
+        dot: bool,
+        /// Experiences to draw transitions from (with `--dot`).
+        #[arg(long)]
+        experiences: Option<PathBuf>,
+    },
+}
+
+type BoxError = Box<dyn std::error::Error>;
+
+fn read(path: &PathBuf) -> Result<String, BoxError> {
+    std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()).into())
+}
+
+fn load_config(path: Option<&PathBuf>, no_modes: bool) -> Result<FunnelConfig, BoxError> {
+    let mut params = match path {
+        Some(p) => ron::from_str::<FunnelParams>(&read(p)?).map_err(|e| {
+            format!(
+                "{}:{}:{}: {}",
+                p.display(),
+                e.span.start.line,
+                e.span.start.col,
+                e.code
+            )
+        })?,
+        None => FunnelParams::default(),
+    };
+    if no_modes {
+        params.use_contact_modes = false;
+    }
+    let where_ = path.map_or("command line".to_string(), |p| p.display().to_string());
+    params.check().map_err(|e| format!("{where_}: {e}").into())
+}
+
+fn run(cli: Cli) -> Result<(), BoxError> {
+    match cli.command {
+        Command::Fit {
+            experiences,
+            out,
+            config,
+            no_contact_modes,
+        } => {
+            let config = load_config(config.as_ref(), no_contact_modes)?;
+            let data = log::read_experiences(&experiences)?;
+            let (model, report) = FunnelModel::fit(&data, &config)?;
+            log::write_atomic(&out, &model.to_ron()?)?;
+            println!(
+                "{} experiences -> {} regions ({} novel), {} funnels; Q {} after {} sweeps; wrote {}",
+                data.len(),
+                report.regions,
+                report.novel_regions,
+                report.funnels,
+                if report.q_fit.converged {
+                    "converged"
+                } else {
+                    "did NOT converge"
+                },
+                report.q_fit.sweeps,
+                out.display()
+            );
+        }
+        Command::Inspect {
+            model,
+            dot,
+            experiences,
+        } => {
+            let text = read(&model)?;
+            let m =
+                FunnelModel::from_ron(&text).map_err(|e| format!("{}: {e}", model.display()))?;
+            if dot {
+                let exps = experiences
+                    .as_ref()
+                    .map(|p| log::read_experiences(p))
+                    .transpose()?;
+                print!("{}", inspect::dot(&m, exps.as_deref())?);
+            } else {
+                print!("{}", inspect::summary(&m));
+            }
+        }
+    }
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    match run(Cli::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            let mut source = e.source();
+            while let Some(s) = source {
+                eprintln!("  caused by: {s}");
+                source = s.source();
+            }
+            ExitCode::FAILURE
+        }
+    }
+}

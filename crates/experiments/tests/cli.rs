@@ -1,0 +1,196 @@
+//! The command line and the experience-log format, end to end.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use experiments::log::{LogError, parse_csv, read_experiences, to_csv, write_atomic};
+use funnel_core::synthetic::ChainSpec;
+use funnel_core::{FunnelModel, Terminal};
+use rand::SeedableRng;
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("experiments-test-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn data(n: usize) -> Vec<funnel_core::Experience> {
+    let spec = ChainSpec {
+        skills: 4,
+        ..ChainSpec::default()
+    };
+    spec.experiences(n, &mut rand_chacha::ChaCha8Rng::seed_from_u64(3))
+}
+
+#[test]
+fn csv_round_trips_exactly() {
+    let d = data(200);
+    let text = to_csv(&d);
+    let back = parse_csv(Path::new("x.csv"), &text).unwrap();
+    assert_eq!(back, d);
+    assert!(back.iter().any(|e| e.terminal == Some(Terminal::Goal)));
+}
+
+#[test]
+fn csv_errors_name_line_column_and_field() {
+    let p = Path::new("log.csv");
+    let good = "skill,reward,duration,terminal,z.pose.0,z_next.pose.0\n0,-1,1,,0.0,1.0\n";
+    assert_eq!(parse_csv(p, good).unwrap().len(), 1);
+    let e = parse_csv(
+        p,
+        "skill,reward,duration,terminal,z.pose.0,z_next.pose.0\n0,-1,1,,0.0,abc\n",
+    )
+    .unwrap_err();
+    match e {
+        LogError::Cell {
+            line, column, name, ..
+        } => assert_eq!((line, column, name.as_str()), (2, 6, "z_next.pose.0")),
+        other => panic!("{other}"),
+    }
+    let e = parse_csv(
+        p,
+        "# comment\nskill,reward,duration,terminal,z.pose.0,z_next.pose.0\n\n0,NaN,1,,0,1\n",
+    )
+    .unwrap_err();
+    assert!(
+        matches!(
+            e,
+            LogError::Cell {
+                line: 4,
+                column: 2,
+                ..
+            }
+        ),
+        "{e}"
+    );
+    let e = parse_csv(
+        p,
+        "skill,reward,duration,terminal,z.pose.0,z_next.pose.0\n0,-1,1,maybe,0,1\n",
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("terminal"), "{e}");
+    let e = parse_csv(p, "skill,reward,duration,terminal,z.pose.1,z_next.pose.1\n").unwrap_err();
+    assert!(e.to_string().contains("z.pose.0"), "{e}");
+    let e = parse_csv(p, "skill,reward,duration,z.pose.0,z_next.pose.0\n").unwrap_err();
+    assert!(e.to_string().contains("terminal"), "{e}");
+    let e = parse_csv(
+        p,
+        "skill,reward,duration,terminal,z.pose.0,z_next.pose.0,z.mode.0\n",
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("z_next.mode"), "{e}");
+    let e = parse_csv(
+        p,
+        "skill,reward,duration,terminal,z.pose.0,z_next.pose.0\n0,-1,1,,0\n",
+    )
+    .unwrap_err();
+    assert!(matches!(e, LogError::Cell { line: 2, .. }), "{e}");
+    let e = parse_csv(
+        p,
+        "skill,reward,duration,terminal,z.pose.0,z_next.pose.0\n-3,-1,1,,0,1\n",
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("skill"), "{e}");
+    assert!(matches!(parse_csv(p, ""), Err(LogError::Header { .. })));
+    assert!(matches!(
+        parse_csv(p, "skill,reward,duration,terminal,z.pose.0,z_next.pose.0\n"),
+        Err(LogError::Invalid { .. })
+    ));
+}
+
+#[test]
+fn atomic_write_replaces_whole_or_not_at_all() {
+    let d = tmp("atomic");
+    let f = d.join("model.ron");
+    write_atomic(&f, "first").unwrap();
+    write_atomic(&f, "second").unwrap();
+    assert_eq!(std::fs::read_to_string(&f).unwrap(), "second");
+    // A target that cannot be replaced (a non-empty directory) fails and leaves no temp file.
+    let blocker = d.join("dir");
+    std::fs::create_dir_all(blocker.join("inner")).unwrap();
+    assert!(write_atomic(&blocker, "x").is_err());
+    let leftovers: Vec<_> = std::fs::read_dir(&d)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().ends_with(".tmp"))
+        .collect();
+    assert!(leftovers.is_empty());
+}
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_experiments"))
+}
+
+#[test]
+fn fit_then_inspect_from_the_command_line() {
+    let d = tmp("cli");
+    let log_path = d.join("log.csv");
+    std::fs::write(&log_path, to_csv(&data(400))).unwrap();
+    let model_path = d.join("model.ron");
+    let out = bin()
+        .args(["fit", "--experiences"])
+        .arg(&log_path)
+        .arg("--out")
+        .arg(&model_path)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(String::from_utf8_lossy(&out.stdout).contains("converged"));
+    let model = FunnelModel::from_ron(&std::fs::read_to_string(&model_path).unwrap()).unwrap();
+    assert_eq!(
+        model,
+        FunnelModel::fit(&read_experiences(&log_path).unwrap(), &Default::default())
+            .unwrap()
+            .0
+    );
+
+    let out = bin().arg("inspect").arg(&model_path).output().unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success());
+    assert!(
+        text.contains("regions:") && text.contains("funnels:"),
+        "{text}"
+    );
+
+    let out = bin()
+        .arg("inspect")
+        .arg(&model_path)
+        .arg("--dot")
+        .arg("--experiences")
+        .arg(&log_path)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.starts_with("digraph funnels"), "{text}");
+    assert!(text.contains("-> goal"), "{text}");
+
+    // Bad input: a config with an invalid value names the file and the field; the existing
+    // model file is untouched.
+    let cfg = d.join("bad.ron");
+    std::fs::write(&cfg, "(gamma: 1.5)").unwrap();
+    let before = std::fs::read_to_string(&model_path).unwrap();
+    let out = bin()
+        .args(["fit", "--experiences"])
+        .arg(&log_path)
+        .arg("--out")
+        .arg(&model_path)
+        .arg("--config")
+        .arg(&cfg)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("bad.ron") && err.contains("gamma"), "{err}");
+    assert_eq!(std::fs::read_to_string(&model_path).unwrap(), before);
+
+    // A corrupt model file gives its position.
+    let broken = d.join("broken.ron");
+    std::fs::write(&broken, &before[..before.len() / 3]).unwrap();
+    let out = bin().arg("inspect").arg(&broken).output().unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("line"));
+}
