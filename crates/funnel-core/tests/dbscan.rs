@@ -51,7 +51,6 @@ fn empty_input() {
 
 fn partition_of_cores(c: &funnel_core::dbscan::Clustering, order: &[usize]) -> Vec<Vec<usize>> {
     // Map back to original indices; keep core points only; canonical form.
-    let n = order.len();
     let mut groups: Vec<Vec<usize>> = vec![Vec::new(); c.n_clusters];
     for (k, &o) in order.iter().enumerate() {
         if c.core[k] {
