@@ -6,7 +6,7 @@
 //! ```
 //!
 //! Options: `--seeds N` (20), `--exploration N` (50), `--training N` (100), `--eval M` (100),
-//! `--every K` (25), `--only NAME` (run one condition besides the default).
+//! `--every K` (25), `--only NAME` (run one condition besides the default), `--verbose` (one line per seed).
 
 use funnel_core::{FunnelParams, QUpdate, SkillGate};
 use rayon::prelude::*;
@@ -22,6 +22,7 @@ struct Args {
     eval: usize,
     every: usize,
     only: Option<String>,
+    verbose: bool,
 }
 
 fn parse() -> Result<Args, String> {
@@ -32,6 +33,7 @@ fn parse() -> Result<Args, String> {
         eval: 100,
         every: 25,
         only: None,
+        verbose: false,
     };
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
@@ -44,6 +46,7 @@ fn parse() -> Result<Args, String> {
             "--eval" => a.eval = num(value()?)?,
             "--every" => a.every = num(value()?)?,
             "--only" => a.only = Some(value()?),
+            "--verbose" => a.verbose = true,
             other => return Err(format!("unknown option {other}")),
         }
     }
@@ -69,6 +72,9 @@ fn conditions() -> Vec<Condition> {
         }),
         ("q_update=BatchGradient", |p| {
             funnel(p, |f| f.q_update(QUpdate::BatchGradient))
+        }),
+        ("q_update=BatchGradient,alpha=0.01", |p| {
+            funnel(p, |f| f.q_update(QUpdate::BatchGradient).alpha(0.01))
         }),
         ("bootstrap_timeouts=false", |p| {
             funnel(p, |f| f.bootstrap_timeouts(false))
@@ -165,17 +171,34 @@ fn main() {
                     .ok()
             })
             .collect();
+        if args.verbose {
+            for (s, o) in outcomes.iter().enumerate() {
+                if let Some(o) = o {
+                    println!(
+                        "  {name} seed {s}: demo {:.2} initial {:.2} final {:.2} skills {}",
+                        o.demo, o.initial, o.last, o.skills
+                    );
+                }
+            }
+        }
         let ok: Vec<Outcome> = outcomes.iter().flatten().copied().collect();
         let errors = outcomes.len() - ok.len();
         let (dm, ds) = mean_sd(&ok.iter().map(|o| o.demo).collect::<Vec<_>>());
         let (im, is) = mean_sd(&ok.iter().map(|o| o.initial).collect::<Vec<_>>());
         let (lm, ls) = mean_sd(&ok.iter().map(|o| o.last).collect::<Vec<_>>());
+        let collapsed = ok
+            .iter()
+            .filter(|o| o.initial < 0.05 || o.last < 0.05)
+            .count();
         let (km, _) = mean_sd(&ok.iter().map(|o| o.skills as f64).collect::<Vec<_>>());
         print!(
             "{name:<30} demo {dm:.3} +/- {ds:.3} | initial {im:.3} +/- {is:.3} | final {lm:.3} +/- {ls:.3} | {km:.1} skills generated"
         );
         if errors > 0 {
             print!(" | {errors} runs failed");
+        }
+        if collapsed > 0 {
+            print!(" | {collapsed} runs at 0% at a checkpoint");
         }
         if name == "default" {
             default = outcomes;
@@ -185,10 +208,19 @@ fn main() {
                 .zip(&default)
                 .filter_map(|(o, d)| Some(o.as_ref()?.last - d.as_ref()?.last))
                 .collect();
+            let idiffs: Vec<f64> = outcomes
+                .iter()
+                .zip(&default)
+                .filter_map(|(o, d)| Some(o.as_ref()?.initial - d.as_ref()?.initial))
+                .collect();
+            let (qm, qs) = mean_sd(&idiffs);
             let (pm, ps) = mean_sd(&diffs);
             let se = ps / (diffs.len() as f64).sqrt();
+            let seq = qs / (idiffs.len() as f64).sqrt();
             print!(
-                " | final - default: {pm:+.3} +/- {ps:.3} (se {se:.3}, n {})",
+                "\n{:<30} paired vs default (n {}): initial {qm:+.3} +/- {qs:.3} (se {seq:.3}), \
+                 final {pm:+.3} +/- {ps:.3} (se {se:.3})",
+                "",
                 diffs.len()
             );
         }

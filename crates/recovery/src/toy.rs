@@ -109,6 +109,28 @@ impl Default for ToyParams {
                     from: -5.0,
                     to: 5.0,
                 },
+                // A block over the corridor, x in [12, 31], y in [5, 9]: no straight line
+                // from S or B into the goal.
+                Wall::Horizontal {
+                    at: 5.0,
+                    from: 12.0,
+                    to: 31.0,
+                },
+                Wall::Horizontal {
+                    at: 9.0,
+                    from: 12.0,
+                    to: 31.0,
+                },
+                Wall::Vertical {
+                    at: 12.0,
+                    from: 5.0,
+                    to: 9.0,
+                },
+                Wall::Vertical {
+                    at: 31.0,
+                    from: 5.0,
+                    to: 9.0,
+                },
             ],
             goal_min: [28.0, 8.0],
         }
