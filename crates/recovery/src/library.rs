@@ -166,8 +166,8 @@ impl SkillLibrary {
             format_version: LIBRARY_FORMAT_VERSION,
             library: self.clone(),
         };
-        ron::ser::to_string_pretty(&file, ron::ser::PrettyConfig::default())
-            .map_err(|e| ser_error("skill library", e))
+        let pretty = ron::ser::PrettyConfig::default().compact_arrays(true);
+        ron::ser::to_string_pretty(&file, pretty).map_err(|e| ser_error("skill library", e))
     }
 
     /// Loads a library written by [`SkillLibrary::to_ron`], validating it.

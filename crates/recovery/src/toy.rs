@@ -6,13 +6,16 @@
 //! about 0.05 along one blocked by a touching wall (Sec. III-A's `diag(A)`).
 //!
 //! ```text
-//!  y
-//!  10  A . . . . . . . . . . . . . . . . . . . . . . . .    goal G: x >= 28, y >= 8
-//!      |  (detour)                                  (33, 15) reached by d3
-//!   0  S . . . . . . . B ----------d2-------->|  C |
-//!                              post P ->  |E      | wall x = 35, y in [-5, 5]
-//!  -5                           x = 25, y in [-5, -0.6]
-//!      0              15                  25      35
+//!   y
+//!  15 |                                              * (33, 15) goal G: x >= 28, y >= 8
+//!  10 A (detour)
+//!   9 |           +-----------------------+
+//!     |           |    block x 12..31     |
+//!   5 |           +-----------------------+          |
+//!   0 S ----------------- B ------d2------|------->  | C      wall x = 35, y -5..5
+//!     |                            post P |E         |
+//!  -5 |                      x = 25, y -5..-0.6      |
+//!     0           12      15         25          31  35
 //! ```
 //!
 //! The demonstration is `d0: S -> A (0, 10)`, `d1: A -> B (15, 0)`, `d2: B -> C` (aimed at
@@ -25,6 +28,10 @@
 //!   catches on the post P and stops at E, pressed against it. From E every demonstrated skill
 //!   that moves in +x is blocked, so the demonstration fails; a skill back to B (a *backtrack*
 //!   to E's predecessor) frees the robot, and `d2` can be retried.
+//!
+//! The block over the corridor leaves no straight line from S or B into the goal (a skill
+//! fired from the wrong place gets stuck under it), so a policy that selects skills where
+//! they were never tried fails, as in the paper's maze.
 //!
 //! Reward `r = -d - [s' not in G] dt` with `d` in metres and `dt` in seconds; a skill moves
 //! at 10 cm/s, a blocked skill pushes for 2 s before it settles, every probe takes 1 s, and
