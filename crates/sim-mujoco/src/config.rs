@@ -38,13 +38,20 @@ pub struct ImpedanceParams {
     /// Rotational damping ratio. Default 1.
     pub zeta_rot: f64,
     /// Largest translational force the controller applies, N. Default 40 (our choice: caps
-    /// the push into a wall to that of a gentle Sawyer in its force-limited mode).
+    /// the push into a wall to that of a gentle Sawyer in its force-limited mode). Beyond
+    /// it, or beyond `max_moment_nm`, the whole wrench is scaled down.
     pub max_force_n: f64,
+    /// Largest moment the controller applies, N m. Default 20.
+    pub max_moment_nm: f64,
     /// Null-space posture stiffness of the arm, N m/rad. Default 10 (weak: holds the elbow,
     /// never fights the task).
     pub posture_stiffness: f64,
     /// Null-space posture damping of the arm, N m s/rad. Default 2.
     pub posture_damping: f64,
+    /// Recompute the end-effector inertia `Lambda` (an `mj_solveM` and a Cholesky factor)
+    /// every this many steps; 1 = every step. Default 4 (our choice: 8 ms, during which a
+    /// 5 cm/s move changes the configuration by 0.4 mm; it cut our per-step cost by a third).
+    pub inertia_update_steps: u32,
 }
 
 impl Default for ImpedanceParams {
@@ -55,8 +62,10 @@ impl Default for ImpedanceParams {
             omega_rot: 60.0,
             zeta_rot: 1.0,
             max_force_n: 40.0,
+            max_moment_nm: 20.0,
             posture_stiffness: 10.0,
             posture_damping: 2.0,
+            inertia_update_steps: 4,
         }
     }
 }
@@ -231,8 +240,16 @@ impl SimParams {
             }
         }
         positive("impedance.max_force_n", i.max_force_n)?;
+        positive("impedance.max_moment_nm", i.max_moment_nm)?;
         non_negative("impedance.posture_stiffness", i.posture_stiffness)?;
         non_negative("impedance.posture_damping", i.posture_damping)?;
+        if i.inertia_update_steps == 0 || i.inertia_update_steps > 100 {
+            return Err(ConfigError::OutOfRange {
+                field: "impedance.inertia_update_steps",
+                value: f64::from(i.inertia_update_steps),
+                expected: "1 ..= 100 steps",
+            });
+        }
 
         let s = &self.skill;
         positive("skill.speed_cm_s", s.speed_cm_s)?;

@@ -103,7 +103,8 @@ pub enum SimError {
     Diverged {
         /// What was detected.
         kind: Divergence,
-        /// Simulation time of detection, s.
+        /// Simulation time at the start of the step that diverged, s (MuJoCo resets the
+        /// data when it detects a bad value, so the clock of the data is lost).
         time_s: f64,
     },
     /// A previous divergence has not been cleared by a reset.

@@ -36,7 +36,8 @@ pub struct EeState {
     pub pos: [f64; 3],
     /// Linear velocity, m/s.
     pub vel: [f64; 3],
-    /// Yaw about the task z axis relative to the reference orientation, rad (0 without yaw).
+    /// Yaw about the task z axis relative to the reference orientation, rad (0 without yaw;
+    /// NaN from [`Robot::control`], which skips the trigonometry: use [`Robot::sense`]).
     pub yaw: f64,
 }
 
@@ -105,11 +106,16 @@ struct Impedance {
     qpos_adr: Vec<usize>,
     /// Posture target per robot dof (empty: no posture term).
     posture: Vec<f64>,
+    /// Joint torque limits per robot dof, applied to the total (empty: none).
+    torque_limits: Vec<f64>,
     gains: ImpedanceParams,
     yaw_axis: [f64; 3],
     x_axis: [f64; 3],
     /// Reference orientation (row-major), yaw 0.
     r_ref: [f64; 9],
+    /// Desired orientation for `rd_yaw` (recomputed only when the desired yaw changes).
+    rd: [f64; 9],
+    rd_yaw: f64,
     // scratch
     jacp: Vec<f64>,
     jacr: Vec<f64>,
@@ -118,6 +124,9 @@ struct Impedance {
     tau: Vec<f64>,
     y: Vec<f64>,
     lam_inv: [f64; 36],
+    /// Steps since `x` and the factor of `lam_inv` were computed; `chol_ok` of that factor.
+    age: u32,
+    chol_ok: bool,
 }
 
 impl Impedance {
@@ -145,10 +154,13 @@ impl Impedance {
             dofs,
             qpos_adr,
             posture: Vec::new(),
+            torque_limits: Vec::new(),
             gains: gains.clone(),
             yaw_axis: [0.0, 0.0, 1.0],
             x_axis: [1.0, 0.0, 0.0],
             r_ref: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+            rd: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+            rd_yaw: 0.0,
             jacp: vec![0.0; 3 * nv],
             jacr: vec![0.0; 3 * nv],
             j: vec![0.0; k * nv],
@@ -156,6 +168,8 @@ impl Impedance {
             tau: vec![0.0; nv],
             y: vec![0.0; nv],
             lam_inv: [0.0; 36],
+            age: u32::MAX,
+            chol_ok: false,
         }
     }
 
@@ -164,20 +178,28 @@ impl Impedance {
     }
 
     fn set_reference(&mut self, data: &Data, yaw_axis: [f64; 3], x_axis: [f64; 3]) {
+        self.age = u32::MAX;
         self.yaw_axis = yaw_axis;
         self.x_axis = x_axis;
         self.r_ref = data.site_xmat()[self.site];
+        self.rd = self.r_ref;
+        self.rd_yaw = 0.0;
     }
 
     fn jacobian(&mut self, data: &Data) {
-        // SAFETY: model and data belong together; the buffers hold 3 * nv values each and
-        // `site` was checked against nsite at bind time.
+        let jacr = if self.rotation == Rotation::None {
+            std::ptr::null_mut()
+        } else {
+            self.jacr.as_mut_ptr()
+        };
+        // SAFETY: model and data belong together; the buffers hold 3 * nv values each (or
+        // jacr is null, which MuJoCo skips) and `site` was checked at bind time.
         unsafe {
             mj_jacSite(
                 data.model().ffi(),
                 data.ffi(),
                 self.jacp.as_mut_ptr(),
-                self.jacr.as_mut_ptr(),
+                jacr,
                 self.site as i32,
             );
         }
@@ -191,7 +213,8 @@ impl Impedance {
         dot(&v, &ey).atan2(dot(&v, &self.x_axis))
     }
 
-    fn state(&self, data: &Data) -> EeState {
+    /// Position and velocity; the yaw (trigonometry) only when `with_yaw`.
+    fn state(&self, data: &Data, with_yaw: bool) -> EeState {
         let nv = self.nv;
         let qvel = data.qvel();
         let mut vel = [0.0; 3];
@@ -201,7 +224,8 @@ impl Impedance {
         }
         let yaw = match self.rotation {
             Rotation::None => 0.0,
-            _ => self.yaw_of(&data.site_xmat()[self.site]),
+            _ if with_yaw => self.yaw_of(&data.site_xmat()[self.site]),
+            _ => f64::NAN,
         };
         EeState {
             pos: data.site_xpos()[self.site],
@@ -212,12 +236,12 @@ impl Impedance {
 
     fn sense(&mut self, data: &Data) -> EeState {
         self.jacobian(data);
-        self.state(data)
+        self.state(data, true)
     }
 
     fn control(&mut self, data: &mut Data, target: &Target) -> EeState {
         self.jacobian(data);
-        let ee = self.state(data);
+        let ee = self.state(data, false);
         let nv = self.nv;
         let k = self.k();
         let g = &self.gains;
@@ -231,8 +255,11 @@ impl Impedance {
         }
         if self.rotation != Rotation::None {
             let r = data.site_xmat()[self.site];
-            let rd = mat_mul(&axis_angle(&self.yaw_axis, target.yaw), &self.r_ref);
-            let e = rotation_error(&rd, &r);
+            if target.yaw != self.rd_yaw {
+                self.rd = mat_mul(&axis_angle(&self.yaw_axis, target.yaw), &self.r_ref);
+                self.rd_yaw = target.yaw;
+            }
+            let e = rotation_error(&self.rd, &r);
             let mut omega = [0.0; 3];
             let qvel = data.qvel();
             for (i, w) in omega.iter_mut().enumerate() {
@@ -260,29 +287,35 @@ impl Impedance {
             }
         }
 
-        // X = M^-1 J^T (as rows), Lambda^-1 = J X^T.
-        // SAFETY: `x` and `j` hold k * nv values; mj_step1 has factored M for this state.
-        unsafe {
-            mj_solveM(
-                data.model().ffi(),
-                data.ffi_mut(),
-                self.x.as_mut_ptr(),
-                self.j.as_ptr(),
-                k as i32,
-            );
-        }
-        for a in 0..k {
-            for b in 0..=a {
-                let ja = &self.j[a * nv..(a + 1) * nv];
-                let xb = &self.x[b * nv..(b + 1) * nv];
-                let v: f64 = ja.iter().zip(xb).map(|(p, q)| p * q).sum();
-                self.lam_inv[a * 6 + b] = v;
-                self.lam_inv[b * 6 + a] = v;
+        // X = M^-1 J^T (as rows), Lambda^-1 = J X^T, factored; refreshed every
+        // `inertia_update_steps` steps (the inertia changes with the configuration only).
+        if self.age >= g.inertia_update_steps {
+            // SAFETY: `x` and `j` hold k * nv values; mj_step1 has factored M for this state.
+            unsafe {
+                mj_solveM(
+                    data.model().ffi(),
+                    data.ffi_mut(),
+                    self.x.as_mut_ptr(),
+                    self.j.as_ptr(),
+                    k as i32,
+                );
             }
-            // Tiny regularisation against singular poses.
-            self.lam_inv[a * 6 + a] += 1e-9;
+            for a in 0..k {
+                for b in 0..=a {
+                    let ja = &self.j[a * nv..(a + 1) * nv];
+                    let xb = &self.x[b * nv..(b + 1) * nv];
+                    let v: f64 = ja.iter().zip(xb).map(|(p, q)| p * q).sum();
+                    self.lam_inv[a * 6 + b] = v;
+                    self.lam_inv[b * 6 + a] = v;
+                }
+                // Tiny regularisation against singular poses.
+                self.lam_inv[a * 6 + a] += 1e-9;
+            }
+            self.chol_ok = cholesky(&mut self.lam_inv, k);
+            self.age = 0;
         }
-        let chol_ok = cholesky(&mut self.lam_inv, k);
+        self.age += 1;
+        let chol_ok = self.chol_ok;
 
         let mut force = acc;
         if chol_ok {
@@ -290,15 +323,23 @@ impl Impedance {
         } else {
             force = [0.0; 6];
         }
+        // Saturation: scale the whole wrench (not each part), so the achieved task-space
+        // acceleration keeps the commanded direction (`s F = Lambda (s a)`); clamping the
+        // force alone breaks the translation-rotation decoupling and destabilised the arm.
         let fn2 = force[0] * force[0] + force[1] * force[1] + force[2] * force[2];
-        let fmax = g.max_force_n;
-        if fn2 > fmax * fmax {
-            let s = fmax / fn2.sqrt();
-            for f in force.iter_mut().take(3) {
-                *f *= s;
+        let mn2: f64 = force[3..k].iter().map(|m| m * m).sum();
+        let mut scale: f64 = 1.0;
+        if fn2 > g.max_force_n * g.max_force_n {
+            scale = scale.min(g.max_force_n / fn2.sqrt());
+        }
+        if mn2 > g.max_moment_nm * g.max_moment_nm {
+            scale = scale.min(g.max_moment_nm / mn2.sqrt());
+        }
+        if scale < 1.0 {
+            for f in force.iter_mut().take(k) {
+                *f *= scale;
             }
         }
-
         // tau = J^T F.
         self.tau.fill(0.0);
         for (r, f) in force.iter().take(k).enumerate() {
@@ -334,9 +375,16 @@ impl Impedance {
 
         // Only the robot's own dofs get torques (and bias compensation): the task's objects
         // keep their physics.
+        let bias = data.qfrc_bias();
         for &d in &self.dofs {
-            let t = self.tau[d] + data.qfrc_bias()[d];
-            data.qfrc_applied_mut()[d] = t;
+            self.tau[d] += bias[d];
+        }
+        for (&d, &limit) in self.dofs.iter().zip(&self.torque_limits) {
+            self.tau[d] = self.tau[d].clamp(-limit, limit);
+        }
+        let applied = data.qfrc_applied_mut();
+        for &d in &self.dofs {
+            applied[d] = self.tau[d];
         }
         ee
     }
@@ -512,6 +560,11 @@ pub struct SawyerParams {
     pub joints: [String; 7],
     /// Home posture, rad (Menagerie's `home` keyframe); also the null-space posture target.
     pub home: [f64; 7],
+    /// Optional joint torque limits, N m, applied to the total torque (gravity compensation
+    /// included). Default `None`: Menagerie's actuator force ranges (80, 80, 40, 40, 9, 9, 9)
+    /// saturate the wrist under the model's armature of 1 kg m^2 at the default gains, and
+    /// the arm then loses its orientation.
+    pub torque_limits: Option<[f64; 7]>,
 }
 
 impl Default for SawyerParams {
@@ -520,6 +573,7 @@ impl Default for SawyerParams {
             site: "attachment_site".into(),
             joints: std::array::from_fn(|i| format!("right_j{i}")),
             home: [0.0, -1.18, 0.0, 2.18, 0.0, 0.57, 3.3161],
+            torque_limits: None,
         }
     }
 }
@@ -550,6 +604,7 @@ impl Robot for Sawyer {
         }
         let mut ctl = Impedance::new(model, site, &joints, Rotation::Full, gains);
         ctl.posture = p.home.to_vec();
+        ctl.torque_limits = p.torque_limits.map(|l| l.to_vec()).unwrap_or_default();
         Ok(Self {
             ctl,
             joints,
@@ -652,11 +707,14 @@ fn axis_angle(axis: &[f64; 3], angle: f64) -> [f64; 9] {
 /// Rotation vector (axis * angle, world frame) of `r_d r^T`.
 fn rotation_error(rd: &[f64; 9], r: &[f64; 9]) -> [f64; 3] {
     let e = mat_mul_bt(rd, r);
+    // v = 2 sin(angle) axis; cos(angle) from the trace.
     let v = [e[7] - e[5], e[2] - e[6], e[3] - e[1]];
-    let cos = ((e[0] + e[4] + e[8] - 1.0) * 0.5).clamp(-1.0, 1.0);
-    let angle = cos.acos();
-    let s = angle.sin();
-    let scale = if s > 1e-9 { angle / (2.0 * s) } else { 0.5 };
+    let norm = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+    if norm < 1e-12 {
+        return [v[0] * 0.5, v[1] * 0.5, v[2] * 0.5];
+    }
+    let angle = (0.5 * norm).atan2(0.5 * (e[0] + e[4] + e[8] - 1.0));
+    let scale = angle / norm;
     [v[0] * scale, v[1] * scale, v[2] * scale]
 }
 

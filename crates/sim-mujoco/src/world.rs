@@ -513,6 +513,7 @@ impl<R: Robot> World<R> {
 
     /// One physics step under the controller. No allocation.
     fn step(&mut self) -> Result<(), SimError> {
+        let time_s = self.data.time();
         self.data.step1();
         self.ee = self.robot.control(&mut self.data, &self.target);
         if let Some(rec) = &mut self.record {
@@ -524,10 +525,7 @@ impl<R: Robot> World<R> {
             None => Ok(()),
             Some(kind) => {
                 self.diverged = true;
-                Err(SimError::Diverged {
-                    kind,
-                    time_s: self.data.time(),
-                })
+                Err(SimError::Diverged { kind, time_s })
             }
         }
     }

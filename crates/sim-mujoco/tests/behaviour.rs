@@ -217,6 +217,30 @@ fn yaw_goal_is_reached<R: Robot>(mut w: World<R>) {
     assert!(dist(out.state.position_cm, skill.goal.position_cm) < REACH_TOL_CM);
 }
 
+/// Noisy episodes into the wall and back stay healthy, and the applied generalized forces stay
+/// bounded (a contact once drove the arm unstable when only the force part was saturated).
+fn noisy_wall_episodes_stay_bounded<R: Robot>(make: fn() -> World<R>) {
+    let mut w = make();
+    for seed in 0..4 {
+        w.reset();
+        w.record_forces(true);
+        episode(&mut w, 100 + seed);
+        let forces = w.take_recorded_forces();
+        let max = forces.iter().fold(0.0f64, |m, f| m.max(f.abs()));
+        assert!(
+            max < 200.0,
+            "{} seed {seed}: |qfrc_applied| reached {max}",
+            R::KIND
+        );
+        let s = w.state().position_cm;
+        assert!(
+            s.iter().all(|v| v.abs() < 15.0),
+            "{} seed {seed}: ended at {s:?}",
+            R::KIND
+        );
+    }
+}
+
 macro_rules! both_robots {
     ($($name:ident => $body:expr;)*) => {
         mod floating {
@@ -238,4 +262,5 @@ both_robots! {
     divergence => divergence_is_an_error_and_reset_recovers;
     budget => |make: fn() -> World<_>| budget_cuts_a_skill_short(make());
     yaw => |make: fn() -> World<_>| yaw_goal_is_reached(make());
+    bounded => noisy_wall_episodes_stay_bounded;
 }
