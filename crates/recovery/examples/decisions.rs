@@ -99,8 +99,9 @@ fn conditions() -> Vec<Condition> {
 
 /// Per seed: demo baseline, initial model (checkpoint 0), final checkpoint; None if the run
 /// failed with an error.
-#[derive(Clone, Copy)]
+#[derive(Clone)]
 struct Outcome {
+    curve: Vec<f64>,
     demo: f64,
     initial: f64,
     last: f64,
@@ -115,6 +116,7 @@ fn run(params: TrainerParams) -> Result<Outcome, String> {
         .map_err(|e| e.to_string())?;
     let curve = trainer.success_curve();
     Ok(Outcome {
+        curve: curve.iter().map(|c| c.1).collect(),
         demo: trainer
             .demonstration_baseline()
             .map_or(f64::NAN, |e| e.success_rate()),
@@ -181,7 +183,7 @@ fn main() {
                 }
             }
         }
-        let ok: Vec<Outcome> = outcomes.iter().flatten().copied().collect();
+        let ok: Vec<Outcome> = outcomes.iter().flatten().cloned().collect();
         let errors = outcomes.len() - ok.len();
         let (dm, ds) = mean_sd(&ok.iter().map(|o| o.demo).collect::<Vec<_>>());
         let (im, is) = mean_sd(&ok.iter().map(|o| o.initial).collect::<Vec<_>>());
@@ -200,6 +202,14 @@ fn main() {
         if collapsed > 0 {
             print!(" | {collapsed} runs at 0% at a checkpoint");
         }
+        let points = ok.first().map_or(0, |o| o.curve.len());
+        let curve: Vec<String> = (0..points)
+            .map(|k| {
+                let v: Vec<f64> = ok.iter().filter_map(|o| o.curve.get(k).copied()).collect();
+                format!("{:.3}", mean_sd(&v).0)
+            })
+            .collect();
+        print!("\n{:<30} mean curve: {}", "", curve.join(" "));
         if name == "default" {
             default = outcomes;
         } else {
