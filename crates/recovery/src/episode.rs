@@ -211,7 +211,7 @@ pub(crate) struct Generation<'a> {
     pub graph: &'a SuccessorGraph,
     pub filter: CandidateFilter,
     pub p_gen: f64,
-    /// Called with every report whose proposal was turned into a skill.
+    /// Receives the report of every proposal that was turned into a skill.
     pub reports: &'a mut Vec<CandidateReport>,
 }
 
@@ -285,8 +285,7 @@ pub(crate) fn run_policy<E: SkillEnvironment>(
             what: "model",
             reason: format!("the model selected skill {id}, which is not in the library"),
         })?;
-        let skill = skill.clone();
-        match execute(env, layout, z, &skill, &mut record, experiences) {
+        match execute(env, layout, z, skill, &mut record, experiences) {
             StepOutcome::Continue(next) => z = next,
             StepOutcome::Ended => return Ok(record),
         }

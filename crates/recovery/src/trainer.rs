@@ -118,7 +118,10 @@ pub enum Event<'a> {
         /// The step.
         step: Step,
     },
-    /// An exploration or training episode finished.
+    /// An episode finished. Exploration and training episodes are reported as they end;
+    /// evaluation episodes run in parallel and are reported in episode order once their
+    /// checkpoint (or the demonstration baseline) is complete, just before
+    /// [`Event::CheckpointEvaluated`] / [`Event::DemonstrationEvaluated`].
     EpisodeFinished {
         /// Its record.
         record: &'a EpisodeRecord,
@@ -415,6 +418,9 @@ impl Trainer {
             }
             Step::EvaluateDemonstration => {
                 let evaluation = self.evaluate(factory, Phase::DemoBaseline, None)?;
+                for record in &evaluation.episodes {
+                    observer.observe(&Event::EpisodeFinished { record });
+                }
                 observer.observe(&Event::DemonstrationEvaluated {
                     evaluation: &evaluation,
                 });
@@ -424,6 +430,9 @@ impl Trainer {
                 let model = self.model.as_ref().ok_or_else(|| internal("no model"))?;
                 let evaluation =
                     self.evaluate(factory, Phase::Evaluation { checkpoint }, Some(model))?;
+                for record in &evaluation.episodes {
+                    observer.observe(&Event::EpisodeFinished { record });
+                }
                 let c = Checkpoint {
                     index: checkpoint,
                     training_episodes: self.config.checkpoint_episodes(checkpoint),

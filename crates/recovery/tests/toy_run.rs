@@ -313,3 +313,48 @@ fn mismatched_environment_is_a_typed_error() {
         "{err}"
     );
 }
+
+#[test]
+fn observer_sees_every_step_and_episode() {
+    let p = params(9)
+        .exploration_episodes(10)
+        .training_episodes(6)
+        .checkpoint_every(4)
+        .evaluation_episodes(8);
+    let mut t = trainer(p);
+    let mut steps = Vec::new();
+    let (mut episodes, mut updates, mut checkpoints, mut demo) = (0, 0, 0, 0);
+    t.run(&ToyEnv::default, &mut |e: &Event<'_>| match e {
+        Event::StepStarted { step } => steps.push(*step),
+        Event::EpisodeFinished { .. } => episodes += 1,
+        Event::ModelUpdated { .. } => updates += 1,
+        Event::CheckpointEvaluated { .. } => checkpoints += 1,
+        Event::DemonstrationEvaluated { .. } => demo += 1,
+        _ => {}
+    })
+    .unwrap();
+    // Checkpoints at 0, 4 and 6 (the end) training episodes.
+    assert_eq!(checkpoints, 3);
+    assert_eq!(demo, 1);
+    assert_eq!(updates, 1 + 6);
+    assert_eq!(episodes, 10 + 6 + 3 * 8 + 8);
+    let mut want = (0..10)
+        .map(|episode| Step::Explore { episode })
+        .collect::<Vec<_>>();
+    want.extend([
+        Step::FitInitialModel,
+        Step::EvaluateDemonstration,
+        Step::Evaluate { checkpoint: 0 },
+    ]);
+    want.extend((0..4).map(|episode| Step::Train { episode }));
+    want.push(Step::Evaluate { checkpoint: 1 });
+    want.extend((4..6).map(|episode| Step::Train { episode }));
+    want.push(Step::Evaluate { checkpoint: 2 });
+    assert_eq!(steps, want);
+    assert_eq!(t.next_step(), Step::Done);
+    let c = t.checkpoints();
+    assert_eq!(
+        c.iter().map(|c| c.training_episodes).collect::<Vec<_>>(),
+        vec![0, 4, 6]
+    );
+}
