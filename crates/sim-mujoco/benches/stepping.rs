@@ -2,9 +2,9 @@
 //! each robot model, same model, same run (`cargo bench -p sim-mujoco`).
 //!
 //! "Ours" runs an episode-like sequence (three noisy skills, one into a wall, each followed
-//! by a probe) through `World`, recording the applied forces of every step. "Bare" resets
-//! the same world and replays exactly that trajectory with `mj_step` alone, copying the
-//! recorded `qfrc_applied` in before each step (a copy of `nv` numbers). Both therefore
+//! by a probe, repeated four times) through `World`. "Bare" resets the same world and replays
+//! exactly that trajectory with `mj_step` alone, copying the applied forces recorded in an
+//! untimed run of the same episode into `qfrc_applied` before each step (`nv` numbers). Both therefore
 //! simulate the same states with the same contacts; the difference is our controller,
 //! bookkeeping, stall/settle checks and the probe's fitting. Rounds alternate between the
 //! two; the rates are medians over rounds, the overhead is the median of the per-round
@@ -21,6 +21,8 @@ use sim_mujoco::{
 };
 
 const ROUNDS: usize = 11;
+/// Times the three-skill sequence repeats per round (longer rounds, steadier timings).
+const REPEATS: usize = 4;
 
 fn scene(name: &str) -> std::path::PathBuf {
     std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -40,9 +42,10 @@ fn params() -> sim_mujoco::SimConfig {
 fn episode<R: Robot>(w: &mut World<R>) -> u64 {
     let mut rng = ChaCha8Rng::seed_from_u64(11);
     let start = w.steps();
-    for goal in [[-5.0, 3.0, -2.0], [10.0, 0.0, 0.0], [0.0, 0.0, 0.0]] {
+    let legs = [[-5.0, 3.0, -2.0], [10.0, 0.0, 0.0], [0.0, 0.0, 0.0]];
+    for goal in legs.iter().cycle().take(3 * REPEATS) {
         let out = w
-            .execute(&Skill::to(goal), &mut rng, 60.0)
+            .execute(&Skill::to(*goal), &mut rng, 60.0)
             .expect("healthy skill");
         black_box(&out);
         let probe = w.probe().expect("healthy probe");
@@ -61,16 +64,20 @@ fn bench<R: Robot>(mut w: World<R>) {
     let mut ours = Vec::new();
     let mut bare = Vec::new();
     let mut ratio = Vec::new();
+    let mut split = Vec::new();
     let mut steps = 0;
     let mut identical = true;
+    // The forces of the (deterministic) episode, recorded once, untimed.
+    w.reset();
+    w.record_forces(true);
+    episode(&mut w);
+    let forces = w.take_recorded_forces();
+    w.record_forces(false);
     for _ in 0..ROUNDS {
         w.reset();
-        w.record_forces(true);
         let t = Instant::now();
         steps = episode(&mut w);
         ours.push(t.elapsed().as_secs_f64());
-        let forces = w.take_recorded_forces();
-        w.record_forces(false);
         let end_ours: Vec<f64> = w.data().qpos().to_vec();
 
         w.reset();
@@ -83,17 +90,32 @@ fn bench<R: Robot>(mut w: World<R>) {
         bare.push(t.elapsed().as_secs_f64());
         ratio.push(ours[ours.len() - 1] / bare[bare.len() - 1]);
         identical &= data.qpos() == end_ours.as_slice();
+
+        // The same replay through mj_step1 + mj_step2 (what a controller that reads the
+        // current state needs), to separate that cost from ours.
+        w.reset();
+        let data = w.data_mut();
+        let t = Instant::now();
+        for frame in forces.chunks_exact(nv) {
+            data.step1();
+            data.qfrc_applied_mut().copy_from_slice(frame);
+            data.step2();
+        }
+        split.push(t.elapsed().as_secs_f64() / bare[bare.len() - 1]);
+        identical &= data.qpos() == end_ours.as_slice();
     }
+    let split = 100.0 * (median(split) - 1.0);
     let (t_ours, t_bare) = (median(ours), median(bare));
     let (r_ours, r_bare) = (steps as f64 / t_ours, steps as f64 / t_bare);
     println!(
         "{:<9} steps/episode {:>6}  bare mj_step {:>9.0} steps/s  ours {:>9.0} steps/s  \
-         overhead {:>5.1}%  replay identical: {identical}",
+         overhead {:>5.1}% (of which split stepping {:>4.1}%)  replay identical: {identical}",
         R::KIND,
         steps,
         r_bare,
         r_ours,
         100.0 * (median(ratio) - 1.0),
+        split,
     );
 }
 

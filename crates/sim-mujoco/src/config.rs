@@ -48,9 +48,11 @@ pub struct ImpedanceParams {
     pub posture_stiffness: f64,
     /// Null-space posture damping of the arm, N m s/rad. Default 2.
     pub posture_damping: f64,
-    /// Recompute the end-effector inertia `Lambda` (an `mj_solveM` and a Cholesky factor)
-    /// every this many steps; 1 = every step. Default 4 (our choice: 8 ms, during which a
-    /// 5 cm/s move changes the configuration by 0.4 mm; it cut our per-step cost by a third).
+    /// Recompute the end-effector Jacobian and inertia `Lambda` (`mj_jacSite`, an
+    /// `mj_solveM` and a Cholesky factor) every this many steps; 1 = every step. Position and
+    /// orientation errors are read fresh every step. Default 4 (our choice: 8 ms, during
+    /// which a 5 cm/s move changes the configuration by 0.4 mm; it roughly halves our
+    /// per-step cost on top of MuJoCo's).
     pub inertia_update_steps: u32,
 }
 

@@ -240,7 +240,12 @@ impl Impedance {
     }
 
     fn control(&mut self, data: &mut Data, target: &Target) -> EeState {
-        self.jacobian(data);
+        // The Jacobian is refreshed with the inertia (below); position and orientation are
+        // read fresh every step.
+        let refresh = self.age >= self.gains.inertia_update_steps;
+        if refresh {
+            self.jacobian(data);
+        }
         let ee = self.state(data, false);
         let nv = self.nv;
         let k = self.k();
@@ -248,7 +253,9 @@ impl Impedance {
 
         // Task Jacobian rows and the desired task-space acceleration.
         let mut acc = [0.0; 6];
-        self.j[..3 * nv].copy_from_slice(&self.jacp);
+        if refresh {
+            self.j[..3 * nv].copy_from_slice(&self.jacp);
+        }
         for (i, a) in acc.iter_mut().take(3).enumerate() {
             *a = g.omega * g.omega * (target.pos[i] - ee.pos[i])
                 + 2.0 * g.zeta * g.omega * (target.vel[i] - ee.vel[i]);
@@ -270,15 +277,19 @@ impl Impedance {
             match self.rotation {
                 Rotation::Yaw => {
                     let u = self.yaw_axis;
-                    for c in 0..nv {
-                        self.j[3 * nv + c] = u[0] * self.jacr[c]
-                            + u[1] * self.jacr[nv + c]
-                            + u[2] * self.jacr[2 * nv + c];
+                    if refresh {
+                        for c in 0..nv {
+                            self.j[3 * nv + c] = u[0] * self.jacr[c]
+                                + u[1] * self.jacr[nv + c]
+                                + u[2] * self.jacr[2 * nv + c];
+                        }
                     }
                     acc[3] = wr * wr * dot(&u, &e) - 2.0 * zr * wr * dot(&u, &omega);
                 }
                 Rotation::Full => {
-                    self.j[3 * nv..6 * nv].copy_from_slice(&self.jacr);
+                    if refresh {
+                        self.j[3 * nv..6 * nv].copy_from_slice(&self.jacr);
+                    }
                     for i in 0..3 {
                         acc[3 + i] = wr * wr * e[i] - 2.0 * zr * wr * omega[i];
                     }
@@ -289,7 +300,7 @@ impl Impedance {
 
         // X = M^-1 J^T (as rows), Lambda^-1 = J X^T, factored; refreshed every
         // `inertia_update_steps` steps (the inertia changes with the configuration only).
-        if self.age >= g.inertia_update_steps {
+        if refresh {
             // SAFETY: `x` and `j` hold k * nv values; mj_step1 has factored M for this state.
             unsafe {
                 mj_solveM(
