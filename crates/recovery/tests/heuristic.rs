@@ -343,3 +343,35 @@ fn literal_weights_lose_the_goal_and_invent_a_successor() {
     );
     assert!(f.graph.probability(f.b, Node::Goal) < 1e-50);
 }
+
+#[test]
+fn candidates_without_a_funnel_have_no_value_and_are_dropped() {
+    // A region X at (20, 16) that states reach (from B) but no skill starts from: the model
+    // has no funnel there, so it has no value. (Made by adding X to a saved model.)
+    let f = fixture(false, SuccessorWeighting::Responsibility);
+    let text = f.model.to_ron().unwrap();
+    let x = "        Region(\n            gaussian: GaussianData(\n                mean: [20.0, 16.0, 1.0],\n                cov: [0.2, 0.0, 0.0, 0.0, 0.2, 0.0, 0.0, 0.0, 0.01],\n            ),\n            origin: Clustered(samples: 4),\n        ),\n    ],\n    funnels: [";
+    assert!(text.contains("    ],\n    funnels: ["));
+    let model = FunnelModel::from_ron(&text.replacen("    ],\n    funnels: [", x, 1)).unwrap();
+    let xr = region_at(&model, [20.0, 16.0]);
+    assert_eq!(model.region_value(xr), None);
+    let mut exps = experiences(false);
+    for k in 0..4 {
+        exps.push(exp(B, 2, [20.0, 16.0], -1.0, None, k, 5));
+    }
+    let graph = SuccessorGraph::build(&model, &exps, SuccessorWeighting::Responsibility).unwrap();
+    assert!(graph.is_successor(f.b, Node::Region(xr)));
+    let r = candidates(
+        &model,
+        &graph,
+        &library(3),
+        f.a,
+        CandidateFilter::Discounted,
+    );
+    assert!(
+        r.rejected
+            .iter()
+            .any(|(c, why)| c.region == xr && c.value.is_none() && *why == Rejection::NoValue),
+        "{r:?}"
+    );
+}
