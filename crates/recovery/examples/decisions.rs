@@ -13,6 +13,7 @@ use rayon::prelude::*;
 use recovery::toy::{ToyEnv, demonstration};
 use recovery::{
     CandidateFilter, EvaluationPolicy, NoObserver, SuccessorWeighting, Trainer, TrainerParams,
+    TrainingSelection,
 };
 
 struct Args {
@@ -84,6 +85,14 @@ fn conditions() -> Vec<Condition> {
         }),
         ("successor_weighting=Literal", |p| {
             p.successor_weighting(SuccessorWeighting::Literal)
+        }),
+        ("training_selection=AllSkills", |p| {
+            p.training_selection(TrainingSelection::AllSkills)
+        }),
+        ("training_selection=AllSkills,p_gen=0", |p| {
+            funnel(p.training_selection(TrainingSelection::AllSkills), |f| {
+                f.p_gen(0.0)
+            })
         }),
         ("evaluation=Softmax", |p| {
             p.evaluation_policy(EvaluationPolicy::Softmax)

@@ -17,6 +17,18 @@ pub enum EvaluationPolicy {
     Softmax,
 }
 
+/// Which skills the softmax policy of the training episodes chooses from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum TrainingSelection {
+    /// Default: the skills the model's gate allows in the current region (with the default
+    /// `gate: Region`, those with a funnel there), as in evaluation.
+    Gated,
+    /// Every skill with a funnel anywhere, valued with the paper's normalised weights,
+    /// whatever the gate: the paper's literal policy, used only to explore. Evaluation stays
+    /// gated, so a frozen policy cannot collapse the way the literal gate can.
+    AllSkills,
+}
+
 /// Everything a run needs, with defaults. Deserialisable from RON with any subset of fields;
 /// call [`TrainerParams::check`] to get a usable [`TrainerConfig`].
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -39,6 +51,8 @@ pub struct TrainerParams {
     pub evaluation_episodes: usize,
     /// How frozen policies choose skills.
     pub evaluation_policy: EvaluationPolicy,
+    /// Which skills the training episodes' softmax chooses from.
+    pub training_selection: TrainingSelection,
     /// Also evaluate the demonstrated sequence on the same `M` evaluation episodes.
     pub evaluate_demonstration: bool,
     /// Safety cap on skills per policy episode (the environment's time limit normally ends
@@ -61,6 +75,7 @@ impl Default for TrainerParams {
             checkpoint_every: 25,
             evaluation_episodes: 100,
             evaluation_policy: EvaluationPolicy::Greedy,
+            training_selection: TrainingSelection::Gated,
             evaluate_demonstration: true,
             max_steps: 200,
             candidate_filter: CandidateFilter::Discounted,
@@ -99,6 +114,8 @@ setters! {
     evaluation_episodes: usize,
     /// Sets `evaluation_policy`.
     evaluation_policy: EvaluationPolicy,
+    /// Sets `training_selection`.
+    training_selection: TrainingSelection,
     /// Sets `evaluate_demonstration`.
     evaluate_demonstration: bool,
     /// Sets `max_steps`.

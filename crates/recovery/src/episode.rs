@@ -218,8 +218,41 @@ pub(crate) struct Generation<'a> {
 /// How a policy episode selects skills.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(crate) enum Selection {
+    /// `argmax_a Q(z, a)` over the skills the model's gate allows.
     Greedy,
+    /// The model's softmax over the skills its gate allows.
     Softmax,
+    /// Softmax over every skill with a funnel, each valued with the paper's normalised
+    /// weights (`FunnelModel::q_value`), whatever the gate.
+    SoftmaxAll,
+}
+
+/// Draws from `softmax(Q / temperature)` over `values` (the same single draw as
+/// `FunnelModel::sample`); `None` if `values` is empty.
+fn softmax_draw(
+    values: &[(SkillId, f64)],
+    temperature: f64,
+    rng: &mut ChaCha8Rng,
+) -> Option<SkillId> {
+    let max = values
+        .iter()
+        .map(|&(_, v)| v)
+        .fold(f64::NEG_INFINITY, f64::max);
+    if !max.is_finite() {
+        return values.first().map(|&(s, _)| s);
+    }
+    let total: f64 = values
+        .iter()
+        .map(|&(_, v)| ((v - max) / temperature).exp())
+        .sum();
+    let mut u = rng.random::<f64>() * total;
+    for &(s, v) in values {
+        u -= ((v - max) / temperature).exp();
+        if u <= 0.0 {
+            return Some(s);
+        }
+    }
+    values.last().map(|&(s, _)| s)
 }
 
 /// Runs a policy episode: each step, with probability `p_gen` (when `generation` is given)
@@ -245,6 +278,11 @@ pub(crate) fn run_policy<E: SkillEnvironment>(
     let mut record = EpisodeRecord::new(phase, episode);
     let Some(mut z) = reset(env, layout, env_seed, &mut record) else {
         return Ok(record);
+    };
+    let mut all_values: Vec<(SkillId, f64)> = Vec::new();
+    let all_skills: Vec<SkillId> = match selection {
+        Selection::SoftmaxAll => model.skills().collect(),
+        _ => Vec::new(),
     };
     for _ in 0..max_steps {
         let mut chosen: Option<SkillId> = None;
@@ -274,6 +312,15 @@ pub(crate) fn run_policy<E: SkillEnvironment>(
                 let pick = match selection {
                     Selection::Greedy => model.greedy(&z, scratch)?,
                     Selection::Softmax => model.sample(&z, rng, scratch)?,
+                    Selection::SoftmaxAll => {
+                        all_values.clear();
+                        for &s in &all_skills {
+                            if let Some(q) = model.q_value(&z, s, scratch)? {
+                                all_values.push((s, q));
+                            }
+                        }
+                        softmax_draw(&all_values, model.config().temperature, rng)
+                    }
                 };
                 pick.ok_or_else(|| RecoveryError::Invalid {
                     what: "model",

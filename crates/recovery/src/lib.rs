@@ -11,7 +11,7 @@ mod seed;
 pub mod toy;
 mod trainer;
 
-pub use config::{EvaluationPolicy, TrainerConfig, TrainerParams};
+pub use config::{EvaluationPolicy, TrainerConfig, TrainerParams, TrainingSelection};
 pub use episode::{EpisodeEnd, EpisodeRecord};
 pub use error::RecoveryError;
 pub use graph::{Node, SuccessorGraph, SuccessorWeighting};

@@ -12,7 +12,7 @@ use crate::heuristic::CandidateReport;
 use crate::seed::episode_streams;
 use crate::{
     EpisodeRecord, EvaluationPolicy, Phase, RecoveryError, SkillLibrary, SuccessorGraph,
-    TrainerConfig,
+    TrainerConfig, TrainingSelection,
 };
 
 /// Version of the run file format written by [`Trainer::save`].
@@ -478,7 +478,10 @@ impl Trainer {
                 p_gen: cfg.funnel().p_gen,
                 reports: &mut reports,
             }),
-            Selection::Softmax,
+            match cfg.training_selection {
+                TrainingSelection::Gated => Selection::Softmax,
+                TrainingSelection::AllSkills => Selection::SoftmaxAll,
+            },
             cfg.max_steps,
             Phase::Training,
             episode,

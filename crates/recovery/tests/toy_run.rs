@@ -358,3 +358,28 @@ fn observer_sees_every_step_and_episode() {
         vec![0, 4, 6]
     );
 }
+
+#[test]
+fn all_skills_training_tries_demonstrated_skills_in_new_regions() {
+    // With the gate, a demonstrated skill only ever runs where it has a funnel, so new
+    // (region, demonstrated skill) funnels are rare; the literal training softmax tries
+    // every skill everywhere and creates many. Evaluation stays gated in both.
+    let demo_funnels = |sel: recovery::TrainingSelection| {
+        let mut t = trainer(
+            params(4)
+                .training_episodes(15)
+                .checkpoint_every(15)
+                .evaluation_episodes(10)
+                .training_selection(sel),
+        );
+        t.run(&ToyEnv::default, &mut NoObserver).unwrap();
+        let m = t.model().unwrap();
+        m.funnels().iter().filter(|f| f.skill.0 < 4).count()
+    };
+    let gated = demo_funnels(recovery::TrainingSelection::Gated);
+    let all = demo_funnels(recovery::TrainingSelection::AllSkills);
+    assert!(
+        all > gated + 2,
+        "AllSkills {all} vs Gated {gated} demonstrated-skill funnels"
+    );
+}
