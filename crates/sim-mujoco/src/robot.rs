@@ -715,18 +715,17 @@ fn axis_angle(axis: &[f64; 3], angle: f64) -> [f64; 9] {
     ]
 }
 
-/// Rotation vector (axis * angle, world frame) of `r_d r^T`.
+/// Orientation error of `r_d r^T` as `sin(angle) * axis` (world frame): the vee of its
+/// skew-symmetric part, the usual operational-space choice. It equals the rotation vector to
+/// third order in the angle and needs no trigonometry; errors stay far below 90 degrees
+/// because the desired yaw moves gradually and the wrench is saturated.
 fn rotation_error(rd: &[f64; 9], r: &[f64; 9]) -> [f64; 3] {
     let e = mat_mul_bt(rd, r);
-    // v = 2 sin(angle) axis; cos(angle) from the trace.
-    let v = [e[7] - e[5], e[2] - e[6], e[3] - e[1]];
-    let norm = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
-    if norm < 1e-12 {
-        return [v[0] * 0.5, v[1] * 0.5, v[2] * 0.5];
-    }
-    let angle = (0.5 * norm).atan2(0.5 * (e[0] + e[4] + e[8] - 1.0));
-    let scale = angle / norm;
-    [v[0] * scale, v[1] * scale, v[2] * scale]
+    [
+        0.5 * (e[7] - e[5]),
+        0.5 * (e[2] - e[6]),
+        0.5 * (e[3] - e[1]),
+    ]
 }
 
 /// In-place Cholesky of the leading `k x k` block of a 6x6 row-major matrix (lower factor).
@@ -792,6 +791,6 @@ mod tests {
     fn rotation_error_of_a_small_yaw() {
         let z = [0.0, 0.0, 1.0];
         let e = rotation_error(&axis_angle(&z, 0.1), &axis_angle(&z, 0.0));
-        assert!((e[2] - 0.1).abs() < 1e-12 && e[0].abs() < 1e-12 && e[1].abs() < 1e-12);
+        assert!((e[2] - 0.1f64.sin()).abs() < 1e-12 && e[0].abs() < 1e-12 && e[1].abs() < 1e-12);
     }
 }

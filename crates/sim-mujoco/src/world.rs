@@ -538,9 +538,10 @@ impl<R: Robot> World<R> {
         })
     }
 
-    fn speed_m_s(&self) -> f64 {
+    /// Squared end-effector speed, (m/s)^2.
+    fn speed2(&self) -> f64 {
         let v = self.ee.vel;
-        (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
+        v[0] * v[0] + v[1] * v[1] + v[2] * v[2]
     }
 
     /// Steps with a fixed target until the end-effector settles or the settle timeout (or
@@ -557,7 +558,7 @@ impl<R: Robot> World<R> {
         while n < limit {
             self.step()?;
             n += 1;
-            if self.speed_m_s() < v_tol {
+            if self.speed2() < v_tol * v_tol {
                 calm += 1;
                 if calm > window {
                     break;
@@ -690,8 +691,10 @@ impl<R: Robot> World<R> {
             taken += 1;
             distance += dist(&prev, &self.ee.pos);
             prev = self.ee.pos;
-            let lag = dist(&self.target.pos, &self.ee.pos);
-            if self.speed_m_s() < stall_v && lag > stall_lag && self.in_contact() {
+            if self.speed2() < stall_v * stall_v
+                && dist2(&self.target.pos, &self.ee.pos) > stall_lag * stall_lag
+                && self.in_contact()
+            {
                 stalled_for += 1;
                 if stalled_for >= stall_steps {
                     stop = Stop::Stalled;
@@ -778,8 +781,12 @@ impl<R: Robot> World<R> {
     }
 }
 
+fn dist2(a: &[f64; 3], b: &[f64; 3]) -> f64 {
+    (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)
+}
+
 fn dist(a: &[f64; 3], b: &[f64; 3]) -> f64 {
-    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+    dist2(a, b).sqrt()
 }
 
 /// The world as a probe target: displace the hold target, settle, measure, go back, settle.
