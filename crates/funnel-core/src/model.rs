@@ -280,6 +280,7 @@ impl FunnelModel {
         let mut rw_sum = vec![0.0; nf];
         let mut rw_rsum = vec![0.0; nf];
         let mut buf = Vec::new();
+        let all_skills: Vec<usize> = (0..self.by_skill.len()).collect();
         for (t, e) in experiences.iter().enumerate() {
             e.z.features_into(with_mode, &mut feat);
             self.region_log_densities_into(&feat, &mut log_r);
@@ -324,14 +325,7 @@ impl FunnelModel {
                     SkillGate::Region if !self.region_skills[r_next].is_empty() => {
                         &self.region_skills[r_next]
                     }
-                    _ => &[],
-                };
-                let all: Vec<usize>;
-                let allowed = if allowed.is_empty() {
-                    all = (0..self.by_skill.len()).collect();
-                    &all[..]
-                } else {
-                    allowed
+                    _ => &all_skills,
                 };
                 for &s in allowed {
                     normalise(
@@ -490,17 +484,16 @@ impl FunnelModel {
         Ok(())
     }
 
-    /// `ln phi_r(z)` for every region, into `out`.
+    /// `ln phi_r(z)` for every region (index = region), in `scratch`.
     #[track_caller]
-    pub fn region_log_densities(
+    pub fn region_log_densities<'s>(
         &self,
         z: &AugmentedState,
-        out: &mut Vec<f64>,
-    ) -> Result<(), FunnelError> {
-        let mut feat = Vec::with_capacity(self.feature_dim());
-        self.features_into(z, &mut feat)?;
-        self.region_log_densities_into(&feat, out);
-        Ok(())
+        scratch: &'s mut QueryScratch,
+    ) -> Result<&'s [f64], FunnelError> {
+        self.features_into(z, &mut scratch.feat)?;
+        self.region_log_densities_into(&scratch.feat, &mut scratch.log_r);
+        Ok(&scratch.log_r)
     }
 
     /// The current region `argmax_r phi_r(z)` (ties: lowest index).
@@ -529,7 +522,7 @@ impl FunnelModel {
             .sum()
     }
 
-    /// `Q(z, a)` for every selectable skill at `z` (the gate decides which; see
+    /// `Q(z, a)` for every selectable skill at `z` (the model's gate decides which; see
     /// [`SkillGate`]), ascending by skill id. The slice lives in `scratch`.
     #[track_caller]
     pub fn q_values<'s>(
@@ -537,9 +530,21 @@ impl FunnelModel {
         z: &AugmentedState,
         scratch: &'s mut QueryScratch,
     ) -> Result<&'s [(SkillId, f64)], FunnelError> {
+        self.q_values_with(z, self.config.gate, scratch)
+    }
+
+    /// [`FunnelModel::q_values`] with the gate given by the caller (e.g. the literal gate
+    /// while exploring during training, the model's own for evaluation).
+    #[track_caller]
+    pub fn q_values_with<'s>(
+        &self,
+        z: &AugmentedState,
+        gate: SkillGate,
+        scratch: &'s mut QueryScratch,
+    ) -> Result<&'s [(SkillId, f64)], FunnelError> {
         let region = self.current_region(z, scratch)?;
         scratch.skills.clear();
-        match self.config.gate {
+        match gate {
             SkillGate::Region if !self.region_skills[region].is_empty() => {
                 scratch
                     .skills

@@ -12,6 +12,9 @@ pub enum QUpdate {
     /// Does not settle when rewards within a funnel differ (kept for the record).
     PerSample,
     /// Batch gradient: every `q_i` moved by `alpha` times the weighted sum of TD errors.
+    /// Stable only for `alpha` below about 1 / (the largest total weight of a funnel), which
+    /// depends on the data: with the default `alpha = 0.5` it diverged in every run of the
+    /// toy task (`docs/DECISIONS.md`, reported as [`crate::FunnelError::QDiverged`]).
     BatchGradient,
     /// Batch averaging (default): every `q_i` moved by `alpha` times the weight-averaged TD
     /// error of the experiences it explains. Reaches the fixed point.

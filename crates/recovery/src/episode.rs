@@ -2,8 +2,8 @@
 //! generation.
 
 use funnel_core::{
-    AugmentedState, Experience, FunnelModel, QueryScratch, Skill, SkillEnvironment, SkillId,
-    StateLayout, Terminal,
+    AugmentedState, Experience, FunnelModel, QueryScratch, Skill, SkillEnvironment, SkillGate,
+    SkillId, StateLayout, Terminal,
 };
 use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
@@ -223,7 +223,7 @@ pub(crate) enum Selection {
     /// The model's softmax over the skills its gate allows.
     Softmax,
     /// Softmax over every skill with a funnel, each valued with the paper's normalised
-    /// weights (`FunnelModel::q_value`), whatever the gate.
+    /// weights (`FunnelModel::q_values_with` and `SkillGate::Literal`), whatever the gate.
     SoftmaxAll,
 }
 
@@ -279,11 +279,6 @@ pub(crate) fn run_policy<E: SkillEnvironment>(
     let Some(mut z) = reset(env, layout, env_seed, &mut record) else {
         return Ok(record);
     };
-    let mut all_values: Vec<(SkillId, f64)> = Vec::new();
-    let all_skills: Vec<SkillId> = match selection {
-        Selection::SoftmaxAll => model.skills().collect(),
-        _ => Vec::new(),
-    };
     for _ in 0..max_steps {
         let mut chosen: Option<SkillId> = None;
         if let Some(g) = generation.as_mut() {
@@ -313,13 +308,8 @@ pub(crate) fn run_policy<E: SkillEnvironment>(
                     Selection::Greedy => model.greedy(&z, scratch)?,
                     Selection::Softmax => model.sample(&z, rng, scratch)?,
                     Selection::SoftmaxAll => {
-                        all_values.clear();
-                        for &s in &all_skills {
-                            if let Some(q) = model.q_value(&z, s, scratch)? {
-                                all_values.push((s, q));
-                            }
-                        }
-                        softmax_draw(&all_values, model.config().temperature, rng)
+                        let values = model.q_values_with(&z, SkillGate::Literal, scratch)?;
+                        softmax_draw(values, model.config().temperature, rng)
                     }
                 };
                 pick.ok_or_else(|| RecoveryError::Invalid {
