@@ -253,3 +253,10 @@ fn sawyer_asset_keeps_radian_joint_ranges() {
     let z = w.data().site_xmat()[w.robot().site()];
     assert!(z[8] < -0.99, "flange z axis {z:?}");
 }
+
+#[test]
+fn worlds_can_move_to_worker_threads() {
+    fn assert_send<T: Send>() {}
+    assert_send::<World<FloatingEe>>();
+    assert_send::<World<Sawyer>>();
+}
