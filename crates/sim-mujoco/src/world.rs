@@ -544,9 +544,9 @@ impl<R: Robot> World<R> {
         v[0] * v[0] + v[1] * v[1] + v[2] * v[2]
     }
 
-    /// Steps with a fixed target until the end-effector settles or the settle timeout (or
-    /// `max_steps`) passes. Returns the steps taken.
-    fn settle(&mut self, max_steps: u64) -> Result<u64, SimError> {
+    /// Steps with a fixed target until the end-effector settles, the settle timeout passes,
+    /// or `max_steps` are taken. Returns the steps taken and whether it settled.
+    fn settle(&mut self, max_steps: u64) -> Result<(u64, bool), SimError> {
         let s = self.config.skill();
         let dt = self.config.timestep_s();
         let v_tol = TaskFrame::cm_to_m(s.settle_speed_cm_s);
@@ -555,12 +555,14 @@ impl<R: Robot> World<R> {
         self.target.vel = [0.0; 3];
         let mut calm = 0;
         let mut n = 0;
+        let mut settled = false;
         while n < limit {
             self.step()?;
             n += 1;
             if self.speed2() < v_tol * v_tol {
                 calm += 1;
                 if calm > window {
+                    settled = true;
                     break;
                 }
             } else {
@@ -568,7 +570,7 @@ impl<R: Robot> World<R> {
             }
         }
         self.refresh();
-        Ok(n)
+        Ok((n, settled))
     }
 
     /// The goal after action noise: `N(0, sigma^2 I)` added to the position
@@ -706,14 +708,12 @@ impl<R: Robot> World<R> {
         }
         if stop == Stop::Settled {
             let left = budget_steps.saturating_sub(taken);
-            let n = self.settle(left)?;
+            let (n, settled) = self.settle(left)?;
             taken += n;
-            if n >= left && left < u64::MAX {
-                // Budget exhausted while settling.
-                let limit = (s.settle_timeout_s / dt).round() as u64;
-                if left < limit {
-                    stop = Stop::TimedOut;
-                }
+            let timeout_steps = (s.settle_timeout_s / dt).round() as u64;
+            if !settled && n >= left && left < timeout_steps {
+                // The budget, not the settle timeout, ended it.
+                stop = Stop::TimedOut;
             }
         } else {
             if stop == Stop::Stalled {
