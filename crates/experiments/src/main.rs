@@ -4,7 +4,8 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
-use experiments::{inspect, log};
+use experiments::task::{RobotKind, Task};
+use experiments::{calibrate, inspect, log};
 use funnel_core::{FunnelConfig, FunnelModel, FunnelParams};
 
 #[derive(Parser)]
@@ -34,6 +35,28 @@ enum Command {
         /// The paper's ablation: ignore the contact-mode observation.
         #[arg(long)]
         no_contact_modes: bool,
+    },
+    /// Execute a task's demonstration with action noise; print outcomes by failure mode and
+    /// `success_rate: X.XXX`.
+    Calibrate {
+        /// Task name (a file `assets/tasks/NAME.ron`) or a path to a task file.
+        #[arg(long)]
+        task: String,
+        /// Robot.
+        #[arg(long, value_enum, default_value = "floating")]
+        robot: RobotKind,
+        /// Number of episodes.
+        #[arg(long, default_value_t = 200)]
+        episodes: usize,
+        /// Run seed (episode seeds derive from it).
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Worker threads (0: one per core). Results do not depend on it.
+        #[arg(long, default_value_t = 0)]
+        threads: usize,
+        /// Also print every episode's steps (state, o_m) as CSV to this file.
+        #[arg(long)]
+        dump: Option<PathBuf>,
     },
     /// Print a model's regions, funnels and values, or Graphviz DOT of its structure.
     Inspect {
@@ -74,6 +97,15 @@ fn load_config(path: Option<&PathBuf>, no_modes: bool) -> Result<FunnelConfig, B
     params.check().map_err(|e| format!("{where_}: {e}").into())
 }
 
+fn load_task(name: &str) -> Result<Task, BoxError> {
+    let as_path = std::path::Path::new(name);
+    Ok(if as_path.extension().is_some_and(|e| e == "ron") {
+        Task::load(as_path)?
+    } else {
+        Task::named(name)?
+    })
+}
+
 fn run(cli: Cli) -> Result<(), BoxError> {
     match cli.command {
         Command::Fit {
@@ -100,6 +132,27 @@ fn run(cli: Cli) -> Result<(), BoxError> {
                 report.q_fit.sweeps,
                 out.display()
             );
+        }
+        Command::Calibrate {
+            task,
+            robot,
+            episodes,
+            seed,
+            threads,
+            dump,
+        } => {
+            let task = load_task(&task)?;
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()?;
+            let outcomes = pool.install(|| match robot {
+                RobotKind::Floating => calibrate::calibrate(|| task.floating_env(), episodes, seed),
+                RobotKind::Sawyer => calibrate::calibrate(|| task.sawyer_env(), episodes, seed),
+            })?;
+            if let Some(path) = dump {
+                log::write_atomic(&path, &calibrate::steps_csv(&outcomes))?;
+            }
+            print!("{}", calibrate::report(&task, robot.name(), &outcomes));
         }
         Command::Inspect {
             model,

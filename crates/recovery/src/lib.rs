@@ -17,7 +17,7 @@ pub use error::RecoveryError;
 pub use graph::{Node, SuccessorGraph, SuccessorWeighting};
 pub use heuristic::{Candidate, CandidateFilter, CandidateReport, Proposal, Rejection};
 pub use library::{LIBRARY_FORMAT_VERSION, SkillLibrary};
-pub use seed::Phase;
+pub use seed::{Phase, environment_seed};
 pub use trainer::{
     Checkpoint, Evaluation, Event, NoObserver, Observer, RUN_FORMAT_VERSION, Step, Trainer,
 };

@@ -70,6 +70,14 @@ pub(crate) fn stream_seed(run: u64, phase: Phase, episode: usize, stream: Stream
     h
 }
 
+/// The seed handed to [`funnel_core::SkillEnvironment::reset`] for episode `episode` of
+/// `phase` in the run with seed `run`: the same value the trainer uses, so a tool that runs
+/// episodes on its own (a calibration of the demonstration, a replay) sees the very same
+/// initial states and noise.
+pub fn environment_seed(run: u64, phase: Phase, episode: usize) -> u64 {
+    stream_seed(run, phase, episode, Stream::Environment)
+}
+
 /// The environment seed and policy generator of one episode.
 pub(crate) fn episode_streams(run: u64, phase: Phase, episode: usize) -> (u64, ChaCha8Rng) {
     (

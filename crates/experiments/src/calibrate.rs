@@ -1,0 +1,184 @@
+//! Executing a task's demonstration many times with action noise: the success rate and the
+//! failure modes (`experiments calibrate`).
+
+use std::collections::BTreeMap;
+
+use funnel_core::{AugmentedState, SkillEnvironment, Terminal};
+use rayon::prelude::*;
+use recovery::{Phase, environment_seed};
+use sim_mujoco::Robot;
+
+use crate::task::{EnvError, Task, TaskEnv, TaskError};
+
+/// One executed skill of a calibration episode.
+#[derive(Clone, Debug, PartialEq)]
+pub struct StepRecord {
+    /// Index of the demonstrated skill.
+    pub skill: usize,
+    /// The augmented state after it.
+    pub z: AugmentedState,
+    /// Its duration including the probe, s.
+    pub duration_s: f64,
+}
+
+/// One calibration episode.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EpisodeOutcome {
+    /// The environment seed (replayable).
+    pub seed: u64,
+    /// Whether the goal was reached.
+    pub success: bool,
+    /// `goal`, a failure mode of the task, `other`, `timeout` or `sim_error`.
+    pub label: String,
+    /// Simulated time used, s.
+    pub time_s: f64,
+    /// The state vector `s` at the end.
+    pub final_s: Vec<f64>,
+    /// The steps, in order.
+    pub steps: Vec<StepRecord>,
+}
+
+fn run_episode<R: Robot>(env: &mut TaskEnv<R>, seed: u64) -> EpisodeOutcome {
+    let demo = env.task().demonstration();
+    let mut steps = Vec::with_capacity(demo.len());
+    let mut label: Option<String> = None;
+    match env.reset(seed) {
+        Ok(_) => {
+            for (i, skill) in demo.iter().enumerate() {
+                match env.execute(skill) {
+                    Ok(t) => {
+                        steps.push(StepRecord {
+                            skill: i,
+                            z: t.next,
+                            duration_s: t.duration,
+                        });
+                        match t.terminal {
+                            Some(Terminal::Goal) => {
+                                label = Some("goal".into());
+                                break;
+                            }
+                            Some(Terminal::Timeout) => {
+                                label = Some("timeout".into());
+                                break;
+                            }
+                            None => {}
+                        }
+                    }
+                    Err(_) => {
+                        label = Some("sim_error".into());
+                        break;
+                    }
+                }
+            }
+        }
+        Err(EnvError::Sim(_) | EnvError::Probe(_)) => label = Some("sim_error".into()),
+    }
+    let final_s = env.state_vector().to_vec();
+    let label = label.unwrap_or_else(|| env.task().classify(&final_s).to_string());
+    EpisodeOutcome {
+        seed,
+        success: label == "goal",
+        label,
+        time_s: env.elapsed_s(),
+        final_s,
+        steps,
+    }
+}
+
+/// Runs the demonstration `episodes` times; episode `i` uses the environment seed
+/// `recovery::environment_seed(seed, Phase::DemoBaseline, i)` (the trainer's demonstration
+/// baseline sees the same episodes). Parallel over the current rayon pool; the result does
+/// not depend on the number of threads.
+pub fn calibrate<R, F>(
+    make_env: F,
+    episodes: usize,
+    seed: u64,
+) -> Result<Vec<EpisodeOutcome>, TaskError>
+where
+    R: Robot,
+    F: Fn() -> Result<TaskEnv<R>, TaskError> + Sync,
+{
+    // Build one environment up front so that a broken task fails once, clearly.
+    drop(make_env()?);
+    (0..episodes)
+        .into_par_iter()
+        .map_init(
+            || None::<TaskEnv<R>>,
+            |slot, i| {
+                let env = match slot {
+                    Some(env) => env,
+                    None => slot.insert(make_env()?),
+                };
+                Ok(run_episode(
+                    env,
+                    environment_seed(seed, Phase::DemoBaseline, i),
+                ))
+            },
+        )
+        .collect()
+}
+
+/// The table `calibrate` prints: outcome label, count, share; then the success rate.
+pub fn report(task: &Task, robot: &str, outcomes: &[EpisodeOutcome]) -> String {
+    let n = outcomes.len().max(1);
+    let mut counts: BTreeMap<&str, usize> = BTreeMap::new();
+    for o in outcomes {
+        *counts.entry(o.label.as_str()).or_default() += 1;
+    }
+    let successes = outcomes.iter().filter(|o| o.success).count();
+    let mean_time = outcomes.iter().map(|o| o.time_s).sum::<f64>() / n as f64;
+    let mut s = format!(
+        "task {} ({robot}), {} episodes of the {}-skill demonstration, mean time {mean_time:.1} s\n\n",
+        task.name(),
+        outcomes.len(),
+        task.file().demonstration.len()
+    );
+    s.push_str(&format!(
+        "{:<28} {:>8} {:>8}\n",
+        "outcome", "episodes", "share"
+    ));
+    for (label, c) in &counts {
+        s.push_str(&format!(
+            "{label:<28} {c:>8} {:>8.3}\n",
+            *c as f64 / n as f64
+        ));
+    }
+    s.push_str(&format!(
+        "\nsuccess_rate: {:.3}\n",
+        successes as f64 / n as f64
+    ));
+    s
+}
+
+/// Every step of every episode as CSV: `episode,seed,skill,label,duration_s,s...,o_m...`.
+pub fn steps_csv(outcomes: &[EpisodeOutcome]) -> String {
+    let mut out = String::new();
+    if let Some(z) = outcomes
+        .iter()
+        .flat_map(|o| o.steps.first())
+        .next()
+        .map(|s| &s.z)
+    {
+        out.push_str("episode,seed,skill,label,duration_s");
+        for k in 0..z.pose.len() + z.object.len() {
+            out.push_str(&format!(",s{k}"));
+        }
+        for k in 0..z.mode.len() {
+            out.push_str(&format!(",o{k}"));
+        }
+        out.push('\n');
+    }
+    for (e, o) in outcomes.iter().enumerate() {
+        for st in &o.steps {
+            out.push_str(&format!(
+                "{e},{},{},{},{:.3}",
+                o.seed, st.skill, o.label, st.duration_s
+            ));
+            for v in st.z.pose.iter().chain(&st.z.object).chain(&st.z.mode) {
+                out.push_str(&format!(",{v:.4}"));
+            }
+            out.push('\n');
+        }
+    }
+    out
+}

@@ -1,0 +1,475 @@
+//! Task definitions (RON files in `assets/tasks/`) and the environment that runs a task in
+//! MuJoCo through `sim-mujoco`, as a [`funnel_core::SkillEnvironment`].
+
+use std::path::{Path, PathBuf};
+
+use funnel_core::{
+    AugmentedState, Skill, SkillEnvironment, SkillId, SkillOrigin, StateLayout, Terminal,
+    Transition,
+};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use sim_mujoco::{
+    DistanceUnit, FloatingEe, FloatingParams, GripperCommand, GripperParams, Pose, Robot, Sawyer,
+    SawyerParams, SimError, SimParams, World,
+};
+
+/// Which robot runs a task.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+pub enum RobotKind {
+    /// A floating end-effector under the impedance law (fast; the default).
+    Floating,
+    /// The Sawyer arm under operational-space impedance control.
+    Sawyer,
+}
+
+impl RobotKind {
+    /// Lower-case name, as on the command line and in results files.
+    pub fn name(self) -> &'static str {
+        match self {
+            RobotKind::Floating => "floating",
+            RobotKind::Sawyer => "sawyer",
+        }
+    }
+}
+
+/// A bound on one coordinate of the state vector `s` (pose, then yaw, then objects).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Bound {
+    /// Index into `s`.
+    pub index: usize,
+    /// Inclusive lower bound, if any.
+    #[serde(default)]
+    pub min: Option<f64>,
+    /// Inclusive upper bound, if any.
+    #[serde(default)]
+    pub max: Option<f64>,
+}
+
+impl Bound {
+    fn holds(&self, s: &[f64]) -> bool {
+        let v = s[self.index];
+        self.min.is_none_or(|m| v >= m) && self.max.is_none_or(|m| v <= m)
+    }
+}
+
+/// A named box in state space, used for the goal region and for naming failure modes.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StateBox {
+    /// Name (a failure mode's label, or "goal").
+    pub name: String,
+    /// All bounds must hold.
+    pub bounds: Vec<Bound>,
+}
+
+impl StateBox {
+    /// Whether `s` lies in the box.
+    pub fn contains(&self, s: &[f64]) -> bool {
+        self.bounds.iter().all(|b| b.holds(s))
+    }
+}
+
+/// One demonstrated skill.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DemoSkill {
+    /// Goal position in the task frame, cm.
+    pub goal_cm: [f64; 3],
+    /// Goal yaw, rad (robots with yaw only).
+    #[serde(default)]
+    pub yaw_rad: Option<f64>,
+    /// Gripper command applied at the start of the skill.
+    #[serde(default)]
+    pub gripper: Option<GripperCommand>,
+}
+
+/// A task as written in `assets/tasks/NAME.ron`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TaskFile {
+    /// Task name (`maze`, `keyhole`, `drawer`).
+    pub name: String,
+    /// MJCF for the floating end-effector, relative to the task file.
+    pub floating_mjcf: String,
+    /// MJCF for the Sawyer arm, relative to the task file (if the task supports it).
+    #[serde(default)]
+    pub sawyer_mjcf: Option<String>,
+    /// How the floating end-effector binds to its model.
+    #[serde(default)]
+    pub floating: FloatingParams,
+    /// Joints whose positions join the state (drawer opening, handle angle).
+    #[serde(default)]
+    pub object_joints: Vec<String>,
+    /// Gripper, for tasks that have one.
+    #[serde(default)]
+    pub gripper: Option<GripperParams>,
+    /// Episode time limit, s. Paper: 60.
+    pub time_limit_s: f64,
+    /// Unit of the distance `d` in the reward `r = -d - [s not in G] dt`.
+    pub reward_distance: DistanceUnit,
+    /// The goal region G.
+    pub goal: StateBox,
+    /// Named failure modes, tested in order on the final state of a failed episode.
+    #[serde(default)]
+    pub failure_modes: Vec<StateBox>,
+    /// The demonstrated skill sequence.
+    pub demonstration: Vec<DemoSkill>,
+}
+
+/// What can go wrong loading a task.
+#[derive(Debug, thiserror::Error)]
+pub enum TaskError {
+    /// The task file could not be read.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The task file did not parse.
+    #[error("{path}:{line}:{col}: {message}")]
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// 1-based line.
+        line: usize,
+        /// 1-based column.
+        col: usize,
+        /// Parser message.
+        message: String,
+    },
+    /// A field is out of range.
+    #[error("{path}: `{field}`: {reason}")]
+    Invalid {
+        /// The file.
+        path: PathBuf,
+        /// Field path.
+        field: String,
+        /// What is wrong.
+        reason: String,
+    },
+    /// The simulator refused the model or configuration.
+    #[error("{path}: {message}")]
+    Sim {
+        /// The file.
+        path: PathBuf,
+        /// The simulator's message.
+        message: String,
+    },
+}
+
+/// A checked task: the file's content plus resolved paths.
+#[derive(Clone, Debug)]
+pub struct Task {
+    file: TaskFile,
+    dir: PathBuf,
+    path: PathBuf,
+}
+
+/// The folder with the shipped task files.
+pub fn tasks_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/tasks")
+}
+
+impl Task {
+    /// Loads and checks `assets/tasks/NAME.ron`.
+    pub fn named(name: &str) -> Result<Self, TaskError> {
+        Self::load(&tasks_dir().join(format!("{name}.ron")))
+    }
+
+    /// Loads and checks a task file.
+    pub fn load(path: &Path) -> Result<Self, TaskError> {
+        let text = std::fs::read_to_string(path).map_err(|source| TaskError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::parse(path, &text)
+    }
+
+    /// Parses and checks task text; `path` names the file in errors and anchors the MJCF paths.
+    pub fn parse(path: &Path, text: &str) -> Result<Self, TaskError> {
+        let file: TaskFile = ron::from_str(text).map_err(|e| TaskError::Parse {
+            path: path.to_path_buf(),
+            line: e.span.start.line,
+            col: e.span.start.col,
+            message: e.code.to_string(),
+        })?;
+        let invalid = |field: String, reason: String| TaskError::Invalid {
+            path: path.to_path_buf(),
+            field,
+            reason,
+        };
+        if !(file.time_limit_s.is_finite() && file.time_limit_s > 0.0) {
+            return Err(invalid(
+                "time_limit_s".into(),
+                "must be finite and > 0".into(),
+            ));
+        }
+        if file.demonstration.is_empty() {
+            return Err(invalid(
+                "demonstration".into(),
+                "needs at least one skill".into(),
+            ));
+        }
+        for (i, d) in file.demonstration.iter().enumerate() {
+            if d.goal_cm.iter().chain(&d.yaw_rad).any(|v| !v.is_finite()) {
+                return Err(invalid(
+                    format!("demonstration[{i}]"),
+                    "goal is not finite".into(),
+                ));
+            }
+        }
+        let n_s = 3 + usize::from(file.floating.yaw_hinge.is_some()) + file.object_joints.len();
+        for (what, b) in std::iter::once(("goal", &file.goal))
+            .chain(file.failure_modes.iter().map(|m| ("failure_modes", m)))
+        {
+            for (k, bound) in b.bounds.iter().enumerate() {
+                if bound.index >= n_s {
+                    return Err(invalid(
+                        format!("{what} `{}`.bounds[{k}].index", b.name),
+                        format!("{} is outside the state (dimension {n_s})", bound.index),
+                    ));
+                }
+                if bound.min.iter().chain(&bound.max).any(|v| !v.is_finite()) {
+                    return Err(invalid(
+                        format!("{what} `{}`.bounds[{k}]", b.name),
+                        "bound is not finite".into(),
+                    ));
+                }
+            }
+        }
+        if file.goal.bounds.is_empty() {
+            return Err(invalid(
+                "goal.bounds".into(),
+                "needs at least one bound".into(),
+            ));
+        }
+        let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
+        Ok(Self {
+            file,
+            dir,
+            path: path.to_path_buf(),
+        })
+    }
+
+    /// The task's content.
+    pub fn file(&self) -> &TaskFile {
+        &self.file
+    }
+
+    /// The task's name.
+    pub fn name(&self) -> &str {
+        &self.file.name
+    }
+
+    /// The demonstration as skills `a0, a1, ...` of the learning code.
+    pub fn demonstration(&self) -> Vec<Skill> {
+        self.file
+            .demonstration
+            .iter()
+            .enumerate()
+            .map(|(i, d)| {
+                let mut goal = d.goal_cm.to_vec();
+                if self.file.floating.yaw_hinge.is_some() {
+                    goal.push(d.yaw_rad.unwrap_or(0.0));
+                }
+                Skill {
+                    id: SkillId(i as u32),
+                    goal,
+                    gripper: d.gripper.map(|g| match g {
+                        GripperCommand::Open => 0.0,
+                        GripperCommand::Close => 1.0,
+                    }),
+                    origin: SkillOrigin::Demonstration { index: i },
+                }
+            })
+            .collect()
+    }
+
+    /// The failure mode of a final state `s` (first matching box), or `other`.
+    pub fn classify(&self, s: &[f64]) -> &str {
+        self.file
+            .failure_modes
+            .iter()
+            .find(|m| m.contains(s))
+            .map_or("other", |m| m.name.as_str())
+    }
+
+    fn sim_params(&self) -> SimParams {
+        SimParams {
+            task_frame_site: Some("task".into()),
+            object_joints: self.file.object_joints.clone(),
+            gripper: self.file.gripper.clone(),
+            ..SimParams::default()
+        }
+    }
+
+    fn mjcf(&self, robot: RobotKind) -> Result<PathBuf, TaskError> {
+        let rel = match robot {
+            RobotKind::Floating => Some(&self.file.floating_mjcf),
+            RobotKind::Sawyer => self.file.sawyer_mjcf.as_ref(),
+        };
+        rel.map(|r| self.dir.join(r))
+            .ok_or_else(|| TaskError::Invalid {
+                path: self.path.clone(),
+                field: "sawyer_mjcf".into(),
+                reason: format!(
+                    "task `{}` has no model for the {} robot",
+                    self.file.name,
+                    robot.name()
+                ),
+            })
+    }
+
+    /// A floating-end-effector environment for this task.
+    pub fn floating_env(&self) -> Result<TaskEnv<FloatingEe>, TaskError> {
+        self.env(RobotKind::Floating, &self.file.floating)
+    }
+
+    /// A Sawyer environment for this task.
+    pub fn sawyer_env(&self) -> Result<TaskEnv<Sawyer>, TaskError> {
+        self.env(RobotKind::Sawyer, &SawyerParams::default())
+    }
+
+    fn env<R: Robot>(&self, robot: RobotKind, params: &R::Params) -> Result<TaskEnv<R>, TaskError> {
+        let path = self.mjcf(robot)?;
+        let sim = |message: String| TaskError::Sim {
+            path: path.clone(),
+            message,
+        };
+        let config = self.sim_params().check().map_err(|e| sim(e.to_string()))?;
+        let world =
+            World::<R>::from_xml_path(&path, params, config).map_err(|e| sim(e.to_string()))?;
+        Ok(TaskEnv {
+            world,
+            task: self.clone(),
+            rng: ChaCha8Rng::seed_from_u64(0),
+            elapsed_s: 0.0,
+            s: Vec::new(),
+        })
+    }
+}
+
+/// Why a skill or reset failed in a task environment.
+#[derive(Debug, thiserror::Error)]
+pub enum EnvError {
+    /// The simulation failed (diverged, refused a goal).
+    #[error(transparent)]
+    Sim(#[from] SimError),
+    /// The contact probe failed.
+    #[error("contact probe failed: {0}")]
+    Probe(String),
+}
+
+/// A task running in MuJoCo: the [`SkillEnvironment`] the trainer and the calibration use.
+///
+/// Time accounting: every skill's duration and the probe after it count toward the episode's
+/// time limit, and `dt` in the reward is their sum. The probe at reset is free.
+pub struct TaskEnv<R: Robot> {
+    world: World<R>,
+    task: Task,
+    rng: ChaCha8Rng,
+    elapsed_s: f64,
+    s: Vec<f64>,
+}
+
+impl<R: Robot> TaskEnv<R> {
+    /// The state vector `s` after the last reset or skill.
+    pub fn state_vector(&self) -> &[f64] {
+        &self.s
+    }
+
+    /// The task.
+    pub fn task(&self) -> &Task {
+        &self.task
+    }
+
+    /// Simulated time used in this episode, s.
+    pub fn elapsed_s(&self) -> f64 {
+        self.elapsed_s
+    }
+
+    /// The MuJoCo world (for pictures and inspection).
+    pub fn world(&self) -> &World<R> {
+        &self.world
+    }
+
+    fn observe(&mut self) -> Result<(AugmentedState, f64), EnvError> {
+        let o = self
+            .world
+            .observe()
+            .map_err(|e| EnvError::Probe(e.to_string()))?;
+        let mut pose = o.state.position_cm.to_vec();
+        pose.extend(o.state.yaw_rad);
+        self.s.clear();
+        self.s.extend_from_slice(&pose);
+        self.s.extend_from_slice(&o.state.objects);
+        Ok((
+            AugmentedState::new(pose, o.state.objects.clone(), o.mode.to_vec()),
+            o.probe_duration_s,
+        ))
+    }
+}
+
+impl<R: Robot> SkillEnvironment for TaskEnv<R> {
+    type Error = EnvError;
+
+    fn layout(&self) -> StateLayout {
+        StateLayout {
+            pose: 3 + usize::from(self.world.robot().has_yaw()),
+            object: self.task.file.object_joints.len(),
+            mode: 3,
+        }
+    }
+
+    fn reset(&mut self, seed: u64) -> Result<AugmentedState, EnvError> {
+        self.world.reset();
+        self.rng = ChaCha8Rng::seed_from_u64(seed);
+        self.elapsed_s = 0.0;
+        Ok(self.observe()?.0)
+    }
+
+    fn execute(&mut self, skill: &Skill) -> Result<Transition, EnvError> {
+        let goal = Pose {
+            position_cm: [skill.goal[0], skill.goal[1], skill.goal[2]],
+            yaw_rad: skill.goal.get(3).copied().unwrap_or(0.0),
+        };
+        let gripper = skill.gripper.map(|g| {
+            if g > 0.5 {
+                GripperCommand::Close
+            } else {
+                GripperCommand::Open
+            }
+        });
+        let limit = self.task.file.time_limit_s;
+        let budget = (limit - self.elapsed_s).max(0.0);
+        let out =
+            self.world
+                .execute(&sim_mujoco::Skill { goal, gripper }, &mut self.rng, budget)?;
+        let (next, probe_s) = self.observe()?;
+        let dt = out.duration_s + probe_s;
+        self.elapsed_s += dt;
+        let f = &self.task.file;
+        let in_goal = f.goal.contains(&self.s);
+        let reward = sim_mujoco::reward(out.distance_cm, dt, in_goal, f.reward_distance);
+        let terminal = if in_goal {
+            Some(Terminal::Goal)
+        } else if self.elapsed_s >= limit {
+            Some(Terminal::Timeout)
+        } else {
+            None
+        };
+        Ok(Transition {
+            next,
+            reward,
+            duration: dt,
+            distance: out.distance_cm,
+            terminal,
+        })
+    }
+}
