@@ -7,7 +7,7 @@
   <option timestep="0.002"/>
   <default>
     <default class="wall">
-      <geom type="box" rgba="0.55 0.45 0.35 1" friction="0.8 0.005 0.0001"/>
+      <geom type="box" rgba="0.55 0.45 0.35 1" friction="1.0 0.005 0.0001"/>
     </default>
   </default>
   <worldbody>
@@ -24,7 +24,7 @@
       <joint name="ee_x" type="slide" axis="1 0 0" damping="0"/>
       <joint name="ee_y" type="slide" axis="0 1 0" damping="0"/>
       <joint name="ee_z" type="slide" axis="0 0 1" damping="0"/>
-      <geom name="rod" type="capsule" fromto="0 0 0.008 0 0 0.15" size="0.008" mass="0.3" rgba="0.2 0.3 0.8 1" friction="0.8 0.005 0.0001"/>
+      <geom name="rod" type="capsule" fromto="0 0 0.008 0 0 0.15" size="0.008" mass="0.3" rgba="0.2 0.3 0.8 1" friction="1.0 0.005 0.0001"/>
       <site name="ee" pos="0 0 0"/>
     </body>
     <site name="task" pos="0 0 0.1"/>

@@ -169,6 +169,7 @@ pub struct Task {
     file: TaskFile,
     dir: PathBuf,
     path: PathBuf,
+    noise_sigma_cm: f64,
 }
 
 /// The folder with the shipped task files.
@@ -254,7 +255,25 @@ impl Task {
             file,
             dir,
             path: path.to_path_buf(),
+            noise_sigma_cm: SimParams::default().skill.noise_sigma_cm,
         })
+    }
+
+    /// The same task with another action-noise level (cm; paper: 1). Zero gives the
+    /// noise-free demonstration.
+    ///
+    /// # Errors
+    /// If `sigma_cm` is negative or not finite.
+    pub fn with_noise(mut self, sigma_cm: f64) -> Result<Self, TaskError> {
+        if !(sigma_cm.is_finite() && sigma_cm >= 0.0) {
+            return Err(TaskError::Invalid {
+                path: self.path.clone(),
+                field: "noise_sigma_cm".into(),
+                reason: format!("{sigma_cm} must be finite and >= 0"),
+            });
+        }
+        self.noise_sigma_cm = sigma_cm;
+        Ok(self)
     }
 
     /// The task's content.
@@ -301,12 +320,14 @@ impl Task {
     }
 
     fn sim_params(&self) -> SimParams {
-        SimParams {
+        let mut p = SimParams {
             task_frame_site: Some("task".into()),
             object_joints: self.file.object_joints.clone(),
             gripper: self.file.gripper.clone(),
             ..SimParams::default()
-        }
+        };
+        p.skill.noise_sigma_cm = self.noise_sigma_cm;
+        p
     }
 
     fn mjcf(&self, robot: RobotKind) -> Result<PathBuf, TaskError> {

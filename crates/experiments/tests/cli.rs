@@ -194,3 +194,41 @@ fn fit_then_inspect_from_the_command_line() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("line"));
 }
+
+#[test]
+fn calibrate_prints_outcomes_and_the_success_rate() {
+    let out = bin()
+        .args([
+            "calibrate",
+            "--task",
+            "maze",
+            "--episodes",
+            "6",
+            "--seed",
+            "3",
+            "--threads",
+            "2",
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    let line = text
+        .lines()
+        .find(|l| l.starts_with("success_rate: "))
+        .unwrap();
+    let value = &line["success_rate: ".len()..];
+    assert_eq!(value.len(), 5, "three decimals: {line}");
+    let rate: f64 = value.parse().unwrap();
+    assert!((0.0..=1.0).contains(&rate));
+    let out = bin()
+        .args(["calibrate", "--task", "nonexistent", "--episodes", "1"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("nonexistent.ron"));
+}
