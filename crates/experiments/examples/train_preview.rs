@@ -15,15 +15,23 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     task.floating_env()?;
     let factory = || task.floating_env().expect("checked above");
     for seed in 0..seeds {
-        let mut p = TrainerParams::default();
-        p.seed = seed;
-        p.training_episodes = training;
+        let mut p = TrainerParams {
+            seed,
+            training_episodes: training,
+            ..TrainerParams::default()
+        };
         p.funnel.use_contact_modes = !no_modes;
         let t = std::time::Instant::now();
         let mut trainer = recovery::Trainer::new(p.check()?, task.demonstration())?;
         trainer.run(&factory, &mut NoObserver)?;
-        let demo = trainer.demonstration_baseline().map_or(f64::NAN, |e| e.success_rate());
-        let curve: Vec<String> = trainer.success_curve().iter().map(|(k, s)| format!("{k}:{s:.2}")).collect();
+        let demo = trainer
+            .demonstration_baseline()
+            .map_or(f64::NAN, |e| e.success_rate());
+        let curve: Vec<String> = trainer
+            .success_curve()
+            .iter()
+            .map(|(k, s)| format!("{k}:{s:.2}"))
+            .collect();
         println!(
             "{name} seed {seed}: demo {demo:.2} | {} | skills {} regions {} | {:.0} s",
             curve.join(" "),

@@ -74,7 +74,7 @@ fn run_episode<R: Robot>(env: &mut TaskEnv<R>, seed: u64) -> EpisodeOutcome {
         Err(EnvError::Sim(_) | EnvError::Probe(_)) => label = Some("sim_error".into()),
     }
     let final_s = env.state_vector().to_vec();
-    let label = label.unwrap_or_else(|| env.task().classify(&final_s).to_string());
+    let label = label.unwrap_or_else(|| env.task().classify(&final_s, env.mode()).to_string());
     EpisodeOutcome {
         seed,
         success: label == "goal",
@@ -181,4 +181,134 @@ pub fn steps_csv(outcomes: &[EpisodeOutcome]) -> String {
         }
     }
     out
+}
+
+fn mean_of<'a>(rows: impl Iterator<Item = &'a [f64]>) -> Vec<f64> {
+    let mut sum: Vec<f64> = Vec::new();
+    let mut n = 0usize;
+    for r in rows {
+        if sum.is_empty() {
+            sum = vec![0.0; r.len()];
+        }
+        for (s, v) in sum.iter_mut().zip(r) {
+            *s += v;
+        }
+        n += 1;
+    }
+    sum.iter().map(|s| s / n.max(1) as f64).collect()
+}
+
+fn dist(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y) * (x - y))
+        .sum::<f64>()
+        .sqrt()
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+fn fmt(v: &[f64]) -> String {
+    let parts: Vec<String> = v.iter().map(|x| format!("{x:.2}")).collect();
+    format!("({})", parts.join(", "))
+}
+
+/// Contact states of a calibration: the mean pose and `o_m` after each demonstrated skill in
+/// successful episodes (the nominal states), and for each failure mode the state where the
+/// episode entered it for good (after that step it stayed in the mode to the end), compared with the nearest nominal set: the median distance in
+/// pose to the nearest nominal state, and the median `|o_m - mean nominal o_m|`.
+pub fn contact_analysis(task: &Task, outcomes: &[EpisodeOutcome]) -> String {
+    let n_skills = task.file().demonstration.len();
+    let mut nominal: Vec<Vec<&AugmentedState>> = vec![Vec::new(); n_skills];
+    for o in outcomes.iter().filter(|o| o.success) {
+        for st in &o.steps {
+            nominal[st.skill].push(&st.z);
+        }
+    }
+    let mut s =
+        String::from("\nnominal states (successful episodes): after skill, n, mean s, mean o_m\n");
+    for (k, set) in nominal.iter().enumerate() {
+        if set.is_empty() {
+            continue;
+        }
+        let pose = mean_of(set.iter().map(|z| &z.pose[..]));
+        let mode = mean_of(set.iter().map(|z| &z.mode[..]));
+        s.push_str(&format!(
+            "  skill {:<2} {:>5}  {}  {}\n",
+            k + 1,
+            set.len(),
+            fmt(&pose),
+            fmt(&mode)
+        ));
+    }
+    s.push_str("\nfailure modes: entered after skill, n, mean o_m; nearest nominal set; median pose distance to its nearest state; median |o_m - its mean o_m|\n");
+    for m in &task.file().failure_modes {
+        let entered: Vec<(usize, &AugmentedState)> = outcomes
+            .iter()
+            .filter(|o| o.label == m.name)
+            .filter_map(|o| {
+                // The step after which the episode stayed in the failure mode to the end.
+                let inside = |st: &&StepRecord| {
+                    let mut sv = st.z.pose.clone();
+                    sv.extend_from_slice(&st.z.object);
+                    m.contains(&sv, &st.z.mode)
+                };
+                let stay = o.steps.iter().rev().take_while(inside).count();
+                (stay > 0).then(|| &o.steps[o.steps.len() - stay])
+            })
+            .map(|st| (st.skill, &st.z))
+            .collect();
+        if entered.is_empty() {
+            continue;
+        }
+        let mode = mean_of(entered.iter().map(|(_, z)| &z.mode[..]));
+        let mut best: Option<(usize, f64, f64)> = None;
+        for (k, set) in nominal.iter().enumerate() {
+            if set.is_empty() {
+                continue;
+            }
+            let nn = median(
+                entered
+                    .iter()
+                    .map(|(_, z)| {
+                        set.iter()
+                            .map(|n| dist(&z.pose, &n.pose))
+                            .fold(f64::INFINITY, f64::min)
+                    })
+                    .collect(),
+            );
+            let nominal_mode = mean_of(set.iter().map(|z| &z.mode[..]));
+            let dm = median(
+                entered
+                    .iter()
+                    .map(|(_, z)| dist(&z.mode, &nominal_mode))
+                    .collect(),
+            );
+            if best.is_none_or(|(_, d, _)| nn < d) {
+                best = Some((k, nn, dm));
+            }
+        }
+        let after = median(entered.iter().map(|(k, _)| *k as f64 + 1.0).collect());
+        if let Some((k, nn, dm)) = best {
+            s.push_str(&format!(
+                "  {:<32} after skill {after:.0}, n {:>4}, o_m {}; nearest: after skill {}; pose {nn:.2} cm; o_m {dm:.2}\n",
+                m.name,
+                entered.len(),
+                fmt(&mode),
+                k + 1
+            ));
+        }
+    }
+    s
 }

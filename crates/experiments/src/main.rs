@@ -57,6 +57,10 @@ enum Command {
         /// Also print every episode's steps (state, o_m) as CSV to this file.
         #[arg(long)]
         dump: Option<PathBuf>,
+        /// Also print the contact states: nominal o_m per skill, and how close each failure
+        /// mode lies to a nominal state in pose and in o_m.
+        #[arg(long)]
+        contacts: bool,
     },
     /// Print a model's regions, funnels and values, or Graphviz DOT of its structure.
     Inspect {
@@ -140,6 +144,7 @@ fn run(cli: Cli) -> Result<(), BoxError> {
             seed,
             threads,
             dump,
+            contacts,
         } => {
             let task = load_task(&task)?;
             let pool = rayon::ThreadPoolBuilder::new()
@@ -153,6 +158,9 @@ fn run(cli: Cli) -> Result<(), BoxError> {
                 log::write_atomic(&path, &calibrate::steps_csv(&outcomes))?;
             }
             print!("{}", calibrate::report(&task, robot.name(), &outcomes));
+            if contacts {
+                print!("{}", calibrate::contact_analysis(&task, &outcomes));
+            }
         }
         Command::Inspect {
             model,

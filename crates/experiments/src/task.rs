@@ -61,14 +61,17 @@ impl Bound {
 pub struct StateBox {
     /// Name (a failure mode's label, or "goal").
     pub name: String,
-    /// All bounds must hold.
+    /// All bounds must hold (indices into `s`).
     pub bounds: Vec<Bound>,
+    /// Bounds on the contact-mode observation `o_m` (indices 0, 1, 2); not allowed on the goal.
+    #[serde(default)]
+    pub mode_bounds: Vec<Bound>,
 }
 
 impl StateBox {
-    /// Whether `s` lies in the box.
-    pub fn contains(&self, s: &[f64]) -> bool {
-        self.bounds.iter().all(|b| b.holds(s))
+    /// Whether the state `s` with contact mode `mode` lies in the box.
+    pub fn contains(&self, s: &[f64], mode: &[f64]) -> bool {
+        self.bounds.iter().all(|b| b.holds(s)) && self.mode_bounds.iter().all(|b| b.holds(mode))
     }
 }
 
@@ -229,6 +232,14 @@ impl Task {
         for (what, b) in std::iter::once(("goal", &file.goal))
             .chain(file.failure_modes.iter().map(|m| ("failure_modes", m)))
         {
+            for (k, bound) in b.mode_bounds.iter().enumerate() {
+                if bound.index >= 3 {
+                    return Err(invalid(
+                        format!("{what} `{}`.mode_bounds[{k}].index", b.name),
+                        format!("{} is outside o_m (dimension 3)", bound.index),
+                    ));
+                }
+            }
             for (k, bound) in b.bounds.iter().enumerate() {
                 if bound.index >= n_s {
                     return Err(invalid(
@@ -310,12 +321,13 @@ impl Task {
             .collect()
     }
 
-    /// The failure mode of a final state `s` (first matching box), or `other`.
-    pub fn classify(&self, s: &[f64]) -> &str {
+    /// The failure mode of a final state `s` with contact mode `mode` (first matching box),
+    /// or `other`.
+    pub fn classify(&self, s: &[f64], mode: &[f64]) -> &str {
         self.file
             .failure_modes
             .iter()
-            .find(|m| m.contains(s))
+            .find(|m| m.contains(s, mode))
             .map_or("other", |m| m.name.as_str())
     }
 
@@ -372,6 +384,7 @@ impl Task {
             rng: ChaCha8Rng::seed_from_u64(0),
             elapsed_s: 0.0,
             s: Vec::new(),
+            mode: Vec::new(),
         })
     }
 }
@@ -397,12 +410,18 @@ pub struct TaskEnv<R: Robot> {
     rng: ChaCha8Rng,
     elapsed_s: f64,
     s: Vec<f64>,
+    mode: Vec<f64>,
 }
 
 impl<R: Robot> TaskEnv<R> {
     /// The state vector `s` after the last reset or skill.
     pub fn state_vector(&self) -> &[f64] {
         &self.s
+    }
+
+    /// The contact-mode observation `o_m` after the last reset or skill.
+    pub fn mode(&self) -> &[f64] {
+        &self.mode
     }
 
     /// The task.
@@ -430,6 +449,8 @@ impl<R: Robot> TaskEnv<R> {
         self.s.clear();
         self.s.extend_from_slice(&pose);
         self.s.extend_from_slice(&o.state.objects);
+        self.mode.clear();
+        self.mode.extend_from_slice(&o.mode);
         Ok((
             AugmentedState::new(pose, o.state.objects.clone(), o.mode.to_vec()),
             o.probe_duration_s,
@@ -476,7 +497,7 @@ impl<R: Robot> SkillEnvironment for TaskEnv<R> {
         let dt = out.duration_s + probe_s;
         self.elapsed_s += dt;
         let f = &self.task.file;
-        let in_goal = f.goal.contains(&self.s);
+        let in_goal = f.goal.contains(&self.s, &self.mode);
         let reward = sim_mujoco::reward(out.distance_cm, dt, in_goal, f.reward_distance);
         let terminal = if in_goal {
             Some(Terminal::Goal)
