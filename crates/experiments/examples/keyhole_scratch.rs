@@ -176,7 +176,7 @@ fn main() {
             None => classes.push((c, 1)),
         }
     }
-    classes.sort_by(|a, b| b.1.cmp(&a.1));
+    classes.sort_by_key(|c| std::cmp::Reverse(c.1));
     let ok = episodes.iter().filter(|e| e.1 == "success").count();
     println!("\n== Keyhole, floating key: {n} episodes in {elapsed:.1} s");
     println!("outcome                                       count  share");
@@ -257,7 +257,7 @@ fn main() {
         "\n== errors vs nearest nominal state after the same skill (median pose distance cm, median |o_m diff|, share within 2 cm)"
     );
     for (c, _) in classes.iter().filter(|(c, _)| *c != "success") {
-        for i in 0..DEMO.len() {
+        for (i, name) in NAMES.iter().enumerate() {
             let mut d = Vec::new();
             let mut dm = Vec::new();
             for (steps, cl, _) in episodes.iter().filter(|e| e.1 == *c) {
@@ -287,7 +287,7 @@ fn main() {
             println!(
                 "{c:<46} after {}:{:<9} n={:<4} dist {:5.2}  o_m diff {:4.2}  within 2 cm {:4.2}",
                 i + 1,
-                NAMES[i],
+                name,
                 d.len(),
                 d[d.len() / 2],
                 dm[dm.len() / 2],
