@@ -50,8 +50,8 @@ pub enum LoadError {
         /// MuJoCo's error message.
         message: String,
     },
-    /// A file path that is not valid UTF-8 (MuJoCo takes C strings).
-    #[error("model path {0:?} is not valid UTF-8")]
+    /// A file path that is not valid UTF-8 or contains NUL (MuJoCo takes C strings).
+    #[error("model path {0:?} is not valid UTF-8 or contains NUL")]
     Path(PathBuf),
     /// A name the robot or the configuration refers to is not in the model.
     #[error("the model has no {kind} named `{name}` (needed by {needed_by})")]

@@ -218,7 +218,8 @@ impl<R: Robot> World<R> {
         config: SimConfig,
     ) -> Result<Self, LoadError> {
         let path = path.as_ref();
-        if path.to_str().is_none() {
+        // MuJoCo takes a C string: no invalid UTF-8, no NUL (mujoco-rs would panic on it).
+        if path.to_str().is_none_or(|p| p.contains('\0')) {
             return Err(LoadError::Path(path.to_path_buf()));
         }
         let model =

@@ -67,6 +67,13 @@ fn bad_mjcf_carries_mujocos_message() {
             if source_name.contains("nonexistent") && !message.is_empty()),
         "{err:?}"
     );
+    let err = World::<FloatingEe>::from_xml_path(
+        "scene\0.xml",
+        &FloatingParams::default(),
+        SimConfig::default(),
+    )
+    .unwrap_err();
+    assert!(matches!(err, LoadError::Path(_)), "{err:?}");
 }
 
 #[test]
