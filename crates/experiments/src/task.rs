@@ -103,6 +103,9 @@ pub struct TaskFile {
     /// How the floating end-effector binds to its model.
     #[serde(default)]
     pub floating: FloatingParams,
+    /// How the Sawyer binds to its model (the end-effector site of the task's tool).
+    #[serde(default)]
+    pub sawyer: SawyerParams,
     /// Joints whose positions join the state (drawer opening, handle angle).
     #[serde(default)]
     pub object_joints: Vec<String>,
@@ -366,7 +369,7 @@ impl Task {
 
     /// A Sawyer environment for this task.
     pub fn sawyer_env(&self) -> Result<TaskEnv<Sawyer>, TaskError> {
-        self.env(RobotKind::Sawyer, &SawyerParams::default())
+        self.env(RobotKind::Sawyer, &self.file.sawyer)
     }
 
     fn env<R: Robot>(&self, robot: RobotKind, params: &R::Params) -> Result<TaskEnv<R>, TaskError> {
