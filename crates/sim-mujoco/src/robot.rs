@@ -124,8 +124,6 @@ struct Impedance {
     tau: Vec<f64>,
     y: Vec<f64>,
     lam_inv: [f64; 36],
-    /// `Lambda` itself (k x k in a 6x6 row-major array), from the factor at each refresh.
-    lam: [f64; 36],
     /// Steps since `x` and the factor of `lam_inv` were computed; `chol_ok` of that factor.
     age: u32,
     chol_ok: bool,
@@ -170,7 +168,6 @@ impl Impedance {
             tau: vec![0.0; nv],
             y: vec![0.0; nv],
             lam_inv: [0.0; 36],
-            lam: [0.0; 36],
             age: u32::MAX,
             chol_ok: false,
         }
@@ -326,28 +323,17 @@ impl Impedance {
                 self.lam_inv[a * 6 + a] += 1e-9;
             }
             self.chol_ok = cholesky(&mut self.lam_inv, k);
-            if self.chol_ok {
-                // Lambda column by column (k small solves, once per refresh), so that each
-                // step needs only a k x k product.
-                for c in 0..k {
-                    let mut e = [0.0; 6];
-                    e[c] = 1.0;
-                    chol_solve(&self.lam_inv, k, &mut e);
-                    for (r, v) in e.iter().take(k).enumerate() {
-                        self.lam[r * 6 + c] = *v;
-                    }
-                }
-            }
             self.age = 0;
         }
         self.age += 1;
         let chol_ok = self.chol_ok;
 
-        let mut force = if chol_ok {
-            sym_mul(&self.lam, k, &acc)
+        let mut force = acc;
+        if chol_ok {
+            chol_solve(&self.lam_inv, k, &mut force);
         } else {
-            [0.0; 6]
-        };
+            force = [0.0; 6];
+        }
         // Saturation: scale the whole wrench (not each part), so the achieved task-space
         // acceleration keeps the commanded direction (`s F = Lambda (s a)`); clamping the
         // force alone breaks the translation-rotation decoupling and destabilised the arm.
@@ -388,7 +374,7 @@ impl Impedance {
                 let xr = &self.x[r * nv..(r + 1) * nv];
                 *wr = xr.iter().zip(&self.y).map(|(p, q)| p * q).sum();
             }
-            let w = sym_mul(&self.lam, k, &w);
+            chol_solve(&self.lam_inv, k, &mut w);
             for (d, t) in self.tau.iter_mut().enumerate() {
                 let mut jt = 0.0;
                 for (r, wr) in w.iter().take(k).enumerate() {
@@ -763,16 +749,6 @@ fn cholesky(a: &mut [f64; 36], k: usize) -> bool {
         }
     }
     true
-}
-
-/// `a b` for the leading `k x k` block of a 6x6 row-major `a`.
-fn sym_mul(a: &[f64; 36], k: usize, b: &[f64; 6]) -> [f64; 6] {
-    let mut out = [0.0; 6];
-    for (r, o) in out.iter_mut().take(k).enumerate() {
-        let row = &a[r * 6..r * 6 + k];
-        *o = row.iter().zip(b).map(|(x, y)| x * y).sum();
-    }
-    out
 }
 
 /// Solves `L L^T x = b` in place with the factor from [`cholesky`].
