@@ -347,6 +347,67 @@ fn main() {
         }
     }
 
+    // The same against the nominal mean (the centre of the nominal cluster after that skill).
+    println!(
+        "\n== errors vs the mean nominal state after the same skill (median distance of s, mean o_m of the error, mean o_m nominal, |difference of means|)"
+    );
+    let sv = |s: &Step| -> Vec<f64> { vec![s.p[0], s.p[1], s.p[2], s.o[0], s.o[1]] };
+    let mean_of = |v: &[Vec<f64>]| -> Vec<f64> {
+        let n = v.len().max(1) as f64;
+        (0..v.first().map_or(0, |x| x.len()))
+            .map(|i| v.iter().map(|x| x[i]).sum::<f64>() / n)
+            .collect()
+    };
+    for (c, _) in classes.iter().filter(|(c, _)| *c != "success") {
+        for (i, name) in NAMES.iter().enumerate() {
+            let nom: Vec<&Step> = episodes
+                .iter()
+                .filter(|e| e.1 == "success")
+                .filter_map(|e| e.0.get(i))
+                .collect();
+            let err: Vec<&Step> = episodes
+                .iter()
+                .filter(|e| e.1 == *c)
+                .filter_map(|e| e.0.get(i))
+                .collect();
+            if nom.is_empty() || err.is_empty() {
+                continue;
+            }
+            let nom_s = mean_of(&nom.iter().map(|s| sv(s)).collect::<Vec<_>>());
+            let nom_m = mean_of(&nom.iter().map(|s| s.m.to_vec()).collect::<Vec<_>>());
+            let err_m = mean_of(&err.iter().map(|s| s.m.to_vec()).collect::<Vec<_>>());
+            let mut d: Vec<f64> = err
+                .iter()
+                .map(|s| {
+                    let v = sv(s);
+                    norm(&v.iter().zip(&nom_s).map(|(a, b)| a - b).collect::<Vec<_>>())
+                })
+                .collect();
+            d.sort_by(f64::total_cmp);
+            let dm = norm(
+                &err_m
+                    .iter()
+                    .zip(&nom_m)
+                    .map(|(a, b)| a - b)
+                    .collect::<Vec<_>>(),
+            );
+            println!(
+                "{c:<46} after {}:{:<9} n={:<4} dist {:5.2}  o_m ({:.2} {:.2} {:.2}) vs ({:.2} {:.2} {:.2})  |diff| {:.2}",
+                i + 1,
+                name,
+                err.len(),
+                d[d.len() / 2],
+                err_m[0],
+                err_m[1],
+                err_m[2],
+                nom_m[0],
+                nom_m[1],
+                nom_m[2],
+                dm
+            );
+        }
+    }
+
     let mut exact =
         World::<FloatingEe>::from_xml_path(&path, &FloatingParams::default(), config(false))
             .expect("drawer model loads");
