@@ -1,11 +1,11 @@
 <!-- Drawer task (paper Sec. V-A, Fig. 4 right), floating parallel gripper.
-     Generated (parameters: L=5.5 kp=10000.0 fl=3.0 mu_pad=1.0 hrange=0.7 cb=0.5 fopen=0.025 flen=3.5); coordinates are written
+     Generated (parameters: L=5.5 kp=10000.0 fl=3.0 mu_pad=1.0 hrange=0.7 cb=0.5 fopen=0.025 flen=2.3); coordinates are written
      in metres, the comments use task-frame centimetres.
 
      Task frame (site "task"): origin at the centre of the handle's grip bar with the handle up
      and the drawer closed; x along the bar (parallel to the drawer front), y towards the
      cabinet (the drawer opens towards -y), z up. The gripper's site "ee" is the centre of its
-     palm; the fingers reach from 0.5 to 4.0 cm in front of it (+y) and close along z.
+     palm; the fingers reach from 0.5 to 2.8 cm in front of it (+y) and close along z.
 
      Drawer: slides along -y (joint "drawer", slide, reported in cm = the opening, 0 closed,
      range 0..20 cm, friction loss 3.0 N). Its front face is at y = 6.0; the handle is a lever on a
@@ -18,14 +18,16 @@
      0.3 cm. Pulling the handle down past about 0.26 rad (grip bar 1.4 cm lower) lowers the tooth
      under the lip and frees the drawer; after about 2 cm of opening the tooth is past the lip.
      Fingers: position actuators (kp 10000 N/m, force limit 25 N), "open" 2.5 cm out each, "closed"
-     0.25 cm inside the bar's surface (squeeze about 25 N), pad friction 1.0.
+     0.25 cm inside the bar's surface (squeeze about 25 N), pad friction 1.0; elliptic friction
+     cones with impratio 10 (MuJoCo's advice for grasping: the default pyramidal, soft cone lets
+     a squeezed bar creep out under a steady pull).
      Collision groups: gripper (contype 1, conaffinity 7) touches everything; drawer and handle
      (1, 1 / 1, 5) touch the gripper, the handle's tooth touches the catch (4, 4); the cabinet
      (2, 2) touches only the gripper, so the drawer slides on its joint alone.
 -->
 <mujoco model="drawer-floating">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="0.002"/>
+  <option timestep="0.002" cone="elliptic" impratio="10"/>
   <default>
     <default class="cabinet">
       <geom type="box" contype="2" conaffinity="2" rgba="0.55 0.42 0.3 1" friction="0.5 0.005 0.0001"/>
@@ -77,11 +79,11 @@
       <geom name="wrist" class="gripper" pos="0.0000 -0.0300 0.0000" size="0.0100 0.0250 0.0100" mass="0.1"/>
       <body name="finger_top" pos="0.0000 0.0000 0.0085">
         <joint name="finger_top" type="slide" axis="0 0 1" range="-0.015 0.03" damping="50" armature="0.02"/>
-        <geom name="finger_top" class="gripper" pos="0.0000 0.0225 0.0000" size="0.0100 0.0175 0.0025" mass="0.1" rgba="0.15 0.15 0.2 1"/>
+        <geom name="finger_top" class="gripper" pos="0.0000 0.0165 0.0000" size="0.0100 0.0115 0.0025" mass="0.1" rgba="0.15 0.15 0.2 1"/>
       </body>
       <body name="finger_bot" pos="0.0000 0.0000 -0.0085">
         <joint name="finger_bot" type="slide" axis="0 0 -1" range="-0.015 0.03" damping="50" armature="0.02"/>
-        <geom name="finger_bot" class="gripper" pos="0.0000 0.0225 0.0000" size="0.0100 0.0175 0.0025" mass="0.1" rgba="0.15 0.15 0.2 1"/>
+        <geom name="finger_bot" class="gripper" pos="0.0000 0.0165 0.0000" size="0.0100 0.0115 0.0025" mass="0.1" rgba="0.15 0.15 0.2 1"/>
       </body>
     </body>
   </worldbody>

@@ -15,9 +15,9 @@ const CLOSE: Option<GripperCommand> = Some(GripperCommand::Close);
 /// The demonstration: palm goals in the task frame (cm) and gripper commands.
 const DEMO: [([f64; 3], Option<GripperCommand>); 6] = [
     ([0.0, -7.0, 0.0], OPEN), // 1 pre-grasp: in front of the grip bar, gripper open
-    ([0.0, -2.5, 0.0], None), // 2 reach: fingers around the bar
-    ([0.0, -2.5, 0.0], CLOSE), // 3 grasp: close on the bar
-    ([0.0, -1.8, -2.7], None), // 4 pull the handle down (latch released)
+    ([0.0, -2.0, 0.0], None), // 2 reach: fingers around the bar
+    ([0.0, -2.0, 0.0], CLOSE), // 3 grasp: close on the bar
+    ([0.0, -1.3, -2.7], None), // 4 pull the handle down (latch released)
     ([0.0, -17.0, -2.7], None), // 5 pull the drawer open
     ([0.0, -20.0, -2.7], OPEN), // 6 release and back off
 ];
@@ -39,6 +39,8 @@ struct Step {
     stop: Stop,
     /// Index of the demonstration skill.
     k: usize,
+    /// How far the probe left the end-effector from where it started, cm.
+    drift: f64,
 }
 
 /// Contact state after a skill, from the skill and the object coordinates (for the o_m table).
@@ -109,7 +111,7 @@ fn classify(steps: &[Step]) -> &'static str {
     } else if handle < CLEAR_RAD && max_open < 1.0 {
         "handle not pulled far enough: latch holds"
     } else if max_open < 1.0 {
-        "handle slipped out before the drawer moved"
+        "handle slipped out at the start of the pull"
     } else {
         "handle slipped out while pulling the drawer"
     }
@@ -168,13 +170,19 @@ fn run(w: &mut World<FloatingEe>, ep: u64, seq: &[usize]) -> (Vec<Step>, f64) {
             }
         };
         time += pr.duration_s;
-        let s = w.state();
+        let s = &o.state;
+        let after = w.state();
         steps.push(Step {
             p: s.position_cm,
             o: [s.objects[0], s.objects[1]],
             m: pr.result.mode(),
             stop: o.stop,
             k,
+            drift: norm(&[
+                after.position_cm[0] - s.position_cm[0],
+                after.position_cm[1] - s.position_cm[1],
+                after.position_cm[2] - s.position_cm[2],
+            ]),
         });
     }
     (steps, time)
@@ -281,6 +289,28 @@ fn main() {
             sd[0],
             sd[1],
             sd[2]
+        );
+    }
+
+    println!(
+        "\n== probe return error per skill: |position after the probe - before| (median, 95th pct, max), cm"
+    );
+    for (i, name) in NAMES.iter().enumerate() {
+        let mut d: Vec<f64> = episodes
+            .iter()
+            .filter_map(|e| e.0.get(i))
+            .map(|s| s.drift)
+            .collect();
+        if d.is_empty() {
+            continue;
+        }
+        d.sort_by(f64::total_cmp);
+        println!(
+            "{}: {name:<9} {:.3} {:.3} {:.3}",
+            i + 1,
+            d[d.len() / 2],
+            d[(d.len() * 95 / 100).min(d.len() - 1)],
+            d[d.len() - 1]
         );
     }
 
@@ -443,7 +473,7 @@ fn main() {
             "success" => continue,
             "missed the grasp: handle not pulled" => 3,
             "handle not pulled far enough: latch holds" => 4,
-            "handle slipped out before the drawer moved" => 4,
+            "handle slipped out at the start of the pull" => 4,
             _ => 5,
         };
         let mut seq: Vec<usize> = (0..upto).collect();

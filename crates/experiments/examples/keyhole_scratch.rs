@@ -60,6 +60,8 @@ struct Step {
     p: [f64; 3],
     m: [f64; 3],
     stop: Stop,
+    /// How far the probe left the end-effector from where it started, cm.
+    drift: f64,
 }
 
 fn classify(steps: &[Step]) -> &'static str {
@@ -121,10 +123,17 @@ fn run(w: &mut World<FloatingEe>, ep: u64, seq: &[usize]) -> (Vec<Step>, f64) {
             }
         };
         time += pr.duration_s;
+        let after = w.state().position_cm;
+        let before = o.state.position_cm;
         steps.push(Step {
-            p: o.state.position_cm,
+            p: before,
             m: pr.result.mode(),
             stop: o.stop,
+            drift: norm(&[
+                after[0] - before[0],
+                after[1] - before[1],
+                after[2] - before[2],
+            ]),
         });
     }
     (steps, time)
@@ -235,6 +244,28 @@ fn main() {
     }
 
     // Stop reasons per skill.
+    println!(
+        "\n== probe return error per skill: |position after the probe - before| (median, 95th pct, max), cm"
+    );
+    for (i, name) in NAMES.iter().enumerate() {
+        let mut d: Vec<f64> = episodes
+            .iter()
+            .filter_map(|e| e.0.get(i))
+            .map(|s| s.drift)
+            .collect();
+        if d.is_empty() {
+            continue;
+        }
+        d.sort_by(f64::total_cmp);
+        println!(
+            "{}: {name:<9} {:.3} {:.3} {:.3}",
+            i + 1,
+            d[d.len() / 2],
+            d[(d.len() * 95 / 100).min(d.len() - 1)],
+            d[d.len() - 1]
+        );
+    }
+
     println!("\n== stop reasons per skill (settled/stalled/timed out)");
     for (i, name) in NAMES.iter().enumerate() {
         let mut c = [0usize; 3];
