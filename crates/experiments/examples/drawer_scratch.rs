@@ -39,57 +39,43 @@ struct Step {
     stop: Stop,
     /// Index of the demonstration skill.
     k: usize,
+    /// Finger opening relative to the bar's diameter, cm: about 0 holding the bar, -0.5
+    /// closed on nothing, +5 open.
+    grip: f64,
     /// How far the probe left the end-effector from where it started, cm.
     drift: f64,
 }
 
-/// Contact state after a skill, from the skill and the object coordinates (for the o_m table).
-fn contact_state(s: &Step, prev_handle: f64) -> &'static str {
-    match s.k {
-        0 => "free, open",
-        1 => {
-            if s.stop == Stop::Stalled {
-                "open, pressed on bar/arm"
-            } else {
-                "open, around the bar (free)"
+/// Contact state after a skill, from the finger opening, the object coordinates and the skill
+/// (for the o_m table).
+fn contact_state(s: &Step) -> &'static str {
+    let holding = s.grip > -0.3 && s.grip < 1.0;
+    if s.grip >= 1.0 {
+        match s.k {
+            0 => "free, open",
+            1 => "open, bar between the fingers",
+            _ => {
+                if s.o[0] > 10.0 {
+                    "released, drawer open"
+                } else {
+                    "released, drawer not open"
+                }
             }
         }
-        2 => {
-            if s.o[1] > 0.02 || (s.p[2] < -0.8 && s.p[2] > -2.0) {
-                "closed, holding the handle (pushed down)"
-            } else if s.p[1].abs() < 10.0 {
-                "closed (holding or just missed)"
-            } else {
-                "closed, free"
-            }
+    } else if !holding {
+        if s.o[0] > 1.0 {
+            "closed on nothing, drawer part/open"
+        } else {
+            "closed on nothing, drawer closed"
         }
-        3 => {
-            if s.o[1] > CLEAR_RAD {
-                "holding handle down, latch free"
-            } else if s.o[1] > 0.05 {
-                "holding handle part way, latched"
-            } else {
-                "closed, handle up (not held)"
-            }
-        }
-        4 => {
-            if s.o[0] > 10.0 {
-                "drawer open (pulled)"
-            } else if s.o[0] > 1.0 {
-                "drawer part open"
-            } else if prev_handle > CLEAR_RAD {
-                "drawer closed, handle let go"
-            } else {
-                "drawer latched"
-            }
-        }
-        _ => {
-            if s.o[0] > 10.0 {
-                "released, drawer open"
-            } else {
-                "released, drawer not open"
-            }
-        }
+    } else if s.o[0] > 1.0 {
+        "holding the handle, drawer moving/open"
+    } else if s.o[1] > CLEAR_RAD {
+        "holding the handle down, latch free"
+    } else if s.o[1] > 0.05 {
+        "holding the handle part way, latched"
+    } else {
+        "holding the handle up, latched"
     }
 }
 
@@ -171,6 +157,11 @@ fn run(w: &mut World<FloatingEe>, ep: u64, seq: &[usize]) -> (Vec<Step>, f64) {
         };
         time += pr.duration_s;
         let s = &o.state;
+        // Finger opening: qpos of finger_top + finger_bot (model order: drawer, handle, ee_x,
+        // ee_y, ee_z, finger_top, finger_bot), cm; 0 = both pads on the bar's surface.
+        let q = w.data().qpos();
+        debug_assert!((q[0] * 100.0 - s.objects[0]).abs() < 1e-9);
+        let grip = (q[5] + q[6]) * 100.0;
         let after = w.state();
         steps.push(Step {
             p: s.position_cm,
@@ -178,6 +169,7 @@ fn run(w: &mut World<FloatingEe>, ep: u64, seq: &[usize]) -> (Vec<Step>, f64) {
             m: pr.result.mode(),
             stop: o.stop,
             k,
+            grip,
             drift: norm(&[
                 after.position_cm[0] - s.position_cm[0],
                 after.position_cm[1] - s.position_cm[1],
@@ -262,10 +254,8 @@ fn main() {
     println!("\n== o_m = diag(A) per contact state (mean, sd over skill end states)");
     let mut states: Vec<(&str, Vec<[f64; 3]>)> = Vec::new();
     for (steps, _, _) in &episodes {
-        let mut prev = 0.0;
         for s in steps {
-            let k = contact_state(s, prev);
-            prev = s.o[1];
+            let k = contact_state(s);
             match states.iter_mut().find(|(n, _)| *n == k) {
                 Some((_, v)) => v.push(s.m),
                 None => states.push((k, vec![s.m])),
@@ -443,7 +433,6 @@ fn main() {
             .expect("drawer model loads");
     let (steps, _) = run(&mut exact, 0, &all);
     println!("\n== noise-free demonstration: {}", classify(&steps));
-    let mut prev = 0.0;
     for (s, name) in steps.iter().zip(NAMES) {
         println!(
             "  {name:<9} ({:5.2} {:6.2} {:5.2}) drawer {:5.2} cm handle {:4.2} rad  o_m ({:.2} {:.2} {:.2})  {:?}  [{}]",
@@ -456,9 +445,8 @@ fn main() {
             s.m[1],
             s.m[2],
             s.stop,
-            contact_state(s, prev)
+            contact_state(s)
         );
-        prev = s.o[1];
     }
 
     // Recovery in principle: replay each failed episode up to the erroneous skill, then
