@@ -4,4 +4,6 @@
 pub mod calibrate;
 pub mod inspect;
 pub mod log;
+#[cfg(feature = "renderer")]
+pub mod picture;
 pub mod task;

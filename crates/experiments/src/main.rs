@@ -62,6 +62,16 @@ enum Command {
         #[arg(long)]
         contacts: bool,
     },
+    /// Draw each task's scene (the paper's Fig. 4) as PNG into DIR: needs the `renderer`
+    /// feature (`cargo run --release -p experiments --features renderer -- pictures`).
+    Pictures {
+        /// Task name, or `all`.
+        #[arg(long, default_value = "all")]
+        task: String,
+        /// Output folder.
+        #[arg(long, default_value = "results/pictures")]
+        out: PathBuf,
+    },
     /// Print a model's regions, funnels and values, or Graphviz DOT of its structure.
     Inspect {
         /// The model file.
@@ -99,6 +109,34 @@ fn load_config(path: Option<&PathBuf>, no_modes: bool) -> Result<FunnelConfig, B
     }
     let where_ = path.map_or("command line".to_string(), |p| p.display().to_string());
     params.check().map_err(|e| format!("{where_}: {e}").into())
+}
+
+/// The shipped tasks, in the paper's order.
+const TASKS: [&str; 1] = ["maze"];
+
+#[cfg(feature = "renderer")]
+fn pictures(task: &str, out: &std::path::Path) -> Result<(), BoxError> {
+    let names: Vec<&str> = if task == "all" {
+        TASKS.to_vec()
+    } else {
+        vec![task]
+    };
+    for name in names {
+        let t = load_task(name)?;
+        for path in experiments::picture::task_pictures(&t, out)? {
+            println!("wrote {}", path.display());
+        }
+    }
+    Ok(())
+}
+
+#[cfg(not(feature = "renderer"))]
+fn pictures(_task: &str, _out: &std::path::Path) -> Result<(), BoxError> {
+    Err(
+        "this build has no renderer: rebuild with `--features renderer` (after \
+         scripts/install-render-deps)"
+            .into(),
+    )
 }
 
 fn load_task(name: &str) -> Result<Task, BoxError> {
@@ -162,6 +200,7 @@ fn run(cli: Cli) -> Result<(), BoxError> {
                 print!("{}", calibrate::contact_analysis(&task, &outcomes));
             }
         }
+        Command::Pictures { task, out } => pictures(&task, &out)?,
         Command::Inspect {
             model,
             dot,

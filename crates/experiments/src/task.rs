@@ -123,6 +123,28 @@ pub struct TaskFile {
     pub failure_modes: Vec<StateBox>,
     /// The demonstrated skill sequence.
     pub demonstration: Vec<DemoSkill>,
+    /// Camera for pictures of the task.
+    #[serde(default)]
+    pub picture: Option<PictureView>,
+}
+
+/// Where the camera of a task's picture looks.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PictureView {
+    /// Point looked at, task frame, cm.
+    pub lookat_cm: [f64; 3],
+    /// Camera distance, m.
+    pub distance_m: f64,
+}
+
+impl Default for PictureView {
+    fn default() -> Self {
+        Self {
+            lookat_cm: [0.0, 0.0, 0.0],
+            distance_m: 0.6,
+        }
+    }
 }
 
 /// What can go wrong loading a task.
@@ -440,6 +462,17 @@ impl<R: Robot> TaskEnv<R> {
     /// The MuJoCo world (for pictures and inspection).
     pub fn world(&self) -> &World<R> {
         &self.world
+    }
+
+    /// The MuJoCo world, mutable (pictures need it).
+    pub fn world_mut(&mut self) -> &mut World<R> {
+        &mut self.world
+    }
+
+    /// Resets the world to the task's initial state without probing.
+    pub fn reset_world(&mut self) {
+        self.world.reset();
+        self.elapsed_s = 0.0;
     }
 
     fn observe(&mut self) -> Result<(AugmentedState, f64), EnvError> {

@@ -4,6 +4,8 @@
 pub mod config;
 pub mod error;
 pub mod frame;
+#[cfg(feature = "renderer")]
+pub mod render;
 pub mod reward;
 pub mod robot;
 pub mod world;
