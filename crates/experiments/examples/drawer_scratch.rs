@@ -44,6 +44,9 @@ struct Step {
     grip: f64,
     /// How far the probe left the end-effector from where it started, cm.
     drift: f64,
+    /// Distance from the end-effector to the controller's hold target when the skill ended
+    /// (the preload the probe starts from), cm.
+    lag: f64,
 }
 
 /// Contact state after a skill, from the finger opening, the object coordinates and the skill
@@ -148,6 +151,12 @@ fn run(w: &mut World<FloatingEe>, ep: u64, seq: &[usize]) -> (Vec<Step>, f64) {
             }
         };
         time += o.duration_s;
+        let hold = w.hold_position_cm();
+        let lag = norm(&[
+            hold[0] - o.state.position_cm[0],
+            hold[1] - o.state.position_cm[1],
+            hold[2] - o.state.position_cm[2],
+        ]);
         let pr = match w.probe() {
             Ok(p) => p,
             Err(e) => {
@@ -170,6 +179,7 @@ fn run(w: &mut World<FloatingEe>, ep: u64, seq: &[usize]) -> (Vec<Step>, f64) {
             stop: o.stop,
             k,
             grip,
+            lag,
             drift: norm(&[
                 after.position_cm[0] - s.position_cm[0],
                 after.position_cm[1] - s.position_cm[1],
@@ -300,6 +310,29 @@ fn main() {
             i + 1,
             d[d.len() / 2],
             d[(d.len() * 95 / 100).min(d.len() - 1)],
+            d[d.len() - 1]
+        );
+    }
+
+    println!(
+        "\n== hold-target lag at skill end (the probe's preload): median, max, count > 1 cm, count > 1 cm among Settled ends"
+    );
+    for (i, name) in NAMES.iter().enumerate() {
+        let ends: Vec<&Step> = episodes.iter().filter_map(|e| e.0.get(i)).collect();
+        let mut d: Vec<f64> = ends.iter().map(|s| s.lag).collect();
+        if d.is_empty() {
+            continue;
+        }
+        d.sort_by(f64::total_cmp);
+        let big = ends.iter().filter(|s| s.lag > 1.0).count();
+        let big_settled = ends
+            .iter()
+            .filter(|s| s.lag > 1.0 && s.stop == Stop::Settled)
+            .count();
+        println!(
+            "{}: {name:<9} {:.3} {:.3} {big} {big_settled}",
+            i + 1,
+            d[d.len() / 2],
             d[d.len() - 1]
         );
     }

@@ -62,6 +62,9 @@ struct Step {
     stop: Stop,
     /// How far the probe left the end-effector from where it started, cm.
     drift: f64,
+    /// Distance from the end-effector to the controller's hold target when the skill ended
+    /// (the preload the probe starts from), cm.
+    lag: f64,
 }
 
 fn classify(steps: &[Step]) -> &'static str {
@@ -115,6 +118,12 @@ fn run(w: &mut World<FloatingEe>, ep: u64, seq: &[usize]) -> (Vec<Step>, f64) {
             }
         };
         time += o.duration_s;
+        let hold = w.hold_position_cm();
+        let lag = norm(&[
+            hold[0] - o.state.position_cm[0],
+            hold[1] - o.state.position_cm[1],
+            hold[2] - o.state.position_cm[2],
+        ]);
         let pr = match w.probe() {
             Ok(p) => p,
             Err(e) => {
@@ -129,6 +138,7 @@ fn run(w: &mut World<FloatingEe>, ep: u64, seq: &[usize]) -> (Vec<Step>, f64) {
             p: before,
             m: pr.result.mode(),
             stop: o.stop,
+            lag,
             drift: norm(&[
                 after[0] - before[0],
                 after[1] - before[1],
@@ -137,6 +147,41 @@ fn run(w: &mut World<FloatingEe>, ep: u64, seq: &[usize]) -> (Vec<Step>, f64) {
         });
     }
     (steps, time)
+}
+
+/// Replays episode `ep` and prints every probe's samples and fitted `A` (for reproducing odd
+/// `o_m` readings): `keyhole_scratch -- detail EP`.
+fn detail(w: &mut World<FloatingEe>, ep: u64) {
+    w.reset();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(ep);
+    for (k, g) in DEMO.iter().enumerate() {
+        let o = w.execute(&Skill::to(*g), &mut rng, LIMIT_S).expect("skill");
+        let p = w.probe().expect("probe");
+        let a = &p.result.fit.a;
+        println!(
+            "skill {} {}: end ({:.3} {:.3} {:.3}) {:?}, o_m ({:.2} {:.2} {:.2}), residual {:.3} cm",
+            k + 1,
+            NAMES[k],
+            o.state.position_cm[0],
+            o.state.position_cm[1],
+            o.state.position_cm[2],
+            o.stop,
+            p.result.fit.diag[0],
+            p.result.fit.diag[1],
+            p.result.fit.diag[2],
+            p.result.fit.residual_cm
+        );
+        println!(
+            "  A = [{:.2} {:.2} {:.2}; {:.2} {:.2} {:.2}; {:.2} {:.2} {:.2}]",
+            a[0][0], a[0][1], a[0][2], a[1][0], a[1][1], a[1][2], a[2][0], a[2][1], a[2][2]
+        );
+        for smp in &p.result.samples {
+            println!(
+                "  dx_d ({:5.2} {:5.2} {:5.2}) -> dx ({:6.3} {:6.3} {:6.3})",
+                smp.dx_d[0], smp.dx_d[1], smp.dx_d[2], smp.dx[0], smp.dx[1], smp.dx[2]
+            );
+        }
+    }
 }
 
 fn main() {
@@ -156,6 +201,14 @@ fn main() {
     let mut w = World::<FloatingEe>::from_xml_path(&path, &FloatingParams::default(), cfg)
         .expect("keyhole model loads");
     let t = std::time::Instant::now();
+    if std::env::args().nth(1).as_deref() == Some("detail") {
+        let ep = std::env::args()
+            .nth(2)
+            .and_then(|a| a.parse().ok())
+            .unwrap_or(0);
+        detail(&mut w, ep);
+        return;
+    }
     let mut episodes: Vec<(Vec<Step>, &'static str, f64)> = Vec::new();
     // Probe at the start state too (o_m of the free key).
     let p0 = w.probe().expect("probe");
@@ -262,6 +315,29 @@ fn main() {
             i + 1,
             d[d.len() / 2],
             d[(d.len() * 95 / 100).min(d.len() - 1)],
+            d[d.len() - 1]
+        );
+    }
+
+    println!(
+        "\n== hold-target lag at skill end (the probe's preload): median, max, count > 1 cm, count > 1 cm among Settled ends"
+    );
+    for (i, name) in NAMES.iter().enumerate() {
+        let ends: Vec<&Step> = episodes.iter().filter_map(|e| e.0.get(i)).collect();
+        let mut d: Vec<f64> = ends.iter().map(|s| s.lag).collect();
+        if d.is_empty() {
+            continue;
+        }
+        d.sort_by(f64::total_cmp);
+        let big = ends.iter().filter(|s| s.lag > 1.0).count();
+        let big_settled = ends
+            .iter()
+            .filter(|s| s.lag > 1.0 && s.stop == Stop::Settled)
+            .count();
+        println!(
+            "{}: {name:<9} {:.3} {:.3} {big} {big_settled}",
+            i + 1,
+            d[d.len() / 2],
             d[d.len() - 1]
         );
     }

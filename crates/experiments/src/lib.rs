@@ -6,4 +6,5 @@ pub mod inspect;
 pub mod log;
 #[cfg(feature = "renderer")]
 pub mod picture;
+pub mod protocol;
 pub mod task;

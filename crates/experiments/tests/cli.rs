@@ -232,3 +232,62 @@ fn calibrate_prints_outcomes_and_the_success_rate() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("nonexistent.ron"));
 }
+
+#[test]
+fn run_writes_a_summary_and_refuses_another_experiment_in_the_same_folder() {
+    let d = tmp("run");
+    let _ = std::fs::remove_dir_all(d.join("out"));
+    let cfg = d.join("tiny.ron");
+    std::fs::write(
+        &cfg,
+        "(exploration_episodes: 2, evaluation_episodes: 2, checkpoint_every: 1)",
+    )
+    .unwrap();
+    let run = |runs: &str| {
+        bin()
+            .args([
+                "run",
+                "--task",
+                "maze",
+                "--runs",
+                runs,
+                "--training",
+                "1",
+                "--threads",
+                "2",
+                "--config",
+            ])
+            .arg(&cfg)
+            .arg("--out")
+            .arg(d.join("out"))
+            .output()
+            .unwrap()
+    };
+    let out = run("1");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let summary = std::fs::read_to_string(d.join("out/summary.csv")).unwrap();
+    assert!(summary.starts_with(
+        "task,robot,condition,policy,checkpoint,run,episodes,successes,success_rate,mean_time_s\n"
+    ));
+    assert_eq!(summary.lines().count(), 1 + 3, "{summary}");
+    let out = run("2");
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("different experiment"));
+    // A bad parameter names the file and the field before anything runs.
+    std::fs::write(&cfg, "(funnel: (gamma: 2.0))").unwrap();
+    let out = bin()
+        .args(["run", "--task", "maze", "--config"])
+        .arg(&cfg)
+        .arg("--out")
+        .arg(d.join("never"))
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("tiny.ron") && err.contains("gamma"), "{err}");
+    assert!(!d.join("never").exists());
+}

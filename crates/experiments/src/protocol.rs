@@ -1,0 +1,386 @@
+//! The paper's protocol (Sec. V-A) over a grid of (task, condition, run): training runs of
+//! the `recovery` trainer on the MuJoCo tasks, results on disk, resumable and shardable.
+//!
+//! Layout of a results folder:
+//!
+//! ```text
+//! DIR/experiment.ron                the resolved grid and parameters; a rerun must match it
+//! DIR/summary.csv                   one row per (task, robot, condition, policy, checkpoint, run)
+//! DIR/runs/TASK-ROBOT-CONDITION-runK/
+//!     state.ron                     the trainer's whole state, after every step (resume)
+//!     model-checkpoint-C.ron        the frozen model of checkpoint C
+//!     library.ron, episodes.csv     when the run is done
+//!     done                          marker: the run is complete
+//! ```
+//!
+//! Every file is written atomically (temporary file, then rename), so an interrupted run
+//! (Ctrl-C, a crash) leaves the last complete state and a rerun resumes from it.
+
+use std::path::{Path, PathBuf};
+
+use recovery::{NoObserver, Step, Trainer, TrainerParams, environment_seed};
+use serde::{Deserialize, Serialize};
+
+use crate::log::write_atomic;
+use crate::task::{RobotKind, Task};
+
+/// With or without the contact-mode observation in the model (the paper's ablation).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+pub enum Condition {
+    /// `z = <s, o_m>`.
+    ContactModes,
+    /// `z = s` only.
+    NoContactModes,
+}
+
+impl Condition {
+    /// Name in files: `contact_modes` or `no_contact_modes`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Condition::ContactModes => "contact_modes",
+            Condition::NoContactModes => "no_contact_modes",
+        }
+    }
+}
+
+/// The paper's training episodes per task (Sec. V-A): Maze 40, Keyhole 100, Drawer 100.
+pub fn paper_training_episodes(task: &str) -> usize {
+    match task {
+        "maze" => 40,
+        _ => 100,
+    }
+}
+
+/// A whole experiment: what `experiments run` was asked to do, fully resolved.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Experiment {
+    /// Task names.
+    pub tasks: Vec<String>,
+    /// Robot.
+    pub robot: RobotKind,
+    /// Conditions.
+    pub conditions: Vec<Condition>,
+    /// Runs per (task, condition); run `k` has seed `seed + k` in every condition, so the
+    /// conditions see the same exploration data (paired).
+    pub runs: usize,
+    /// Base seed.
+    pub seed: u64,
+    /// Trainer parameters, except `seed`, `training_episodes` (per task, below) and
+    /// `funnel.use_contact_modes` (per condition).
+    pub params: TrainerParams,
+    /// Training episodes per task, in the order of `tasks`.
+    pub training_episodes: Vec<usize>,
+}
+
+/// One cell of the grid.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Cell {
+    /// Index into `Experiment::tasks`.
+    pub task: usize,
+    /// Condition.
+    pub condition: Condition,
+    /// Run index.
+    pub run: usize,
+}
+
+/// What can go wrong running the protocol.
+#[derive(Debug, thiserror::Error)]
+pub enum ProtocolError {
+    /// The results folder holds an experiment with other settings.
+    #[error(
+        "{path} describes a different experiment; use another --out folder, or delete it to \
+         start over (first difference: {difference})"
+    )]
+    Mismatch {
+        /// The existing experiment file.
+        path: PathBuf,
+        /// What differs.
+        difference: String,
+    },
+    /// A shard specification is malformed.
+    #[error("--shard {0}: expected I/N with 1 <= I <= N")]
+    Shard(String),
+    /// A file could not be read, parsed or written.
+    #[error("{0}")]
+    File(String),
+    /// The task could not be loaded or built.
+    #[error(transparent)]
+    Task(#[from] crate::task::TaskError),
+    /// The trainer failed.
+    #[error("{cell}: {source}")]
+    Trainer {
+        /// The run.
+        cell: String,
+        /// The cause.
+        #[source]
+        source: recovery::RecoveryError,
+    },
+}
+
+/// Parses `I/N` (1-based).
+pub fn parse_shard(s: &str) -> Result<(usize, usize), ProtocolError> {
+    let bad = || ProtocolError::Shard(s.to_string());
+    let (i, n) = s.split_once('/').ok_or_else(bad)?;
+    let (i, n): (usize, usize) = (
+        i.trim().parse().map_err(|_| bad())?,
+        n.trim().parse().map_err(|_| bad())?,
+    );
+    if n == 0 || i == 0 || i > n {
+        return Err(bad());
+    }
+    Ok((i, n))
+}
+
+impl Experiment {
+    /// Every cell of the grid, in a fixed order (task, condition, run).
+    pub fn cells(&self) -> Vec<Cell> {
+        let mut v = Vec::new();
+        for task in 0..self.tasks.len() {
+            for &condition in &self.conditions {
+                for run in 0..self.runs {
+                    v.push(Cell {
+                        task,
+                        condition,
+                        run,
+                    });
+                }
+            }
+        }
+        v
+    }
+
+    /// The cells of shard `i` of `n` (1-based): every `n`-th cell from the `i`-th.
+    pub fn shard(&self, i: usize, n: usize) -> Vec<Cell> {
+        self.cells()
+            .into_iter()
+            .enumerate()
+            .filter(|(k, _)| k % n == i - 1)
+            .map(|(_, c)| c)
+            .collect()
+    }
+
+    /// The folder name of a cell.
+    pub fn cell_name(&self, c: &Cell) -> String {
+        format!(
+            "{}-{}-{}-run{}",
+            self.tasks[c.task],
+            self.robot.name(),
+            c.condition.name(),
+            c.run
+        )
+    }
+
+    /// The trainer parameters of a cell.
+    pub fn cell_params(&self, c: &Cell) -> TrainerParams {
+        let mut p = self.params.clone();
+        p.seed = self.seed + c.run as u64;
+        p.training_episodes = self.training_episodes[c.task];
+        p.funnel.use_contact_modes = c.condition == Condition::ContactModes;
+        p
+    }
+
+    /// Writes `DIR/experiment.ron`, or checks that the one there is identical.
+    pub fn claim(&self, dir: &Path) -> Result<(), ProtocolError> {
+        let path = dir.join("experiment.ron");
+        let text = ron::ser::to_string_pretty(self, ron::ser::PrettyConfig::default())
+            .map_err(|e| ProtocolError::File(format!("experiment: {e}")))?;
+        if path.exists() {
+            let old = std::fs::read_to_string(&path)
+                .map_err(|e| ProtocolError::File(format!("{}: {e}", path.display())))?;
+            if old != text {
+                let difference = old
+                    .lines()
+                    .zip(text.lines())
+                    .find(|(a, b)| a != b)
+                    .map(|(a, b)| format!("`{}` here, `{}` asked", a.trim(), b.trim()))
+                    .unwrap_or_else(|| "length".into());
+                return Err(ProtocolError::Mismatch { path, difference });
+            }
+            return Ok(());
+        }
+        std::fs::create_dir_all(dir)
+            .map_err(|e| ProtocolError::File(format!("{}: {e}", dir.display())))?;
+        write_atomic(&path, &text).map_err(|e| ProtocolError::File(e.to_string()))
+    }
+}
+
+fn io(e: impl std::fmt::Display) -> ProtocolError {
+    ProtocolError::File(e.to_string())
+}
+
+/// Runs (or resumes) one cell to completion, saving after every step. `tick` is called after
+/// every step with the cell's progress (steps done, steps in all).
+pub fn run_cell(
+    exp: &Experiment,
+    cell: &Cell,
+    task: &Task,
+    dir: &Path,
+    tick: &(dyn Fn(usize, usize) + Sync),
+) -> Result<(), ProtocolError> {
+    let name = exp.cell_name(cell);
+    let cdir = dir.join("runs").join(&name);
+    if cdir.join("done").exists() {
+        return Ok(());
+    }
+    std::fs::create_dir_all(&cdir).map_err(io)?;
+    let trainer_err = |source| ProtocolError::Trainer {
+        cell: name.clone(),
+        source,
+    };
+    let state = cdir.join("state.ron");
+    let mut trainer = if state.exists() {
+        let text = std::fs::read_to_string(&state).map_err(io)?;
+        Trainer::load(&text).map_err(trainer_err)?
+    } else {
+        let config = exp.cell_params(cell).check().map_err(trainer_err)?;
+        Trainer::new(config, task.demonstration()).map_err(trainer_err)?
+    };
+    let p = trainer.config().params().clone();
+    let total = p.exploration_episodes + 2 + trainer.config().checkpoints() + p.training_episodes;
+    let robot = exp.robot;
+    let factory_task = task.clone();
+    let run = |trainer: &mut Trainer| -> Result<(), ProtocolError> {
+        macro_rules! go {
+            ($make:expr) => {{
+                let factory = || $make(&factory_task).expect("the task was built once before");
+                let mut env = factory();
+                while trainer.next_step() != Step::Done {
+                    let before = trainer.checkpoints().len();
+                    trainer
+                        .step(&mut env, &factory, &mut NoObserver)
+                        .map_err(trainer_err)?;
+                    if trainer.checkpoints().len() > before {
+                        if let Some(m) = trainer.model() {
+                            let path = cdir.join(format!("model-checkpoint-{before}.ron"));
+                            write_atomic(&path, &m.to_ron().map_err(io)?).map_err(io)?;
+                        }
+                    }
+                    write_atomic(&state, &trainer.save().map_err(trainer_err)?).map_err(io)?;
+                    let done = trainer.exploration().len()
+                        + trainer.training().len()
+                        + trainer.checkpoints().len()
+                        + usize::from(trainer.model().is_some())
+                        + usize::from(trainer.demonstration_baseline().is_some());
+                    tick(done, total);
+                }
+                Ok(())
+            }};
+        }
+        match robot {
+            RobotKind::Floating => go!(|t: &Task| t.floating_env()),
+            RobotKind::Sawyer => go!(|t: &Task| t.sawyer_env()),
+        }
+    };
+    // Build one environment up front so that a broken task fails clearly, not in a worker.
+    match robot {
+        RobotKind::Floating => drop(task.floating_env()?),
+        RobotKind::Sawyer => drop(task.sawyer_env()?),
+    }
+    run(&mut trainer)?;
+    write_atomic(
+        &cdir.join("library.ron"),
+        &trainer.library().to_ron().map_err(io)?,
+    )
+    .map_err(io)?;
+    write_atomic(&cdir.join("episodes.csv"), &episodes_csv(&trainer)).map_err(io)?;
+    write_atomic(&cdir.join("done"), "").map_err(io)
+}
+
+/// Every episode of a run: phase, checkpoint, episode, environment seed, end, success,
+/// duration, return, skills executed (space-separated ids), skills generated.
+pub fn episodes_csv(t: &Trainer) -> String {
+    let seed = t.config().params().seed;
+    let mut s = String::from(
+        "phase,checkpoint,episode,env_seed,end,success,duration_s,return,skills,generated\n",
+    );
+    let mut row = |phase: &str, checkpoint: String, r: &recovery::EpisodeRecord| {
+        let ids = |v: &[funnel_core::SkillId]| {
+            v.iter()
+                .map(|k| k.0.to_string())
+                .collect::<Vec<_>>()
+                .join(" ")
+        };
+        let end = match &r.end {
+            recovery::EpisodeEnd::EnvironmentError { .. } => "environment_error".to_string(),
+            e => format!("{e:?}").to_lowercase(),
+        };
+        s.push_str(&format!(
+            "{phase},{checkpoint},{},{},{end},{},{:.3},{:.4},{},{}\n",
+            r.episode,
+            environment_seed(seed, r.phase, r.episode),
+            r.success(),
+            r.duration,
+            r.total_reward,
+            ids(&r.skills),
+            ids(&r.generated)
+        ));
+    };
+    for r in t.exploration() {
+        row("exploration", String::new(), r);
+    }
+    for r in t.training() {
+        row("training", String::new(), r);
+    }
+    if let Some(e) = t.demonstration_baseline() {
+        for r in &e.episodes {
+            row("demonstration", String::new(), r);
+        }
+    }
+    for c in t.checkpoints() {
+        for r in &c.evaluation.episodes {
+            row("evaluation", c.training_episodes.to_string(), r);
+        }
+    }
+    s
+}
+
+/// The header of `summary.csv`.
+pub const SUMMARY_HEADER: &str =
+    "task,robot,condition,policy,checkpoint,run,episodes,successes,success_rate,mean_time_s";
+
+/// Rebuilds `DIR/summary.csv` from every finished run in `DIR/runs` (all shards): the
+/// demonstration (`demo`, checkpoint 0), the initial model (`mdp`, checkpoint 0) and the model
+/// with recovery skills (`mdp_recovery`) at every later checkpoint (training episodes done).
+pub fn write_summary(exp: &Experiment, dir: &Path) -> Result<usize, ProtocolError> {
+    let mut rows = vec![SUMMARY_HEADER.to_string()];
+    let mut finished = 0;
+    for cell in exp.cells() {
+        let cdir = dir.join("runs").join(exp.cell_name(&cell));
+        if !cdir.join("done").exists() {
+            continue;
+        }
+        let text = std::fs::read_to_string(cdir.join("state.ron")).map_err(io)?;
+        let t = Trainer::load(&text).map_err(|source| ProtocolError::Trainer {
+            cell: exp.cell_name(&cell),
+            source,
+        })?;
+        finished += 1;
+        let prefix = format!(
+            "{},{},{}",
+            exp.tasks[cell.task],
+            exp.robot.name(),
+            cell.condition.name()
+        );
+        let mut push = |policy: &str, checkpoint: usize, e: &recovery::Evaluation| {
+            rows.push(format!(
+                "{prefix},{policy},{checkpoint},{},{},{},{:.4},{:.3}",
+                cell.run,
+                e.episodes.len(),
+                e.successes(),
+                e.success_rate(),
+                e.mean_duration()
+            ));
+        };
+        if let Some(e) = t.demonstration_baseline() {
+            push("demo", 0, e);
+        }
+        for c in t.checkpoints() {
+            let policy = if c.index == 0 { "mdp" } else { "mdp_recovery" };
+            push(policy, c.training_episodes, &c.evaluation);
+        }
+    }
+    let mut text = rows.join("\n");
+    text.push('\n');
+    write_atomic(&dir.join("summary.csv"), &text).map_err(io)?;
+    Ok(finished)
+}

@@ -1,0 +1,128 @@
+//! The protocol on disk: summary rows, reruns that skip finished runs, refusal of a different
+//! experiment in the same folder, resume after an interruption, and shards that add up.
+
+use std::path::{Path, PathBuf};
+
+use experiments::protocol::{
+    Cell, Condition, Experiment, ProtocolError, SUMMARY_HEADER, run_cell, write_summary,
+};
+use experiments::task::{RobotKind, Task};
+use recovery::{NoObserver, Step, Trainer, TrainerParams};
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!(
+        "experiments-protocol-{}-{name}",
+        std::process::id()
+    ));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+/// A tiny experiment on the Maze: 3 exploration episodes, 2 training episodes, a checkpoint
+/// every episode, 3 evaluation episodes, 2 runs, both conditions.
+fn tiny() -> Experiment {
+    let params = TrainerParams {
+        exploration_episodes: 3,
+        checkpoint_every: 1,
+        evaluation_episodes: 3,
+        ..TrainerParams::default()
+    };
+    Experiment {
+        tasks: vec!["maze".into()],
+        robot: RobotKind::Floating,
+        conditions: vec![Condition::ContactModes, Condition::NoContactModes],
+        runs: 2,
+        seed: 9,
+        params,
+        training_episodes: vec![2],
+    }
+}
+
+fn run_all(exp: &Experiment, cells: &[Cell], dir: &Path) {
+    let task = Task::named("maze").unwrap();
+    exp.claim(dir).unwrap();
+    for c in cells {
+        run_cell(exp, c, &task, dir, &|_, _| {}).unwrap();
+    }
+    write_summary(exp, dir).unwrap();
+}
+
+fn read(p: &Path) -> String {
+    std::fs::read_to_string(p).unwrap()
+}
+
+#[test]
+fn summary_rerun_mismatch_resume_and_shards() {
+    let exp = tiny();
+    let a = tmp("a");
+    run_all(&exp, &exp.cells(), &a);
+    let summary = read(&a.join("summary.csv"));
+    let lines: Vec<&str> = summary.lines().collect();
+    assert_eq!(lines[0], SUMMARY_HEADER);
+    // Per run: demo, mdp at 0, mdp_recovery at 1 and 2 training episodes.
+    assert_eq!(lines.len(), 1 + 4 * 4, "{summary}");
+    assert!(
+        lines
+            .iter()
+            .any(|l| l.starts_with("maze,floating,no_contact_modes,mdp_recovery,2,1,3,"))
+    );
+    // Same seeds in both conditions: the demonstration rows are identical.
+    let demo = |cond: &str, run: usize| {
+        lines
+            .iter()
+            .find(|l| l.starts_with(&format!("maze,floating,{cond},demo,0,{run},")))
+            .unwrap()
+            .split(',')
+            .skip(5)
+            .collect::<Vec<_>>()
+            .join(",")
+    };
+    assert_eq!(demo("contact_modes", 0), demo("no_contact_modes", 0));
+
+    // A rerun skips finished runs and rewrites the same summary.
+    let episodes = read(&a.join("runs/maze-floating-contact_modes-run1/episodes.csv"));
+    run_all(&exp, &exp.cells(), &a);
+    assert_eq!(read(&a.join("summary.csv")), summary);
+
+    // Another experiment in the same folder is refused, and nothing there changes.
+    let mut other = tiny();
+    other.runs = 3;
+    assert!(matches!(
+        other.claim(&a),
+        Err(ProtocolError::Mismatch { .. })
+    ));
+    assert_eq!(read(&a.join("summary.csv")), summary);
+
+    // Resume: a run interrupted after a few steps (its state saved, as run_cell does after
+    // every step) finishes with exactly the same episodes as an uninterrupted one.
+    let b = tmp("b");
+    exp.claim(&b).unwrap();
+    let cell = Cell {
+        task: 0,
+        condition: Condition::ContactModes,
+        run: 1,
+    };
+    let task = Task::named("maze").unwrap();
+    let mut t = Trainer::new(
+        exp.cell_params(&cell).check().unwrap(),
+        task.demonstration(),
+    )
+    .unwrap();
+    let factory = || task.floating_env().unwrap();
+    let mut env = factory();
+    for _ in 0..6 {
+        assert_ne!(t.next_step(), Step::Done);
+        t.step(&mut env, &factory, &mut NoObserver).unwrap();
+    }
+    let cdir = b.join("runs").join(exp.cell_name(&cell));
+    std::fs::create_dir_all(&cdir).unwrap();
+    std::fs::write(cdir.join("state.ron"), t.save().unwrap()).unwrap();
+    run_cell(&exp, &cell, &task, &b, &|_, _| {}).unwrap();
+    assert_eq!(read(&cdir.join("episodes.csv")), episodes);
+
+    // Shards 1/2 and 2/2 in one folder give the unsharded summary.
+    let c = tmp("c");
+    run_all(&exp, &exp.shard(1, 2), &c);
+    run_all(&exp, &exp.shard(2, 2), &c);
+    assert_eq!(read(&c.join("summary.csv")), summary);
+}
