@@ -500,7 +500,7 @@ fn main() {
     // then backtrack to the previous demonstrated goal and execute the rest of the
     // demonstration (same random stream, so the recovery skills are noisy too).
     println!(
-        "\n== recovery check: after the erroneous skill k, redo skill k-1's goal, then skills k..4"
+        "\n== recovery check: after the erroneous skill k, redo skill k-1's goal (the approach after a pull-out), then the rest"
     );
     let mut rec: Vec<(&str, usize, usize)> = Vec::new();
     for (ep, (_, c, _)) in episodes.iter().enumerate() {
@@ -512,8 +512,11 @@ fn main() {
             "pulled out of the cavity by the seat" => 3,
             _ => continue,
         };
+        // One step back; a key pulled out by the seat is above the plate, where one step
+        // back (the slide goal) lands it on the plate, so it goes back to the approach.
+        let back = if k == 3 { 0 } else { k - 1 };
         let mut seq: Vec<usize> = (0..=k).collect();
-        seq.extend(k - 1..4);
+        seq.extend(back..4);
         let (steps, _) = run(&mut w, ep as u64, &seq);
         let ok = classify(&steps) == "success";
         match rec.iter_mut().find(|r| r.0 == *c) {
