@@ -367,10 +367,11 @@ fn main() {
         for (i, name) in NAMES.iter().enumerate() {
             let mut d = Vec::new();
             let mut dm = Vec::new();
+            let mut dz = Vec::new();
             for (steps, cl, _) in episodes.iter().filter(|e| e.1 == *c) {
                 let _ = cl;
                 let Some(s) = steps.get(i) else { continue };
-                let best = episodes
+                let pairs: Vec<(f64, f64)> = episodes
                     .iter()
                     .filter(|e| e.1 == "success")
                     .filter_map(|e| e.0.get(i))
@@ -379,7 +380,11 @@ fn main() {
                         let dmv = [s.m[0] - q.m[0], s.m[1] - q.m[1], s.m[2] - q.m[2]];
                         (norm(&dp), norm(&dmv))
                     })
-                    .min_by(|a, b| a.0.total_cmp(&b.0));
+                    .collect();
+                let best = pairs.iter().copied().min_by(|a, b| a.0.total_cmp(&b.0));
+                if let Some(z) = pairs.iter().map(|(a, b)| a + b).min_by(f64::total_cmp) {
+                    dz.push(z);
+                }
                 if let Some((a, b)) = best {
                     d.push(a);
                     dm.push(b);
@@ -389,16 +394,18 @@ fn main() {
                 continue;
             }
             let within = d.iter().filter(|&&v| v < 2.0).count() as f64 / d.len() as f64;
+            let within_z = dz.iter().filter(|&&v| v < 2.0).count() as f64 / dz.len().max(1) as f64;
             d.sort_by(f64::total_cmp);
             dm.sort_by(f64::total_cmp);
             println!(
-                "{c:<46} after {}:{:<9} n={:<4} dist {:5.2}  o_m diff {:4.2}  within 2 cm {:4.2}",
+                "{c:<46} after {}:{:<9} n={:<4} dist {:5.2}  o_m diff {:4.2}  within 2 cm {:4.2}  D_z < 2 {:4.2}",
                 i + 1,
                 name,
                 d.len(),
                 d[d.len() / 2],
                 dm[dm.len() / 2],
-                within
+                within,
+                within_z
             );
         }
     }

@@ -7,4 +7,5 @@ pub mod log;
 #[cfg(feature = "renderer")]
 pub mod picture;
 pub mod protocol;
+pub mod report;
 pub mod task;

@@ -39,41 +39,20 @@ enum Command {
     },
     /// The paper's protocol on a grid of (task, condition, run): exploration, the initial
     /// model, training with recovery skills, frozen evaluations; results in DIR.
-    Run {
-        /// Task name or `all`.
-        #[arg(long, default_value = "all")]
-        task: String,
+    Run(RunArgs),
+    /// Every task, both conditions, the paper's episode counts and 10 runs (2 with --quick),
+    /// then `DIR/summary.csv` and `DIR/report.md`.
+    Paper {
         /// Robot.
         #[arg(long, value_enum, default_value = "floating")]
         robot: RobotKind,
-        /// Only the ablation without contact modes.
-        #[arg(long, conflicts_with = "both_conditions")]
-        no_contact_modes: bool,
-        /// Both conditions, with and without contact modes (paired runs).
+        /// Fewer runs (2) and evaluation episodes (30).
         #[arg(long)]
-        both_conditions: bool,
-        /// Runs per (task, condition). Paper: 10. Default 10, or 2 with --quick.
-        #[arg(long)]
-        runs: Option<usize>,
-        /// Base seed; run k uses seed + k.
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
-        /// Trainer parameters (RON, any subset of `recovery::TrainerParams`).
-        #[arg(long)]
-        config: Option<PathBuf>,
-        /// Training episodes for every task (default: the paper's 40 / 100 / 100).
-        #[arg(long)]
-        training: Option<usize>,
+        quick: bool,
         /// Results folder.
         #[arg(long, default_value = "results")]
         out: PathBuf,
-        /// Fewer runs (2) and evaluation episodes (30): minutes instead of hours.
-        #[arg(long)]
-        quick: bool,
-        /// Run only the I-th of N slices of the grid (1-based), e.g. for a Slurm array.
-        #[arg(long)]
-        shard: Option<String>,
-        /// Worker threads (0: one per core). Results do not depend on it.
+        /// Worker threads (0: one per core).
         #[arg(long, default_value_t = 0)]
         threads: usize,
     },
@@ -124,6 +103,46 @@ enum Command {
         #[arg(long)]
         experiences: Option<PathBuf>,
     },
+}
+
+#[derive(clap::Args, Clone)]
+struct RunArgs {
+    /// Task name or `all`.
+    #[arg(long, default_value = "all")]
+    task: String,
+    /// Robot.
+    #[arg(long, value_enum, default_value = "floating")]
+    robot: RobotKind,
+    /// Only the ablation without contact modes.
+    #[arg(long, conflicts_with = "both_conditions")]
+    no_contact_modes: bool,
+    /// Both conditions, with and without contact modes (paired runs).
+    #[arg(long)]
+    both_conditions: bool,
+    /// Runs per (task, condition). Paper: 10. Default 10, or 2 with --quick.
+    #[arg(long)]
+    runs: Option<usize>,
+    /// Base seed; run k uses seed + k.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Trainer parameters (RON, any subset of `recovery::TrainerParams`).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Training episodes for every task (default: the paper's 40 / 100 / 100).
+    #[arg(long)]
+    training: Option<usize>,
+    /// Results folder.
+    #[arg(long, default_value = "results")]
+    out: PathBuf,
+    /// Fewer runs (2) and evaluation episodes (30): minutes instead of hours.
+    #[arg(long)]
+    quick: bool,
+    /// Run only the I-th of N slices of the grid (1-based), e.g. for a Slurm array.
+    #[arg(long)]
+    shard: Option<String>,
+    /// Worker threads (0: one per core). Results do not depend on it.
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
 }
 
 type BoxError = Box<dyn std::error::Error>;
@@ -178,6 +197,126 @@ fn pictures(_task: &str, _out: &std::path::Path) -> Result<(), BoxError> {
          scripts/install-render-deps)"
             .into(),
     )
+}
+
+fn run_protocol(args: RunArgs) -> Result<(), BoxError> {
+    let RunArgs {
+        task,
+        robot,
+        no_contact_modes,
+        both_conditions,
+        runs,
+        seed,
+        config,
+        training,
+        out,
+        quick,
+        shard,
+        threads,
+    } = args;
+    let tasks: Vec<String> = if task == "all" {
+        TASKS.iter().map(|s| s.to_string()).collect()
+    } else {
+        vec![task]
+    };
+    let loaded = tasks
+        .iter()
+        .map(|t| load_task(t))
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut params = match &config {
+        Some(p) => ron::from_str::<recovery::TrainerParams>(&read(p)?).map_err(|e| {
+            format!(
+                "{}:{}:{}: {}",
+                p.display(),
+                e.span.start.line,
+                e.span.start.col,
+                e.code
+            )
+        })?,
+        None => recovery::TrainerParams::default(),
+    };
+    if quick {
+        params.evaluation_episodes = 30;
+    }
+    let conditions = if both_conditions {
+        vec![Condition::ContactModes, Condition::NoContactModes]
+    } else if no_contact_modes {
+        vec![Condition::NoContactModes]
+    } else {
+        vec![Condition::ContactModes]
+    };
+    let exp = Experiment {
+        training_episodes: tasks
+            .iter()
+            .map(|t| training.unwrap_or_else(|| protocol::paper_training_episodes(t)))
+            .collect(),
+        tasks,
+        robot,
+        conditions,
+        runs: runs.unwrap_or(if quick { 2 } else { 10 }),
+        seed,
+        params,
+    };
+    // Validate every cell's parameters before anything runs.
+    for c in exp.cells() {
+        exp.cell_params(&c).check().map_err(|e| {
+            let where_ = config
+                .as_ref()
+                .map_or("parameters".to_string(), |p| p.display().to_string());
+            format!("{where_}: {e}")
+        })?;
+    }
+    let cells = match &shard {
+        Some(s) => {
+            let (i, n) = protocol::parse_shard(s)?;
+            exp.shard(i, n)
+        }
+        None => exp.cells(),
+    };
+    exp.claim(&out)?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()?;
+    let bar = indicatif::ProgressBar::new(0);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:40}] {pos}/{len} steps {msg}",
+        )
+        .map_err(|e| e.to_string())?,
+    );
+    let total: usize = cells
+        .iter()
+        .map(|c| {
+            let p = exp.cell_params(c);
+            p.exploration_episodes
+                + p.training_episodes
+                + 2
+                + p.training_episodes.div_ceil(p.checkpoint_every)
+                + 1
+        })
+        .sum();
+    bar.set_length(total as u64);
+    bar.set_message(format!("{} runs", cells.len()));
+    let started = std::time::Instant::now();
+    let results: Vec<Result<(), protocol::ProtocolError>> = pool.install(|| {
+        use rayon::prelude::*;
+        cells
+            .par_iter()
+            .map(|c| protocol::run_cell(&exp, c, &loaded[c.task], &out, &|_, _| bar.inc(1)))
+            .collect()
+    });
+    bar.finish_and_clear();
+    for r in results {
+        r?;
+    }
+    let finished = protocol::write_summary(&exp, &out)?;
+    println!(
+        "{} runs of this shard done in {:.0} s; {finished} finished runs in {}",
+        cells.len(),
+        started.elapsed().as_secs_f64(),
+        out.join("summary.csv").display()
+    );
+    Ok(())
 }
 
 fn load_task(name: &str) -> Result<Task, BoxError> {
@@ -242,122 +381,34 @@ fn run(cli: Cli) -> Result<(), BoxError> {
             }
         }
         Command::Pictures { task, out } => pictures(&task, &out)?,
-        Command::Run {
-            task,
+        Command::Run(args) => run_protocol(args)?,
+        Command::Paper {
             robot,
-            no_contact_modes,
-            both_conditions,
-            runs,
-            seed,
-            config,
-            training,
-            out,
             quick,
-            shard,
+            out,
             threads,
         } => {
-            let tasks: Vec<String> = if task == "all" {
-                TASKS.iter().map(|s| s.to_string()).collect()
-            } else {
-                vec![task]
-            };
-            let loaded = tasks
-                .iter()
-                .map(|t| load_task(t))
-                .collect::<Result<Vec<_>, _>>()?;
-            let mut params = match &config {
-                Some(p) => ron::from_str::<recovery::TrainerParams>(&read(p)?).map_err(|e| {
-                    format!(
-                        "{}:{}:{}: {}",
-                        p.display(),
-                        e.span.start.line,
-                        e.span.start.col,
-                        e.code
-                    )
-                })?,
-                None => recovery::TrainerParams::default(),
-            };
-            if quick {
-                params.evaluation_episodes = 30;
-            }
-            let conditions = if both_conditions {
-                vec![Condition::ContactModes, Condition::NoContactModes]
-            } else if no_contact_modes {
-                vec![Condition::NoContactModes]
-            } else {
-                vec![Condition::ContactModes]
-            };
-            let exp = Experiment {
-                training_episodes: tasks
-                    .iter()
-                    .map(|t| training.unwrap_or_else(|| protocol::paper_training_episodes(t)))
-                    .collect(),
-                tasks,
-                robot,
-                conditions,
-                runs: runs.unwrap_or(if quick { 2 } else { 10 }),
-                seed,
-                params,
-            };
-            // Validate every cell's parameters before anything runs.
-            for c in exp.cells() {
-                exp.cell_params(&c).check().map_err(|e| {
-                    let where_ = config
-                        .as_ref()
-                        .map_or("parameters".to_string(), |p| p.display().to_string());
-                    format!("{where_}: {e}")
-                })?;
-            }
-            let cells = match &shard {
-                Some(s) => {
-                    let (i, n) = protocol::parse_shard(s)?;
-                    exp.shard(i, n)
-                }
-                None => exp.cells(),
-            };
-            exp.claim(&out)?;
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(threads)
-                .build()?;
-            let bar = indicatif::ProgressBar::new(0);
-            bar.set_style(
-                indicatif::ProgressStyle::with_template(
-                    "{elapsed_precise} [{bar:40}] {pos}/{len} steps {msg}",
-                )
-                .map_err(|e| e.to_string())?,
-            );
-            let total: usize = cells
-                .iter()
-                .map(|c| {
-                    let p = exp.cell_params(c);
-                    p.exploration_episodes
-                        + p.training_episodes
-                        + 2
-                        + p.training_episodes.div_ceil(p.checkpoint_every)
-                        + 1
-                })
-                .sum();
-            bar.set_length(total as u64);
-            bar.set_message(format!("{} runs", cells.len()));
             let started = std::time::Instant::now();
-            let results: Vec<Result<(), protocol::ProtocolError>> = pool.install(|| {
-                use rayon::prelude::*;
-                cells
-                    .par_iter()
-                    .map(|c| protocol::run_cell(&exp, c, &loaded[c.task], &out, &|_, _| bar.inc(1)))
-                    .collect()
-            });
-            bar.finish_and_clear();
-            for r in results {
-                r?;
-            }
-            let finished = protocol::write_summary(&exp, &out)?;
-            println!(
-                "{} runs of this shard done in {:.0} s; {finished} finished runs in {}",
-                cells.len(),
-                started.elapsed().as_secs_f64(),
-                out.join("summary.csv").display()
-            );
+            let args = RunArgs {
+                task: "all".into(),
+                robot,
+                no_contact_modes: false,
+                both_conditions: true,
+                runs: None,
+                seed: 0,
+                config: None,
+                training: None,
+                out: out.clone(),
+                quick,
+                shard: None,
+                threads,
+            };
+            run_protocol(args)?;
+            let text = read(&out.join("summary.csv"))?;
+            let rows = experiments::report::parse_summary(&text)?;
+            let report = experiments::report::report(&rows, Some(started.elapsed().as_secs_f64()));
+            log::write_atomic(&out.join("report.md"), &report)?;
+            print!("{report}");
         }
         Command::Inspect {
             model,

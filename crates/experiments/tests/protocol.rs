@@ -126,3 +126,32 @@ fn summary_rerun_mismatch_resume_and_shards() {
     run_all(&exp, &exp.shard(2, 2), &c);
     assert_eq!(read(&c.join("summary.csv")), summary);
 }
+
+#[test]
+fn report_reads_the_summary_and_pairs_conditions() {
+    use experiments::report::{parse_summary, report};
+    let text = format!(
+        "{SUMMARY_HEADER}\n\
+         maze,floating,contact_modes,demo,0,0,10,7,0.7000,20.0\n\
+         maze,floating,contact_modes,mdp,0,0,10,8,0.8000,20.0\n\
+         maze,floating,contact_modes,mdp_recovery,40,0,10,10,1.0000,20.0\n\
+         maze,floating,contact_modes,mdp_recovery,40,1,10,9,0.9000,20.0\n\
+         maze,floating,no_contact_modes,mdp_recovery,40,0,10,8,0.8000,20.0\n\
+         maze,floating,no_contact_modes,mdp_recovery,40,1,10,9,0.9000,20.0\n"
+    );
+    let rows = parse_summary(&text).unwrap();
+    assert_eq!(rows.len(), 6);
+    let r = report(&rows, None);
+    // Final with modes: runs 1.0 and 0.9 -> 95.0 ± 7.1; paired differences +20 and 0 points.
+    assert!(r.contains("95.0 ± 7.1"), "{r}");
+    assert!(
+        r.contains("| maze | floating | 2 | +10.0 | 14.1 | 10.0 |"),
+        "{r}"
+    );
+    assert!(parse_summary("task,run\n").is_err());
+    assert!(
+        parse_summary(&format!("{SUMMARY_HEADER}\nmaze,floating\n"))
+            .unwrap_err()
+            .contains(":2:")
+    );
+}

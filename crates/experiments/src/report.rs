@@ -1,0 +1,180 @@
+//! `DIR/report.md`: our success rates beside the paper's, from `summary.csv`.
+
+use std::collections::BTreeMap;
+
+/// The paper's figures (Sec. V-B): demonstration and with recovery skills, per task.
+pub const PAPER: [(&str, f64, f64); 3] = [
+    ("maze", 70.0, 96.1),
+    ("keyhole", 62.0, 94.6),
+    ("drawer", 78.0, 95.1),
+];
+
+/// One parsed row of `summary.csv`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Row {
+    /// Task.
+    pub task: String,
+    /// Robot.
+    pub robot: String,
+    /// Condition.
+    pub condition: String,
+    /// `demo`, `mdp` or `mdp_recovery`.
+    pub policy: String,
+    /// Training episodes done.
+    pub checkpoint: usize,
+    /// Run index.
+    pub run: usize,
+    /// Evaluation episodes.
+    pub episodes: usize,
+    /// Success rate.
+    pub success_rate: f64,
+}
+
+/// Parses `summary.csv` text (the header of [`crate::protocol::SUMMARY_HEADER`]).
+pub fn parse_summary(text: &str) -> Result<Vec<Row>, String> {
+    let mut lines = text.lines();
+    match lines.next() {
+        Some(h) if h == crate::protocol::SUMMARY_HEADER => {}
+        other => return Err(format!("summary.csv: unexpected header {other:?}")),
+    }
+    lines
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+        .map(|(i, l)| {
+            let f: Vec<&str> = l.split(',').collect();
+            let bad = |what: &str| format!("summary.csv:{}: {what}", i + 2);
+            if f.len() != 10 {
+                return Err(bad("expected 10 fields"));
+            }
+            Ok(Row {
+                task: f[0].into(),
+                robot: f[1].into(),
+                condition: f[2].into(),
+                policy: f[3].into(),
+                checkpoint: f[4].parse().map_err(|_| bad("checkpoint"))?,
+                run: f[5].parse().map_err(|_| bad("run"))?,
+                episodes: f[6].parse().map_err(|_| bad("episodes"))?,
+                success_rate: f[8].parse().map_err(|_| bad("success_rate"))?,
+            })
+        })
+        .collect()
+}
+
+fn mean_sd(v: &[f64]) -> (f64, f64) {
+    let n = v.len() as f64;
+    let m = v.iter().sum::<f64>() / n.max(1.0);
+    let var = if v.len() > 1 {
+        v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / (n - 1.0)
+    } else {
+        0.0
+    };
+    (m, var.sqrt())
+}
+
+/// The report: per task and condition, the demonstration, the initial model and the final
+/// model with recovery skills (mean ± sd over runs, in %), the paper's figures beside them,
+/// the paired effect of contact modes, and the mean failure rates.
+pub fn report(rows: &[Row], wall_time_s: Option<f64>) -> String {
+    let mut s = String::from("# Results: ours beside the paper's\n\n");
+    s.push_str("Success rates in %, mean ± sd over runs; each evaluation has the number of episodes shown.\n\n");
+    s.push_str("| task | robot | condition | runs | eval episodes | demo | initial MDP | MDP + recovery (final) | paper demo | paper MDP + recovery |\n|---|---|---|---|---|---|---|---|---|---|\n");
+    type Key = (String, String, String);
+    let mut groups: BTreeMap<Key, Vec<&Row>> = BTreeMap::new();
+    for r in rows {
+        groups
+            .entry((r.task.clone(), r.robot.clone(), r.condition.clone()))
+            .or_default()
+            .push(r);
+    }
+    let mut finals: BTreeMap<Key, BTreeMap<usize, f64>> = BTreeMap::new();
+    let mut fail = (Vec::new(), Vec::new());
+    for ((task, robot, cond), rs) in &groups {
+        let pick = |policy: &str, checkpoint: Option<usize>| -> Vec<f64> {
+            rs.iter()
+                .filter(|r| r.policy == policy && checkpoint.is_none_or(|c| r.checkpoint == c))
+                .map(|r| r.success_rate)
+                .collect()
+        };
+        let last = rs
+            .iter()
+            .filter(|r| r.policy == "mdp_recovery")
+            .map(|r| r.checkpoint)
+            .max();
+        let fin: BTreeMap<usize, f64> = rs
+            .iter()
+            .filter(|r| r.policy == "mdp_recovery" && Some(r.checkpoint) == last)
+            .map(|r| (r.run, r.success_rate))
+            .collect();
+        let f: Vec<f64> = fin.values().copied().collect();
+        let d = pick("demo", None);
+        let m = pick("mdp", None);
+        let fmt = |v: &[f64]| {
+            if v.is_empty() {
+                "-".to_string()
+            } else {
+                let (m, sd) = mean_sd(v);
+                format!("{:.1} ± {:.1}", 100.0 * m, 100.0 * sd)
+            }
+        };
+        let paper = PAPER.iter().find(|p| p.0 == task);
+        let eval = rs.first().map_or(0, |r| r.episodes);
+        s.push_str(&format!(
+            "| {task} | {robot} | {cond} | {} | {eval} | {} | {} | {} | {} | {} |\n",
+            d.len(),
+            fmt(&d),
+            fmt(&m),
+            fmt(&f),
+            paper.map_or("-".into(), |p| format!("{:.1}", p.1)),
+            paper.map_or("-".into(), |p| if cond == "contact_modes" {
+                format!("{:.1}", p.2)
+            } else {
+                "-".into()
+            }),
+        ));
+        if cond == "contact_modes" && !d.is_empty() && !f.is_empty() {
+            fail.0.push(1.0 - mean_sd(&d).0);
+            fail.1.push(1.0 - mean_sd(&f).0);
+        }
+        finals.insert((task.clone(), robot.clone(), cond.clone()), fin);
+    }
+    if !fail.0.is_empty() {
+        s.push_str(&format!(
+            "\nMean failure rate over the tasks with contact modes: demonstration {:.1} % → with recovery skills {:.1} % (paper: 30.0 % → 4.7 %).\n",
+            100.0 * mean_sd(&fail.0).0,
+            100.0 * mean_sd(&fail.1).0
+        ));
+    }
+    s.push_str("\n## Contact modes: paired difference (with − without), final checkpoint\n\nSame run seeds, hence the same exploration data and evaluation episodes, in both conditions.\n\n| task | robot | runs | mean difference (points) | sd | standard error |\n|---|---|---|---|---|---|\n");
+    for ((task, robot, cond), with) in &finals {
+        if cond != "contact_modes" {
+            continue;
+        }
+        let Some(without) = finals.get(&(task.clone(), robot.clone(), "no_contact_modes".into()))
+        else {
+            continue;
+        };
+        let diffs: Vec<f64> = with
+            .iter()
+            .filter_map(|(run, a)| without.get(run).map(|b| 100.0 * (a - b)))
+            .collect();
+        if diffs.is_empty() {
+            continue;
+        }
+        let (m, sd) = mean_sd(&diffs);
+        s.push_str(&format!(
+            "| {task} | {robot} | {} | {m:+.1} | {sd:.1} | {:.1} |\n",
+            diffs.len(),
+            sd / (diffs.len() as f64).sqrt()
+        ));
+    }
+    let episodes: usize = rows.iter().map(|r| r.episodes).sum();
+    s.push_str(&format!(
+        "\nEvaluation episodes in this summary: {episodes}.\n"
+    ));
+    if let Some(t) = wall_time_s {
+        s.push_str(&format!(
+            "Wall time of the command that wrote this report: {t:.0} s.\n"
+        ));
+    }
+    s
+}
