@@ -361,7 +361,7 @@ fn main() {
     // the nearest nominal end state of the same skill (successful episodes) and the o_m
     // difference to that state.
     println!(
-        "\n== errors vs nearest nominal state after the same skill (median pose distance cm, median |o_m diff|, share within 2 cm)"
+        "\n== errors vs nearest nominal state after the same skill (median pose distance cm, median |o_m diff|, share within 2 cm, share with D_z = |ds| + |do_m| < 2 to some nominal state)"
     );
     for (c, _) in classes.iter().filter(|(c, _)| *c != "success") {
         for (i, name) in NAMES.iter().enumerate() {
