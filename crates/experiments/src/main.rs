@@ -151,17 +151,22 @@ fn read(path: &PathBuf) -> Result<String, BoxError> {
     std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()).into())
 }
 
+fn read_ron<T: serde::de::DeserializeOwned>(path: &PathBuf) -> Result<T, BoxError> {
+    ron::from_str::<T>(&read(path)?).map_err(|e| {
+        format!(
+            "{}:{}:{}: {}",
+            path.display(),
+            e.span.start.line,
+            e.span.start.col,
+            e.code
+        )
+        .into()
+    })
+}
+
 fn load_config(path: Option<&PathBuf>, no_modes: bool) -> Result<FunnelConfig, BoxError> {
     let mut params = match path {
-        Some(p) => ron::from_str::<FunnelParams>(&read(p)?).map_err(|e| {
-            format!(
-                "{}:{}:{}: {}",
-                p.display(),
-                e.span.start.line,
-                e.span.start.col,
-                e.code
-            )
-        })?,
+        Some(p) => read_ron::<FunnelParams>(p)?,
         None => FunnelParams::default(),
     };
     if no_modes {
@@ -224,15 +229,7 @@ fn run_protocol(args: RunArgs) -> Result<(), BoxError> {
         .map(|t| load_task(t))
         .collect::<Result<Vec<_>, _>>()?;
     let mut params = match &config {
-        Some(p) => ron::from_str::<recovery::TrainerParams>(&read(p)?).map_err(|e| {
-            format!(
-                "{}:{}:{}: {}",
-                p.display(),
-                e.span.start.line,
-                e.span.start.col,
-                e.code
-            )
-        })?,
+        Some(p) => read_ron::<recovery::TrainerParams>(p)?,
         None => recovery::TrainerParams::default(),
     };
     if quick {

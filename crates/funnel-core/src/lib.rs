@@ -19,6 +19,7 @@ pub use error::FunnelError;
 pub use gaussian::{Gaussian, GaussianData};
 pub use model::{
     FitReport, Funnel, FunnelModel, MODEL_FORMAT_VERSION, QueryScratch, Region, RegionOrigin,
+    softmax_draw,
 };
 pub use params::{FunnelConfig, FunnelParams, QUpdate, SkillGate};
 pub use state::{

@@ -656,25 +656,7 @@ impl FunnelModel {
     ) -> Result<Option<SkillId>, FunnelError> {
         let temperature = self.config.temperature;
         let values = self.q_values(z, scratch)?;
-        if values.is_empty() {
-            return Ok(None);
-        }
-        let max = values
-            .iter()
-            .map(|&(_, v)| v)
-            .fold(f64::NEG_INFINITY, f64::max);
-        let total: f64 = values
-            .iter()
-            .map(|&(_, v)| ((v - max) / temperature).exp())
-            .sum();
-        let mut u = rng.random::<f64>() * total;
-        for &(s, v) in values {
-            u -= ((v - max) / temperature).exp();
-            if u <= 0.0 {
-                return Ok(Some(s));
-            }
-        }
-        Ok(values.last().map(|&(s, _)| s))
+        Ok(softmax_draw(values, temperature, rng))
     }
 
     /// The model as RON text (format version [`MODEL_FORMAT_VERSION`]).
@@ -750,6 +732,34 @@ impl FunnelModel {
         model.rebuild_index();
         Ok(model)
     }
+}
+
+/// Draws a skill from `softmax(Q / temperature)` over `values` with one uniform draw from
+/// `rng` (none if `values` is empty); if the largest value is not finite, the first skill.
+pub fn softmax_draw<R: Rng + ?Sized>(
+    values: &[(SkillId, f64)],
+    temperature: f64,
+    rng: &mut R,
+) -> Option<SkillId> {
+    let max = values
+        .iter()
+        .map(|&(_, v)| v)
+        .fold(f64::NEG_INFINITY, f64::max);
+    if !max.is_finite() {
+        return values.first().map(|&(s, _)| s);
+    }
+    let total: f64 = values
+        .iter()
+        .map(|&(_, v)| ((v - max) / temperature).exp())
+        .sum();
+    let mut u = rng.random::<f64>() * total;
+    for &(s, v) in values {
+        u -= ((v - max) / temperature).exp();
+        if u <= 0.0 {
+            return Some(s);
+        }
+    }
+    values.last().map(|&(s, _)| s)
 }
 
 fn argmax(v: &[f64]) -> usize {

@@ -123,9 +123,13 @@ impl Default for FunnelParams {
     }
 }
 
-macro_rules! setters {
-    ($($(#[$doc:meta])* $name:ident : $ty:ty),* $(,)?) => {
-        impl FunnelParams {
+/// Chained setters `fn field(self, value) -> Self` for a plain params struct (used by this
+/// crate's and `recovery`'s params types).
+#[doc(hidden)]
+#[macro_export]
+macro_rules! builder_setters {
+    ($target:ty { $($(#[$doc:meta])* $name:ident : $ty:ty),* $(,)? }) => {
+        impl $target {
             $(
                 $(#[$doc])*
                 #[must_use]
@@ -138,7 +142,7 @@ macro_rules! setters {
     };
 }
 
-setters! {
+builder_setters! { FunnelParams {
     /// Sets `eps_s`.
     eps_s: f64,
     /// Sets `eps_phi`.
@@ -183,7 +187,7 @@ setters! {
     successor_threshold: f64,
     /// Sets `p_gen`.
     p_gen: f64,
-}
+}}
 
 fn invalid(
     field: &'static str,

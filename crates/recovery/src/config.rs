@@ -84,22 +84,7 @@ impl Default for TrainerParams {
     }
 }
 
-macro_rules! setters {
-    ($($(#[$doc:meta])* $name:ident : $ty:ty),* $(,)?) => {
-        impl TrainerParams {
-            $(
-                $(#[$doc])*
-                #[must_use]
-                pub fn $name(mut self, value: $ty) -> Self {
-                    self.$name = value;
-                    self
-                }
-            )*
-        }
-    };
-}
-
-setters! {
+funnel_core::builder_setters! { TrainerParams {
     /// Sets `funnel`.
     funnel: FunnelParams,
     /// Sets `seed`.
@@ -124,7 +109,7 @@ setters! {
     candidate_filter: CandidateFilter,
     /// Sets `successor_weighting`.
     successor_weighting: SuccessorWeighting,
-}
+}}
 
 fn at_least_one(field: &'static str, v: usize) -> Result<(), RecoveryError> {
     if v == 0 {

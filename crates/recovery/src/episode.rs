@@ -227,34 +227,6 @@ pub(crate) enum Selection {
     SoftmaxAll,
 }
 
-/// Draws from `softmax(Q / temperature)` over `values` (the same single draw as
-/// `FunnelModel::sample`); `None` if `values` is empty.
-fn softmax_draw(
-    values: &[(SkillId, f64)],
-    temperature: f64,
-    rng: &mut ChaCha8Rng,
-) -> Option<SkillId> {
-    let max = values
-        .iter()
-        .map(|&(_, v)| v)
-        .fold(f64::NEG_INFINITY, f64::max);
-    if !max.is_finite() {
-        return values.first().map(|&(s, _)| s);
-    }
-    let total: f64 = values
-        .iter()
-        .map(|&(_, v)| ((v - max) / temperature).exp())
-        .sum();
-    let mut u = rng.random::<f64>() * total;
-    for &(s, v) in values {
-        u -= ((v - max) / temperature).exp();
-        if u <= 0.0 {
-            return Some(s);
-        }
-    }
-    values.last().map(|&(s, _)| s)
-}
-
 /// Runs a policy episode: each step, with probability `p_gen` (when `generation` is given)
 /// the heuristic proposes a recovery skill which is added to `library` and executed;
 /// otherwise, or when it proposes nothing, the policy selects a skill.
@@ -309,7 +281,7 @@ pub(crate) fn run_policy<E: SkillEnvironment>(
                     Selection::Softmax => model.sample(&z, rng, scratch)?,
                     Selection::SoftmaxAll => {
                         let values = model.q_values_with(&z, SkillGate::Literal, scratch)?;
-                        softmax_draw(values, model.config().temperature, rng)
+                        funnel_core::softmax_draw(values, model.config().temperature, rng)
                     }
                 };
                 pick.ok_or_else(|| RecoveryError::Invalid {
