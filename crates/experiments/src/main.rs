@@ -177,7 +177,7 @@ fn load_config(path: Option<&PathBuf>, no_modes: bool) -> Result<FunnelConfig, B
 }
 
 /// The shipped tasks, in the paper's order.
-const TASKS: [&str; 1] = ["maze"];
+const TASKS: [&str; 3] = ["maze", "keyhole", "drawer"];
 
 #[cfg(feature = "renderer")]
 fn pictures(task: &str, out: &std::path::Path) -> Result<(), BoxError> {

@@ -6,7 +6,7 @@ use std::path::Path;
 use experiments::calibrate::calibrate;
 use experiments::task::{Task, TaskError};
 
-const TASKS: [&str; 1] = ["maze"];
+const TASKS: [&str; 3] = ["maze", "keyhole", "drawer"];
 
 #[test]
 fn noise_free_demonstrations_reach_the_goal() {
