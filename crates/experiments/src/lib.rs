@@ -2,6 +2,7 @@
 #![warn(missing_docs)]
 
 pub mod calibrate;
+pub mod figures;
 pub mod inspect;
 pub mod log;
 #[cfg(feature = "renderer")]

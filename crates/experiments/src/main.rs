@@ -82,6 +82,12 @@ enum Command {
         #[arg(long)]
         contacts: bool,
     },
+    /// (Re)draw the figures (Fig. 5 and Fig. 6, PNG and SVG) from the results in DIR (all
+    /// shards merged) into DIR/figures.
+    Figures {
+        /// The results folder.
+        dir: PathBuf,
+    },
     /// Draw each task's scene (the paper's Fig. 4) as PNG into DIR: needs the `renderer`
     /// feature (`cargo run --release -p experiments --features renderer -- pictures`).
     Pictures {
@@ -199,7 +205,7 @@ fn pictures(task: &str, out: &std::path::Path) -> Result<(), BoxError> {
 fn pictures(_task: &str, _out: &std::path::Path) -> Result<(), BoxError> {
     Err(
         "this build has no renderer: rebuild with `--features renderer` (after \
-         scripts/install-render-deps)"
+         scripts/install-system-deps)"
             .into(),
     )
 }
@@ -316,6 +322,14 @@ fn run_protocol(args: RunArgs) -> Result<(), BoxError> {
     Ok(())
 }
 
+fn figures(dir: &std::path::Path) -> Result<Vec<PathBuf>, BoxError> {
+    let out = dir.join("figures");
+    std::fs::create_dir_all(&out).map_err(|e| format!("{}: {e}", out.display()))?;
+    let mut written = experiments::figures::fig5(dir, &out)?;
+    written.extend(experiments::figures::fig6(dir, &out)?);
+    Ok(written)
+}
+
 fn load_task(name: &str) -> Result<Task, BoxError> {
     let as_path = std::path::Path::new(name);
     Ok(if as_path.extension().is_some_and(|e| e == "ron") {
@@ -378,6 +392,11 @@ fn run(cli: Cli) -> Result<(), BoxError> {
             }
         }
         Command::Pictures { task, out } => pictures(&task, &out)?,
+        Command::Figures { dir } => {
+            for path in figures(&dir)? {
+                println!("wrote {}", path.display());
+            }
+        }
         Command::Run(args) => run_protocol(args)?,
         Command::Paper {
             robot,
@@ -406,6 +425,9 @@ fn run(cli: Cli) -> Result<(), BoxError> {
             let report = experiments::report::report(&rows, Some(started.elapsed().as_secs_f64()));
             log::write_atomic(&out.join("report.md"), &report)?;
             print!("{report}");
+            for path in figures(&out)? {
+                println!("wrote {}", path.display());
+            }
         }
         Command::Inspect {
             model,

@@ -79,6 +79,18 @@ fn summary_rerun_mismatch_resume_and_shards() {
     };
     assert_eq!(demo("contact_modes", 0), demo("no_contact_modes", 0));
 
+    // Figures from the results: Fig. 5 and Fig. 6 as PNG and SVG, not blank.
+    let figs = a.join("figures");
+    std::fs::create_dir_all(&figs).unwrap();
+    let mut files = experiments::figures::fig5(&a, &figs).unwrap();
+    files.extend(experiments::figures::fig6(&a, &figs).unwrap());
+    assert_eq!(files.len(), 4, "{files:?}");
+    for f in &files {
+        let len = std::fs::metadata(f).unwrap().len();
+        assert!(len > 5_000, "{}: {len} bytes", f.display());
+    }
+    assert!(read(&figs.join("fig5_maze_floating.svg")).contains("no contact modes"));
+
     // A rerun skips finished runs and rewrites the same summary.
     let episodes = read(&a.join("runs/maze-floating-contact_modes-run1/episodes.csv"));
     run_all(&exp, &exp.cells(), &a);

@@ -1,6 +1,6 @@
 //! Offscreen pictures of a world (feature `renderer`: mujoco-rs' renderer over headless EGL;
 //! on Debian the packages `libegl1 libegl-mesa0 libgl1-mesa-dri`, installed by
-//! `scripts/install-render-deps`).
+//! `scripts/install-system-deps`).
 
 use std::path::Path;
 
@@ -15,7 +15,7 @@ use crate::world::World;
 pub enum RenderError {
     /// The renderer could not be created or could not draw (no EGL display, buffer too small).
     #[error(
-        "rendering failed: {0} (headless rendering needs EGL: run scripts/install-render-deps; \
+        "rendering failed: {0} (headless rendering needs EGL: run scripts/install-system-deps; \
          pictures larger than the model's <visual><global offwidth/offheight> are refused)"
     )]
     Renderer(String),
