@@ -16,9 +16,17 @@ pub enum QUpdate {
     /// depends on the data: with the default `alpha = 0.5` it diverged in every run of the
     /// toy task (`docs/DECISIONS.md`, reported as [`crate::FunnelError::QDiverged`]).
     BatchGradient,
-    /// Batch averaging (default): every `q_i` moved by `alpha` times the weight-averaged TD
-    /// error of the experiences it explains. Reaches the fixed point.
+    /// Batch averaging of TD errors: every `q_i` moved by `alpha` times the weight-averaged
+    /// TD error of the experiences it explains. Solves the regression of the paper's rule;
+    /// with strongly overlapping funnels it can run away (values of 1e100 on the Drawer
+    /// without contact modes, docs/DECISIONS.md).
     BatchAverage,
+    /// Averaging of TD targets (default): every `q_i` moved by `alpha` towards the
+    /// weight-averaged target `r_t + gamma max Q(z'_t, .)` of the experiences it explains.
+    /// `Q` is a convex combination of the `q_i`, so this is value iteration with an averager,
+    /// a `gamma`-contraction: it always converges, to values between the smallest and the
+    /// largest discounted return. Equal to `BatchAverage` where funnels do not overlap.
+    TargetAverage,
 }
 
 /// Which skills are selectable in a state (DESIGN, open decision 2).
@@ -108,7 +116,7 @@ impl Default for FunnelParams {
             alpha: 0.5,
             tolerance: 1e-6,
             max_sweeps: 10_000,
-            q_update: QUpdate::BatchAverage,
+            q_update: QUpdate::TargetAverage,
             bootstrap_timeouts: true,
             gate: SkillGate::Region,
             novelty: true,

@@ -97,14 +97,18 @@ impl WeightMatrix {
     }
 
     #[inline]
-    fn td_error(&self, t: usize, q: &[f64], gamma: f64) -> f64 {
-        let target = self.reward[t]
+    fn target(&self, t: usize, q: &[f64], gamma: f64) -> f64 {
+        self.reward[t]
             + if self.bootstrap[t] {
                 gamma * self.v_next(t, q)
             } else {
                 0.0
-            };
-        target - self.q_input(t, q)
+            }
+    }
+
+    #[inline]
+    fn td_error(&self, t: usize, q: &[f64], gamma: f64) -> f64 {
+        self.target(t, q, gamma) - self.q_input(t, q)
     }
 }
 
@@ -146,6 +150,11 @@ pub fn fit_q(
         report.max_change = 0.0;
         return Ok(report);
     }
+    // Every return lies within max|r| / (1 - gamma) of zero; a value far outside that has run
+    // away (the fitted values are regression coefficients, so allow a wide margin).
+    let r_max = w.reward.iter().fold(0.0f64, |m, r| m.max(r.abs()));
+    let bound =
+        1e3 * (r_max / (1.0 - gamma)).max(1.0) + q.iter().fold(0.0f64, |m, v| m.max(v.abs()));
     for sweep in 1..=max_sweeps {
         prev.copy_from_slice(q);
         match rule {
@@ -155,6 +164,23 @@ pub fn fit_q(
                     let r = w.in_start[t]..w.in_start[t + 1];
                     for (&i, wt) in w.in_idx[r.clone()].iter().zip(&w.in_w[r]) {
                         q[i as usize] += delta * wt;
+                    }
+                }
+            }
+            QUpdate::TargetAverage => {
+                num.fill(0.0);
+                den.fill(0.0);
+                for t in 0..w.len() {
+                    let target = w.target(t, q, gamma);
+                    let r = w.in_start[t]..w.in_start[t + 1];
+                    for (&i, wt) in w.in_idx[r.clone()].iter().zip(&w.in_w[r]) {
+                        num[i as usize] += wt * target;
+                        den[i as usize] += wt;
+                    }
+                }
+                for i in 0..nf {
+                    if den[i] > 0.0 {
+                        q[i] += alpha * (num[i] / den[i] - q[i]);
                     }
                 }
             }
@@ -185,7 +211,7 @@ pub fn fit_q(
         for (a, b) in q.iter().zip(&prev) {
             max_change = max_change.max((a - b).abs());
         }
-        if !max_change.is_finite() || q.iter().any(|v| !v.is_finite()) {
+        if !max_change.is_finite() || q.iter().any(|v| !v.is_finite() || v.abs() > bound) {
             q.copy_from_slice(&prev);
             return Err(FunnelError::QDiverged { sweep });
         }

@@ -266,6 +266,35 @@ fn end_to_end_two_error_modes() {
 }
 
 #[test]
+fn target_averaging_keeps_values_within_the_range_of_returns() {
+    // Without contact modes B and E1 share poses, so their funnels overlap completely; the
+    // target-averaging update is a contraction whatever the overlap, and every value lies
+    // between the smallest and largest discounted return (rewards are in [-2, -1]).
+    for seed in 0..5u64 {
+        let data = two_error_task(seed);
+        for modes in [true, false] {
+            let cfg = FunnelParams::default()
+                .use_contact_modes(modes)
+                .check()
+                .unwrap();
+            assert_eq!(cfg.q_update, QUpdate::TargetAverage);
+            let (model, report) = FunnelModel::fit(&data, &cfg).unwrap();
+            assert!(
+                report.q_fit.converged,
+                "seed {seed} modes {modes}: {report:?}"
+            );
+            for f in model.funnels() {
+                assert!(
+                    f.q <= -1.0 + 1e-9 && f.q >= -2.0 / (1.0 - 0.95) - 1e-9,
+                    "seed {seed}: q {}",
+                    f.q
+                );
+            }
+        }
+    }
+}
+
+#[test]
 fn literal_gate_makes_every_skill_selectable_everywhere() {
     let data = two_error_task(1);
     let mut s = QueryScratch::default();

@@ -68,6 +68,9 @@ fn conditions() -> Vec<Condition> {
             funnel(p, |f| f.gate(SkillGate::Literal))
         }),
         ("novelty=off", |p| funnel(p, |f| f.novelty(false))),
+        ("q_update=BatchAverage", |p| {
+            funnel(p, |f| f.q_update(QUpdate::BatchAverage))
+        }),
         ("q_update=PerSample", |p| {
             funnel(p, |f| f.q_update(QUpdate::PerSample))
         }),
