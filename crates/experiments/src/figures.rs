@@ -56,6 +56,7 @@ fn panel<DB: DrawingBackend>(
     x_label: &str,
     y_label: &str,
     series: &[Series],
+    legend: SeriesLabelPosition,
 ) -> Result<(), String>
 where
     DB::ErrorType: 'static,
@@ -112,7 +113,7 @@ where
     }
     chart
         .configure_series_labels()
-        .position(SeriesLabelPosition::LowerRight)
+        .position(legend)
         .background_style(WHITE.mix(0.8))
         .border_style(BLACK)
         .draw()
@@ -221,6 +222,7 @@ where
             "training episodes",
             "success rate",
             &series,
+            SeriesLabelPosition::LowerLeft,
         )?;
     }
     Ok(())
@@ -349,6 +351,7 @@ where
         "time (s)",
         "share of episodes",
         &series,
+        SeriesLabelPosition::UpperLeft,
     )
 }
 
