@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use crate::report::{Row, parse_summary};
+use crate::report::{Row, mean_sd, parse_summary};
 
 /// What can go wrong drawing figures.
 #[derive(Debug, thiserror::Error)]
@@ -29,17 +29,6 @@ pub enum FigureError {
 const RED: RGBColor = RGBColor(214, 39, 40);
 const GREEN: RGBColor = RGBColor(44, 160, 44);
 const BLUE: RGBColor = RGBColor(31, 119, 180);
-
-fn mean_sd(v: &[f64]) -> (f64, f64) {
-    let n = v.len() as f64;
-    let m = v.iter().sum::<f64>() / n.max(1.0);
-    let var = if v.len() > 1 {
-        v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / (n - 1.0)
-    } else {
-        0.0
-    };
-    (m, var.sqrt())
-}
 
 /// One line of a panel: points (x, mean, sd).
 struct Series {

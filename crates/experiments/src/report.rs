@@ -60,7 +60,8 @@ pub fn parse_summary(text: &str) -> Result<Vec<Row>, String> {
         .collect()
 }
 
-fn mean_sd(v: &[f64]) -> (f64, f64) {
+/// Mean and sample standard deviation (0 for fewer than two values).
+pub fn mean_sd(v: &[f64]) -> (f64, f64) {
     let n = v.len() as f64;
     let m = v.iter().sum::<f64>() / n.max(1.0);
     let var = if v.len() > 1 {

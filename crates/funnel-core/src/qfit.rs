@@ -167,41 +167,30 @@ pub fn fit_q(
                     }
                 }
             }
-            QUpdate::TargetAverage => {
+            QUpdate::TargetAverage | QUpdate::BatchGradient | QUpdate::BatchAverage => {
+                // One pass accumulates, per funnel, the weighted sum of the targets (averager)
+                // or of the TD errors (regression forms), with the total weight.
                 num.fill(0.0);
                 den.fill(0.0);
                 for t in 0..w.len() {
-                    let target = w.target(t, q, gamma);
+                    let x = if rule == QUpdate::TargetAverage {
+                        w.target(t, q, gamma)
+                    } else {
+                        w.td_error(t, q, gamma)
+                    };
                     let r = w.in_start[t]..w.in_start[t + 1];
                     for (&i, wt) in w.in_idx[r.clone()].iter().zip(&w.in_w[r]) {
-                        num[i as usize] += wt * target;
-                        den[i as usize] += wt;
-                    }
-                }
-                for i in 0..nf {
-                    if den[i] > 0.0 {
-                        q[i] += alpha * (num[i] / den[i] - q[i]);
-                    }
-                }
-            }
-            QUpdate::BatchGradient | QUpdate::BatchAverage => {
-                num.fill(0.0);
-                den.fill(0.0);
-                for t in 0..w.len() {
-                    let delta = w.td_error(t, q, gamma);
-                    let r = w.in_start[t]..w.in_start[t + 1];
-                    for (&i, wt) in w.in_idx[r.clone()].iter().zip(&w.in_w[r]) {
-                        num[i as usize] += wt * delta;
+                        num[i as usize] += wt * x;
                         den[i as usize] += wt;
                     }
                 }
                 for i in 0..nf {
                     if den[i] > 0.0 {
                         q[i] += alpha
-                            * if rule == QUpdate::BatchAverage {
-                                num[i] / den[i]
-                            } else {
-                                num[i]
+                            * match rule {
+                                QUpdate::TargetAverage => num[i] / den[i] - q[i],
+                                QUpdate::BatchAverage => num[i] / den[i],
+                                _ => num[i],
                             };
                     }
                 }
