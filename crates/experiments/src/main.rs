@@ -234,6 +234,8 @@ fn run_protocol(args: RunArgs) -> Result<(), BoxError> {
         .iter()
         .map(|t| load_task(t))
         .collect::<Result<Vec<_>, _>>()?;
+    // A task given as a file path is named by its file's `name` (results folders, figures).
+    let tasks: Vec<String> = loaded.iter().map(|t| t.name().to_string()).collect();
     let mut params = match &config {
         Some(p) => read_ron::<recovery::TrainerParams>(p)?,
         None => recovery::TrainerParams::default(),

@@ -291,3 +291,43 @@ fn run_writes_a_summary_and_refuses_another_experiment_in_the_same_folder() {
     assert!(err.contains("tiny.ron") && err.contains("gamma"), "{err}");
     assert!(!d.join("never").exists());
 }
+
+#[test]
+fn a_task_given_by_path_is_named_by_its_file() {
+    let d = tmp("bypath");
+    let _ = std::fs::remove_dir_all(d.join("out"));
+    let cfg = d.join("tiny.ron");
+    std::fs::write(
+        &cfg,
+        "(exploration_episodes: 2, evaluation_episodes: 1, checkpoint_every: 1)",
+    )
+    .unwrap();
+    let task = experiments::task::tasks_dir().join("maze.ron");
+    let out = bin()
+        .args(["run", "--runs", "1", "--training", "1", "--task"])
+        .arg(&task)
+        .arg("--config")
+        .arg(&cfg)
+        .arg("--out")
+        .arg(d.join("out"))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        d.join("out/runs/maze-floating-contact_modes-run0/done")
+            .exists()
+    );
+    let summary = std::fs::read_to_string(d.join("out/summary.csv")).unwrap();
+    assert!(
+        summary
+            .lines()
+            .nth(1)
+            .unwrap()
+            .starts_with("maze,floating,"),
+        "{summary}"
+    );
+}
