@@ -535,13 +535,7 @@ impl<R: Robot> SkillEnvironment for TaskEnv<R> {
         let f = &self.task.file;
         let in_goal = f.goal.contains(&self.s, &self.mode);
         let reward = sim_mujoco::reward(out.distance_cm, dt, in_goal, f.reward_distance);
-        let terminal = if in_goal {
-            Some(Terminal::Goal)
-        } else if self.elapsed_s >= limit {
-            Some(Terminal::Timeout)
-        } else {
-            None
-        };
+        let terminal = Terminal::after(in_goal, self.elapsed_s, limit);
         Ok(Transition {
             next,
             reward,

@@ -117,6 +117,18 @@ fn atomic_write_replaces_whole_or_not_at_all() {
     assert!(leftovers.is_empty());
 }
 
+/// A trainer config with 2 exploration episodes, `eval` evaluation episodes and a checkpoint
+/// every training episode, written as `DIR/tiny.ron`.
+fn tiny_config(dir: &Path, eval: usize) -> PathBuf {
+    let cfg = dir.join("tiny.ron");
+    std::fs::write(
+        &cfg,
+        format!("(exploration_episodes: 2, evaluation_episodes: {eval}, checkpoint_every: 1)"),
+    )
+    .unwrap();
+    cfg
+}
+
 fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_experiments"))
 }
@@ -237,12 +249,7 @@ fn calibrate_prints_outcomes_and_the_success_rate() {
 fn run_writes_a_summary_and_refuses_another_experiment_in_the_same_folder() {
     let d = tmp("run");
     let _ = std::fs::remove_dir_all(d.join("out"));
-    let cfg = d.join("tiny.ron");
-    std::fs::write(
-        &cfg,
-        "(exploration_episodes: 2, evaluation_episodes: 2, checkpoint_every: 1)",
-    )
-    .unwrap();
+    let cfg = tiny_config(&d, 2);
     let run = |runs: &str| {
         bin()
             .args([
@@ -296,12 +303,7 @@ fn run_writes_a_summary_and_refuses_another_experiment_in_the_same_folder() {
 fn a_task_given_by_path_is_named_by_its_file() {
     let d = tmp("bypath");
     let _ = std::fs::remove_dir_all(d.join("out"));
-    let cfg = d.join("tiny.ron");
-    std::fs::write(
-        &cfg,
-        "(exploration_episodes: 2, evaluation_episodes: 1, checkpoint_every: 1)",
-    )
-    .unwrap();
+    let cfg = tiny_config(&d, 1);
     let task = experiments::task::tasks_dir().join("maze.ron");
     let out = bin()
         .args(["run", "--runs", "1", "--training", "1", "--task"])

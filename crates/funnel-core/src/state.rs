@@ -92,6 +92,20 @@ pub enum Terminal {
     Timeout,
 }
 
+impl Terminal {
+    /// How an episode stands after a skill: `Goal` if the new state is in the goal region,
+    /// else `Timeout` once `elapsed_s` reached `limit_s`, else `None` (it goes on).
+    pub fn after(in_goal: bool, elapsed_s: f64, limit_s: f64) -> Option<Terminal> {
+        if in_goal {
+            Some(Terminal::Goal)
+        } else if elapsed_s >= limit_s {
+            Some(Terminal::Timeout)
+        } else {
+            None
+        }
+    }
+}
+
 /// Identifier of a skill (an action of the MDP). Demonstrated skills come first.
 #[derive(
     Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize, Default,

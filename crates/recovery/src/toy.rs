@@ -319,13 +319,7 @@ impl SkillEnvironment for ToyEnv {
         let next = self.state();
         let goal = self.in_goal(self.pos);
         let reward = -distance / 100.0 - if goal { 0.0 } else { duration };
-        let terminal = if goal {
-            Some(Terminal::Goal)
-        } else if self.elapsed >= self.params.time_limit {
-            Some(Terminal::Timeout)
-        } else {
-            None
-        };
+        let terminal = Terminal::after(goal, self.elapsed, self.params.time_limit);
         Ok(Transition {
             next,
             reward,
