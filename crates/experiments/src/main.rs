@@ -82,8 +82,8 @@ enum Command {
         #[arg(long)]
         contacts: bool,
     },
-    /// (Re)draw the figures (Fig. 5 and Fig. 6, PNG and SVG) from the results in DIR (all
-    /// shards merged) into DIR/figures.
+    /// (Re)draw the figures (Fig. 5 and Fig. 6, PNG and SVG; Fig. 3 when DIR has a Maze run
+    /// with contact modes) from the results in DIR (all shards merged) into DIR/figures.
     Figures {
         /// The results folder.
         dir: PathBuf,
@@ -329,6 +329,7 @@ fn figures(dir: &std::path::Path) -> Result<Vec<PathBuf>, BoxError> {
     std::fs::create_dir_all(&out).map_err(|e| format!("{}: {e}", out.display()))?;
     let mut written = experiments::figures::fig5(dir, &out)?;
     written.extend(experiments::figures::fig6(dir, &out)?);
+    written.extend(experiments::figures::fig3_results(dir, &out)?);
     Ok(written)
 }
 
