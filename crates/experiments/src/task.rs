@@ -34,7 +34,8 @@ impl RobotKind {
     }
 }
 
-/// A bound on one coordinate of the state vector `s` (pose, then yaw, then objects).
+/// A bound on one coordinate of the state vector `s` (position, then yaw if the task has one,
+/// then objects; the same on every robot, see [`Task::has_yaw`]).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Bound {
@@ -322,6 +323,15 @@ impl Task {
         &self.file.name
     }
 
+    /// Whether the task's state `s` and skill goals include the yaw: when its floating
+    /// end-effector has a yaw hinge. The layout of `s` is the task's, the same on every robot,
+    /// so that the goal and failure-mode bounds index the same entries: the Sawyer, which
+    /// always controls its full orientation, holds the home orientation (yaw goal 0) in a task
+    /// without yaw, and its yaw is then not part of `s`.
+    pub fn has_yaw(&self) -> bool {
+        self.file.floating.yaw_hinge.is_some()
+    }
+
     /// The demonstration as skills `a0, a1, ...` of the learning code.
     pub fn demonstration(&self) -> Vec<Skill> {
         self.file
@@ -330,7 +340,7 @@ impl Task {
             .enumerate()
             .map(|(i, d)| {
                 let mut goal = d.goal_cm.to_vec();
-                if self.file.floating.yaw_hinge.is_some() {
+                if self.has_yaw() {
                     goal.push(d.yaw_rad.unwrap_or(0.0));
                 }
                 Skill {
@@ -481,7 +491,9 @@ impl<R: Robot> TaskEnv<R> {
             .observe()
             .map_err(|e| EnvError::Probe(e.to_string()))?;
         let mut pose = o.state.position_cm.to_vec();
-        pose.extend(o.state.yaw_rad);
+        if self.task.has_yaw() {
+            pose.extend(o.state.yaw_rad);
+        }
         self.s.clear();
         self.s.extend_from_slice(&pose);
         self.s.extend_from_slice(&o.state.objects);
@@ -499,7 +511,7 @@ impl<R: Robot> SkillEnvironment for TaskEnv<R> {
 
     fn layout(&self) -> StateLayout {
         StateLayout {
-            pose: 3 + usize::from(self.world.robot().has_yaw()),
+            pose: 3 + usize::from(self.task.has_yaw()),
             object: self.task.file.object_joints.len(),
             mode: 3,
         }

@@ -1,10 +1,12 @@
 //! The shipped tasks: they load, the noise-free demonstration reaches the goal, and a seeded
-//! batch of noisy episodes gives the same outcomes twice (on different thread counts).
+//! batch of noisy episodes gives the same outcomes twice (on different thread counts), on the
+//! floating end-effector and on the Sawyer.
 
 use std::path::Path;
 
 use experiments::calibrate::calibrate;
 use experiments::task::{Task, TaskError};
+use funnel_core::SkillEnvironment;
 
 const TASKS: [&str; 3] = ["maze", "keyhole", "drawer"];
 
@@ -32,6 +34,58 @@ fn seeded_noisy_batches_repeat_exactly_on_any_thread_count() {
         let b = run(2);
         assert_eq!(a, b, "{name}");
         // The noise really acts: not every episode ends in the same state.
+        assert!(a.windows(2).any(|w| w[0].final_s != w[1].final_s));
+    }
+}
+
+#[test]
+fn every_task_has_a_sawyer_model_with_the_same_state_layout() {
+    for name in TASKS {
+        let task = Task::named(name).unwrap();
+        let floating = task.floating_env().unwrap();
+        let sawyer = task.sawyer_env().unwrap();
+        // The bounds of the goal and the failure modes index the same entries of `s`.
+        assert_eq!(floating.layout(), sawyer.layout(), "{name}");
+        // The demonstration's goals have the pose's dimension (the trainer checks this).
+        assert_eq!(task.demonstration()[0].goal.len(), sawyer.layout().pose);
+    }
+}
+
+#[test]
+fn noise_free_demonstrations_reach_the_goal_on_the_sawyer() {
+    for name in TASKS {
+        let task = Task::named(name).unwrap().with_noise(0.0).unwrap();
+        let out = calibrate(|| task.sawyer_env(), 1, 0).unwrap();
+        assert!(out[0].success, "{name}: {:?}", out[0]);
+        // The Sawyer starts where the floating tool does (same task frame, same start).
+        let mut f = task.floating_env().unwrap();
+        let mut s = task.sawyer_env().unwrap();
+        let (zf, zs) = (f.reset(0).unwrap(), s.reset(0).unwrap());
+        for (a, b) in zf.pose.iter().zip(&zs.pose) {
+            assert!(
+                (a - b).abs() < 0.05,
+                "{name}: start {:?} vs {:?}",
+                zf.pose,
+                zs.pose
+            );
+        }
+    }
+}
+
+#[test]
+fn seeded_noisy_batches_repeat_exactly_on_the_sawyer() {
+    for name in TASKS {
+        let task = Task::named(name).unwrap();
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| calibrate(|| task.sawyer_env(), 6, 5).unwrap())
+        };
+        let a = run(1);
+        let b = run(2);
+        assert_eq!(a, b, "{name}");
         assert!(a.windows(2).any(|w| w[0].final_s != w[1].final_s));
     }
 }
