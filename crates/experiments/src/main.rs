@@ -98,6 +98,45 @@ enum Command {
         #[arg(long, default_value = "results/pictures")]
         out: PathBuf,
     },
+    /// Draw a filmstrip (the paper's Fig. 7) of an evaluation episode of one run that reaches
+    /// the goal after a generated recovery skill got it out of an error state: replayed in
+    /// MuJoCo, a frame after every skill. Needs the `renderer` feature.
+    Filmstrip {
+        /// The run folder, `DIR/runs/TASK-ROBOT-CONDITION-runK`.
+        run: PathBuf,
+        /// The checkpoint whose frozen model and evaluation episodes are used (default: the
+        /// last).
+        #[arg(long)]
+        checkpoint: Option<usize>,
+        /// Replay this evaluation episode instead of searching for one.
+        #[arg(long)]
+        episode: Option<usize>,
+        /// Replay at most this many candidate episodes while searching.
+        #[arg(long, default_value_t = 30)]
+        max_search: usize,
+        /// The task file, if the run's task is not `assets/tasks/TASK.ron`.
+        #[arg(long)]
+        task: Option<String>,
+        /// Camera elevation, degrees (negative looks down).
+        #[arg(long, default_value_t = -75.0, allow_negative_numbers = true)]
+        elevation: f64,
+        /// Camera azimuth, degrees (MuJoCo's convention).
+        #[arg(long, default_value_t = 90.0, allow_negative_numbers = true)]
+        azimuth: f64,
+        /// Camera distance, m (default: the task's picture view).
+        #[arg(long)]
+        distance: Option<f64>,
+        /// Point the camera looks at, task-frame cm, `X,Y,Z` (default: the task's picture
+        /// view).
+        #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
+        lookat: Option<Vec<f64>>,
+        /// Size of one frame, pixels, `WxH` (at most 640x480).
+        #[arg(long, default_value = "240x420")]
+        frame: String,
+        /// The PNG to write (default: RUN/filmstrip-checkpoint-C.png).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Print a model's regions, funnels and values, or Graphviz DOT of its structure.
     Inspect {
         /// The model file.
@@ -203,6 +242,138 @@ fn pictures(task: &str, out: &std::path::Path) -> Result<(), BoxError> {
 
 #[cfg(not(feature = "renderer"))]
 fn pictures(_task: &str, _out: &std::path::Path) -> Result<(), BoxError> {
+    Err(
+        "this build has no renderer: rebuild with `--features renderer` (after \
+         scripts/install-system-deps)"
+            .into(),
+    )
+}
+
+/// The `filmstrip` subcommand's arguments.
+#[cfg_attr(not(feature = "renderer"), allow(dead_code))]
+struct FilmstripArgs {
+    run: PathBuf,
+    checkpoint: Option<usize>,
+    episode: Option<usize>,
+    max_search: usize,
+    task: Option<String>,
+    elevation: f64,
+    azimuth: f64,
+    distance: Option<f64>,
+    lookat: Option<Vec<f64>>,
+    frame: String,
+    out: Option<PathBuf>,
+}
+
+#[cfg(feature = "renderer")]
+fn filmstrip(a: FilmstripArgs) -> Result<(), BoxError> {
+    use experiments::picture::{FilmstripOptions, filmstrip_from_run};
+    use sim_mujoco::render::Camera;
+    let task = a.task.as_deref().map(load_task).transpose()?;
+    let view = |t: &Task| t.file().picture.clone().unwrap_or_default();
+    // The camera needs the task's view; without --task it is resolved from the run's name.
+    let base = match &task {
+        Some(t) => Some(view(t)),
+        None => a
+            .run
+            .file_name()
+            .and_then(|n| n.to_str())
+            .and_then(|n| n.split('-').next())
+            .and_then(|t| Task::named(t).ok())
+            .map(|t| view(&t)),
+    };
+    let lookat = match a.lookat.as_deref() {
+        Some(&[x, y, z]) => Some([x, y, z]),
+        Some(_) => return Err("--lookat: expected X,Y,Z".into()),
+        None => None,
+    };
+    let camera = base.map(|v| Camera {
+        lookat_cm: lookat.unwrap_or(v.lookat_cm),
+        distance_m: a.distance.unwrap_or(v.distance_m),
+        azimuth_deg: a.azimuth,
+        elevation_deg: a.elevation,
+    });
+    let frame_size = a
+        .frame
+        .split_once('x')
+        .and_then(|(w, h)| Some((w.trim().parse().ok()?, h.trim().parse().ok()?)))
+        .filter(|&(w, h): &(u32, u32)| w > 0 && h > 0)
+        .ok_or_else(|| format!("--frame {}: expected WxH, e.g. 240x420", a.frame))?;
+    let opts = FilmstripOptions {
+        checkpoint: a.checkpoint,
+        frame_size,
+        episode: a.episode,
+        max_search: a.max_search,
+        camera,
+        task,
+    };
+    let (picture, ep) = filmstrip_from_run(&a.run, &opts)?;
+    let out = a.out.unwrap_or_else(|| {
+        a.run
+            .join(format!("filmstrip-checkpoint-{}.png", ep.checkpoint))
+    });
+    picture.save_png(&out)?;
+    let skills: Vec<String> = ep
+        .steps
+        .iter()
+        .map(|s| {
+            let mut t = s.skill.0.to_string();
+            if s.is_generated() {
+                t.push('*');
+            }
+            if s.is_error() {
+                t.push('!');
+            }
+            if s.drifted() {
+                t.push('~');
+            }
+            t
+        })
+        .collect();
+    println!(
+        "checkpoint {}, evaluation episode {} (environment seed {}), {} after {} replays: \
+         skills {} (* generated, ! ended in an error state, ~ moved during the probe); {}",
+        ep.checkpoint,
+        ep.episode,
+        ep.env_seed,
+        if ep.success { "goal" } else { "no goal" },
+        ep.replayed,
+        skills.join(" "),
+        if ep.recovers_from_error {
+            "a generated skill ran right after an error state"
+        } else {
+            "no generated skill right after an error state in the episodes searched"
+        }
+    );
+    for (k, s) in ep.steps.iter().enumerate() {
+        let pose: Vec<String> = s.pose.iter().map(|v| format!("{v:.1}")).collect();
+        println!(
+            "  {}. skill {} ({:?}): reached ({}), {:.1} cm from its goal{}{}",
+            k + 1,
+            s.skill.0,
+            s.origin,
+            pose.join(", "),
+            s.miss_cm,
+            if s.is_error() { ": error state" } else { "" },
+            if s.drifted() {
+                format!(
+                    "; moved {:.1} cm during the contact probe, to ({:.1}, {:.1}, {:.1})",
+                    s.drift_cm,
+                    s.world_position_cm[0],
+                    s.world_position_cm[1],
+                    s.world_position_cm[2]
+                )
+            } else {
+                String::new()
+            }
+        );
+    }
+    println!("wrote {}", out.display());
+    Ok(())
+}
+
+#[cfg(not(feature = "renderer"))]
+fn filmstrip(_: FilmstripArgs) -> Result<(), BoxError> {
     Err(
         "this build has no renderer: rebuild with `--features renderer` (after \
          scripts/install-system-deps)"
@@ -395,6 +566,31 @@ fn run(cli: Cli) -> Result<(), BoxError> {
             }
         }
         Command::Pictures { task, out } => pictures(&task, &out)?,
+        Command::Filmstrip {
+            run,
+            checkpoint,
+            episode,
+            max_search,
+            task,
+            elevation,
+            azimuth,
+            distance,
+            lookat,
+            frame,
+            out,
+        } => filmstrip(FilmstripArgs {
+            run,
+            checkpoint,
+            episode,
+            max_search,
+            task,
+            elevation,
+            azimuth,
+            distance,
+            lookat,
+            frame,
+            out,
+        })?,
         Command::Figures { dir } => {
             for path in figures(&dir)? {
                 println!("wrote {}", path.display());

@@ -1,8 +1,11 @@
 //! Pictures of the tasks (feature `renderer`; headless EGL).
 #![cfg(feature = "renderer")]
 
-use experiments::picture::task_pictures;
+use experiments::picture::{FilmstripError, FilmstripOptions, filmstrip_from_run, task_pictures};
+use experiments::protocol::{Cell, Condition, Experiment, run_cell};
+use experiments::task::RobotKind;
 use experiments::task::Task;
+use recovery::TrainerParams;
 
 #[test]
 fn task_pictures_show_a_scene() {
@@ -22,4 +25,90 @@ fn task_pictures_show_a_scene() {
             bytes.len()
         );
     }
+}
+
+/// A tiny Maze run on disk (3 exploration episodes, 1 training episode, 2 evaluation
+/// episodes per checkpoint): a couple of seconds.
+fn tiny_run(dir: &std::path::Path) -> std::path::PathBuf {
+    let exp = Experiment {
+        tasks: vec!["maze".into()],
+        robot: RobotKind::Floating,
+        conditions: vec![Condition::ContactModes],
+        runs: 1,
+        seed: 4,
+        params: TrainerParams {
+            exploration_episodes: 3,
+            checkpoint_every: 1,
+            evaluation_episodes: 2,
+            evaluate_demonstration: false,
+            ..TrainerParams::default()
+        },
+        training_episodes: vec![1],
+    };
+    let cell = Cell {
+        task: 0,
+        condition: Condition::ContactModes,
+        run: 0,
+    };
+    let _ = std::fs::remove_dir_all(dir);
+    exp.claim(dir).unwrap();
+    run_cell(&exp, &cell, &Task::named("maze").unwrap(), dir, &|_, _| {}).unwrap();
+    dir.join("runs").join(exp.cell_name(&cell))
+}
+
+#[test]
+fn a_filmstrip_replays_a_recorded_evaluation_episode() {
+    let dir = std::env::temp_dir().join(format!("experiments-filmstrip-{}", std::process::id()));
+    let run = tiny_run(&dir);
+    let (w, h) = (160, 120);
+    let opts = FilmstripOptions {
+        episode: Some(1),
+        frame_size: (w, h),
+        ..FilmstripOptions::default()
+    };
+    // The replay reproduces the recorded skills and outcome (it is checked inside).
+    let (strip, ep) = filmstrip_from_run(&run, &opts).unwrap();
+    assert_eq!((ep.checkpoint, ep.episode, ep.replayed), (1, 1, 1));
+    assert!(!ep.steps.is_empty());
+    // A frame for the start and one per skill, left to right, 8 pixels apart.
+    let n = ep.steps.len() as u32 + 1;
+    assert_eq!(strip.width, n * w + 8 * (n - 1));
+    assert!(strip.height > h, "a caption band below the frames");
+    let png = dir.join("strip.png");
+    strip.save_png(&png).unwrap();
+    assert_eq!(&std::fs::read(&png).unwrap()[1..4], b"PNG");
+
+    // The search: an episode that reached the goal with a generated skill, or a clear "none".
+    match filmstrip_from_run(
+        &run,
+        &FilmstripOptions {
+            frame_size: (w, h),
+            ..FilmstripOptions::default()
+        },
+    ) {
+        Ok((_, ep)) => assert!(ep.success && ep.steps.iter().any(|s| s.is_generated())),
+        Err(FilmstripError::NotFound { episodes, .. }) => assert_eq!(episodes, 2),
+        Err(e) => panic!("{e}"),
+    }
+
+    // Bad input names the file.
+    let model = run.join("model-checkpoint-1.ron");
+    std::fs::write(&model, "ModelFile( oops").unwrap();
+    let e = filmstrip_from_run(&run, &opts).unwrap_err().to_string();
+    assert!(e.contains(&model.display().to_string()), "{e}");
+    let e = filmstrip_from_run(
+        &run,
+        &FilmstripOptions {
+            checkpoint: Some(0),
+            episode: Some(7),
+            ..opts.clone()
+        },
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("no evaluation episode 7"), "{e}");
+    std::fs::remove_file(run.join("state.ron")).unwrap();
+    let e = filmstrip_from_run(&run, &opts).unwrap_err().to_string();
+    assert!(e.contains("state.ron"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
 }
