@@ -9,6 +9,7 @@
 //! DIR/runs/TASK-ROBOT-CONDITION-runK/
 //!     state.ron                     the trainer's whole state, after every step (resume)
 //!     model-checkpoint-C.ron        the frozen model of checkpoint C
+//!     timing.ron                    wall time of the run and the part spent in the simulator
 //!     library.ron, episodes.csv     when the run is done
 //!     done                          marker: the run is complete
 //! ```
@@ -17,7 +18,11 @@
 //! (Ctrl-C, a crash) leaves the last complete state and a rerun resumes from it.
 
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Instant;
 
+use funnel_core::{AugmentedState, Skill, SkillEnvironment, StateLayout, Transition};
 use recovery::{NoObserver, Step, Trainer, TrainerParams, environment_seed};
 use serde::{Deserialize, Serialize};
 
@@ -204,6 +209,70 @@ impl Experiment {
     }
 }
 
+/// Where a run's time went: `DIR/runs/NAME/timing.ron`, summed over every session that worked
+/// on the run (a resumed run adds to it).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Timing {
+    /// Wall time of the run, seconds.
+    pub wall_s: f64,
+    /// Time inside the simulator (resets, skill execution and probing), seconds, summed over
+    /// the threads that ran episodes: with one worker thread the rest of `wall_s` is learning
+    /// (model fits, value iteration, the heuristic) and bookkeeping.
+    pub physics_s: f64,
+    /// Worker threads of the last session (with more than one, `physics_s` can exceed the
+    /// wall time, since evaluation episodes run in parallel).
+    pub threads: usize,
+}
+
+impl Timing {
+    /// Reads `timing.ron` of a run folder; a missing file is a run without timing (zero).
+    pub fn read(cell_dir: &Path) -> Result<Timing, ProtocolError> {
+        let path = cell_dir.join("timing.ron");
+        match std::fs::read_to_string(&path) {
+            Ok(text) => ron::from_str(&text).map_err(|e| {
+                ProtocolError::File(format!(
+                    "{}:{}:{}: {}",
+                    path.display(),
+                    e.span.start.line,
+                    e.span.start.col,
+                    e.code
+                ))
+            }),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(Timing::default()),
+            Err(e) => Err(ProtocolError::File(format!("{}: {e}", path.display()))),
+        }
+    }
+}
+
+/// An environment that adds the time spent in its calls to a shared clock (nanoseconds).
+struct Timed<E> {
+    inner: E,
+    clock: Arc<AtomicU64>,
+}
+
+impl<E> Timed<E> {
+    fn time<T>(&mut self, f: impl FnOnce(&mut E) -> T) -> T {
+        let t = Instant::now();
+        let out = f(&mut self.inner);
+        let ns = u64::try_from(t.elapsed().as_nanos()).unwrap_or(u64::MAX);
+        self.clock.fetch_add(ns, Ordering::Relaxed);
+        out
+    }
+}
+
+impl<E: SkillEnvironment> SkillEnvironment for Timed<E> {
+    type Error = E::Error;
+    fn layout(&self) -> StateLayout {
+        self.inner.layout()
+    }
+    fn reset(&mut self, seed: u64) -> Result<AugmentedState, E::Error> {
+        self.time(|e| e.reset(seed))
+    }
+    fn execute(&mut self, skill: &Skill) -> Result<Transition, E::Error> {
+        self.time(|e| e.execute(skill))
+    }
+}
+
 fn io(e: impl std::fmt::Display) -> ProtocolError {
     ProtocolError::File(e.to_string())
 }
@@ -235,6 +304,18 @@ pub fn run_cell(
         let config = exp.cell_params(cell).check().map_err(trainer_err)?;
         Trainer::new(config, task.demonstration()).map_err(trainer_err)?
     };
+    let before = Timing::read(&cdir)?;
+    let started = Instant::now();
+    let clock = Arc::new(AtomicU64::new(0));
+    let timing_path = cdir.join("timing.ron");
+    let timing_now = || {
+        let t = Timing {
+            wall_s: before.wall_s + started.elapsed().as_secs_f64(),
+            physics_s: before.physics_s + clock.load(Ordering::Relaxed) as f64 * 1e-9,
+            threads: rayon::current_num_threads(),
+        };
+        ron::to_string(&t).map_err(io)
+    };
     let p = trainer.config().params().clone();
     let total = p.exploration_episodes + 2 + trainer.config().checkpoints() + p.training_episodes;
     let robot = exp.robot;
@@ -242,7 +323,10 @@ pub fn run_cell(
     let run = |trainer: &mut Trainer| -> Result<(), ProtocolError> {
         macro_rules! go {
             ($make:expr) => {{
-                let factory = || $make(&factory_task).expect("the task was built once before");
+                let factory = || Timed {
+                    inner: $make(&factory_task).expect("the task was built once before"),
+                    clock: Arc::clone(&clock),
+                };
                 let mut env = factory();
                 while trainer.next_step() != Step::Done {
                     let before = trainer.checkpoints().len();
@@ -256,6 +340,7 @@ pub fn run_cell(
                         }
                     }
                     write_atomic(&state, &trainer.save().map_err(trainer_err)?).map_err(io)?;
+                    write_atomic(&timing_path, &timing_now()?).map_err(io)?;
                     let done = trainer.exploration().len()
                         + trainer.training().len()
                         + trainer.checkpoints().len()

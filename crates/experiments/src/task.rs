@@ -110,6 +110,11 @@ pub struct TaskFile {
     /// Joints whose positions join the state (drawer opening, handle angle).
     #[serde(default)]
     pub object_joints: Vec<String>,
+    /// Factor applied to each object joint's coordinate in `s` (empty: all 1), so that every
+    /// entry of `s` is in comparable units for the clustering radius `eps_s` (cm): e.g. a
+    /// hinge's radius in cm reports its angle as the arc length travelled at that radius.
+    #[serde(default)]
+    pub object_scale: Vec<f64>,
     /// Gripper, for tasks that have one.
     #[serde(default)]
     pub gripper: Option<GripperParams>,
@@ -251,6 +256,28 @@ impl Task {
                 return Err(invalid(
                     format!("demonstration[{i}]"),
                     "goal is not finite".into(),
+                ));
+            }
+        }
+        if !file.object_scale.is_empty() {
+            if file.object_scale.len() != file.object_joints.len() {
+                return Err(invalid(
+                    "object_scale".into(),
+                    format!(
+                        "has {} entries, object_joints has {}",
+                        file.object_scale.len(),
+                        file.object_joints.len()
+                    ),
+                ));
+            }
+            if let Some(k) = file
+                .object_scale
+                .iter()
+                .position(|v| !(v.is_finite() && *v > 0.0))
+            {
+                return Err(invalid(
+                    format!("object_scale[{k}]"),
+                    "must be finite and > 0".into(),
                 ));
             }
         }
@@ -496,11 +523,15 @@ impl<R: Robot> TaskEnv<R> {
         }
         self.s.clear();
         self.s.extend_from_slice(&pose);
-        self.s.extend_from_slice(&o.state.objects);
+        let mut objects = o.state.objects.clone();
+        for (v, k) in objects.iter_mut().zip(&self.task.file.object_scale) {
+            *v *= k;
+        }
+        self.s.extend_from_slice(&objects);
         self.mode.clear();
         self.mode.extend_from_slice(&o.mode);
         Ok((
-            AugmentedState::new(pose, o.state.objects.clone(), o.mode.to_vec()),
+            AugmentedState::new(pose, objects, o.mode.to_vec()),
             o.probe_duration_s,
         ))
     }

@@ -108,6 +108,19 @@ fn bad_task_files_name_the_field() {
             "unused",
         ),
     ];
+    let drawer =
+        std::fs::read_to_string(experiments::task::tasks_dir().join("drawer.ron")).unwrap();
+    let scale =
+        |s: &str| drawer.replace("object_scale: [1.0, 5.5],", &format!("object_scale: {s},"));
+    assert_ne!(
+        scale("[1.0]"),
+        drawer,
+        "the drawer's object_scale line changed"
+    );
+    let cases = cases.into_iter().chain([
+        (scale("[1.0]"), "object_scale"),
+        (scale("[1.0, -5.5]"), "object_scale[1]"),
+    ]);
     for (text, field) in cases {
         let err = Task::parse(p, &text).unwrap_err();
         assert!(err.to_string().contains(field), "{field}: {err}");

@@ -6,7 +6,7 @@
 //! ```
 //!
 //! Options: `--seeds N` (20), `--exploration N` (50), `--training N` (100), `--eval M` (100),
-//! `--every K` (25), `--only NAME` (run one condition besides the default), `--verbose` (one line per seed).
+//! `--every K` (25), `--only PREFIX` (run the conditions whose name starts with it, besides the default), `--verbose` (one line per seed).
 
 use funnel_core::{FunnelParams, QUpdate, SkillGate};
 use rayon::prelude::*;
@@ -103,6 +103,11 @@ fn conditions() -> Vec<Condition> {
         ("p_gen=0 (no recovery skills)", |p| {
             funnel(p, |f| f.p_gen(0.0))
         }),
+        (
+            "reuse_radius=None (literal: every proposal a new skill)",
+            |p| p.reuse_radius(None),
+        ),
+        ("temperature=0.2", |p| funnel(p, |f| f.temperature(0.2))),
         ("contact_modes=off", |p| {
             funnel(p, |f| f.use_contact_modes(false))
         }),
@@ -167,7 +172,7 @@ fn main() {
     };
     let conds: Vec<Condition> = conditions()
         .into_iter()
-        .filter(|(n, _)| *n == "default" || args.only.as_deref().is_none_or(|o| o == *n))
+        .filter(|(n, _)| *n == "default" || args.only.as_deref().is_none_or(|o| n.starts_with(o)))
         .collect();
     println!(
         "toy environment, {} seeds, {} exploration + {} training episodes, {} evaluation \

@@ -63,6 +63,12 @@ pub struct TrainerParams {
     pub candidate_filter: CandidateFilter,
     /// How experiences weigh in the successor relation.
     pub successor_weighting: SuccessorWeighting,
+    /// When the heuristic proposes a skill whose goal lies within this distance (pose units,
+    /// cm) of an existing skill's goal with the same gripper command, that skill is executed
+    /// instead of adding a copy. `None` is the paper's literal rule: every proposal becomes a
+    /// new skill. Default 0.5 cm, half the 1 cm action noise (docs/DECISIONS.md: literal
+    /// libraries held up to 7 copies of one goal, each with a few noisy samples).
+    pub reuse_radius: Option<f64>,
 }
 
 impl Default for TrainerParams {
@@ -80,6 +86,7 @@ impl Default for TrainerParams {
             max_steps: 200,
             candidate_filter: CandidateFilter::Discounted,
             successor_weighting: SuccessorWeighting::Responsibility,
+            reuse_radius: Some(0.5),
         }
     }
 }
@@ -109,6 +116,8 @@ funnel_core::builder_setters! { TrainerParams {
     candidate_filter: CandidateFilter,
     /// Sets `successor_weighting`.
     successor_weighting: SuccessorWeighting,
+    /// Sets `reuse_radius`.
+    reuse_radius: Option<f64>,
 }}
 
 fn at_least_one(field: &'static str, v: usize) -> Result<(), RecoveryError> {
@@ -132,6 +141,15 @@ impl TrainerParams {
         at_least_one("checkpoint_every", self.checkpoint_every)?;
         at_least_one("evaluation_episodes", self.evaluation_episodes)?;
         at_least_one("max_steps", self.max_steps)?;
+        if let Some(r) = self.reuse_radius
+            && !(r.is_finite() && r >= 0.0)
+        {
+            return Err(RecoveryError::InvalidParam {
+                field: "reuse_radius",
+                value: r.to_string(),
+                reason: "must be finite and >= 0 (or None)",
+            });
+        }
         Ok(TrainerConfig {
             params: self,
             funnel,
@@ -227,6 +245,8 @@ mod tests {
         assert_eq!(field_of(d().checkpoint_every(0)), "checkpoint_every");
         assert_eq!(field_of(d().evaluation_episodes(0)), "evaluation_episodes");
         assert_eq!(field_of(d().max_steps(0)), "max_steps");
+        assert_eq!(field_of(d().reuse_radius(Some(-1.0))), "reuse_radius");
+        assert_eq!(field_of(d().reuse_radius(Some(f64::NAN))), "reuse_radius");
         assert_eq!(
             field_of(d().funnel(FunnelParams::default().p_gen(1.5))),
             "p_gen"

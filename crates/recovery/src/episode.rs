@@ -211,6 +211,8 @@ pub(crate) struct Generation<'a> {
     pub graph: &'a SuccessorGraph,
     pub filter: CandidateFilter,
     pub p_gen: f64,
+    /// Execute an existing skill within this distance of a proposal instead of adding one.
+    pub reuse_radius: Option<f64>,
     /// Receives the report of every proposal that was turned into a skill.
     pub reports: &'a mut Vec<CandidateReport>,
 }
@@ -258,7 +260,13 @@ pub(crate) fn run_policy<E: SkillEnvironment>(
             if u < g.p_gen {
                 let current = model.current_region(&z, scratch)?;
                 let (proposal, report) = propose(model, g.graph, library, current, g.filter);
-                if let Some(p) = proposal {
+                let existing = proposal.as_ref().and_then(|p| {
+                    g.reuse_radius
+                        .and_then(|r| library.find_similar(&p.goal, p.gripper, r))
+                });
+                if let Some(id) = existing {
+                    chosen = Some(id);
+                } else if let Some(p) = proposal {
                     let id = library.add_recovery(
                         p.goal,
                         p.gripper,

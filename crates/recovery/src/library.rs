@@ -119,6 +119,47 @@ impl SkillLibrary {
         })
     }
 
+    /// The skill (demonstrated or generated) that moves to within `radius` of `goal` with the
+    /// same gripper command: the nearest such skill, ties to the lowest id; `None` if there is
+    /// none. Two straight-line skills whose goals differ by much less than the action noise
+    /// behave the same, so the trainer executes the existing one instead of adding a copy
+    /// (`TrainerParams::reuse_radius`).
+    ///
+    /// # Panics
+    /// If `goal` does not have the library's pose dimension (a caller bug).
+    #[track_caller]
+    pub fn find_similar(&self, goal: &[f64], gripper: Option<f64>, radius: f64) -> Option<SkillId> {
+        assert_eq!(
+            goal.len(),
+            self.pose_dim,
+            "SkillLibrary::find_similar: goal has {} entries, library poses have {}",
+            goal.len(),
+            self.pose_dim
+        );
+        let mut best: Option<(f64, SkillId)> = None;
+        for s in &self.skills {
+            let same_gripper = match (s.gripper, gripper) {
+                (None, None) => true,
+                (Some(a), Some(b)) => a == b,
+                _ => false,
+            };
+            if !same_gripper {
+                continue;
+            }
+            let d = s
+                .goal
+                .iter()
+                .zip(goal)
+                .map(|(a, b)| (a - b) * (a - b))
+                .sum::<f64>()
+                .sqrt();
+            if d <= radius && best.is_none_or(|(bd, _)| d < bd) {
+                best = Some((d, s.id));
+            }
+        }
+        best.map(|(_, id)| id)
+    }
+
     /// Appends a recovery skill and returns its id.
     ///
     /// # Panics

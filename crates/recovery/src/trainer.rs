@@ -476,6 +476,7 @@ impl Trainer {
                 graph,
                 filter: cfg.candidate_filter,
                 p_gen: cfg.funnel().p_gen,
+                reuse_radius: cfg.reuse_radius,
                 reports: &mut reports,
             }),
             match cfg.training_selection {

@@ -97,7 +97,9 @@ impl RuleChecker {
 
 #[test]
 fn recovery_skills_repair_the_error_and_skip_the_detour() {
-    let mut t = trainer(params(5));
+    // The paper's literal rule (every proposal becomes a new skill), so that the skip from the
+    // start shows up as a generated skill rather than as a reused demonstrated one.
+    let mut t = trainer(params(5).reuse_radius(None));
     let mut checker = RuleChecker::default();
     t.run(&ToyEnv::default, &mut |e: &Event<'_>| checker.observe(e))
         .unwrap();
@@ -382,4 +384,53 @@ fn all_skills_training_tries_demonstrated_skills_in_new_regions() {
         all > gated + 2,
         "AllSkills {all} vs Gated {gated} demonstrated-skill funnels"
     );
+}
+
+#[test]
+fn reused_skills_keep_the_library_free_of_copies() {
+    let radius = 0.5;
+    let run = |p: TrainerParams| {
+        let mut t = trainer(p);
+        t.run(&ToyEnv::default, &mut NoObserver).unwrap();
+        t
+    };
+    let literal = run(params(5).reuse_radius(None));
+    let reuse = run(params(5).reuse_radius(Some(radius)));
+    // No two skills with the same gripper command closer than the radius (the demonstrated
+    // ones are apart by construction).
+    let skills = reuse.library().skills();
+    for (i, a) in skills.iter().enumerate() {
+        for b in &skills[i + 1..] {
+            let d = a
+                .goal
+                .iter()
+                .zip(&b.goal)
+                .map(|(x, y)| (x - y) * (x - y))
+                .sum::<f64>()
+                .sqrt();
+            assert!(
+                a.gripper != b.gripper || d > radius,
+                "{} and {} are {d} apart",
+                a.id,
+                b.id
+            );
+        }
+    }
+    // The same seed with the literal rule makes copies (else this test would check nothing).
+    let copies = literal
+        .library()
+        .recoveries()
+        .iter()
+        .filter(|s| {
+            literal
+                .library()
+                .find_similar(&s.goal, s.gripper, radius)
+                .is_some_and(|other| other != s.id)
+        })
+        .count();
+    assert!(copies > 0, "the literal run made no copies");
+    assert!(reuse.library().len() < literal.library().len());
+    // And reuse still learns the task.
+    let last = reuse.success_curve().last().unwrap().1;
+    assert!(last >= 0.9, "final success {last}");
 }

@@ -106,6 +106,18 @@ pub struct SkillParams {
     /// size, so a probe of the blocked axis reads about 0 whatever the stall timing; the lag
     /// itself depends on the speed and the stall window).
     pub stall_press_cm: f64,
+    /// Also hold with the bounded push when the skill ran its whole line and settled while
+    /// still blocked in contact short of its goal (lag above `stall_lag_cm`). Default true.
+    /// With `false` (the earlier behaviour) such a skill keeps pulling towards its goal at the
+    /// controller's full force, and the probe's small perturbations can free the end-effector
+    /// after its state was recorded: the next skill then starts centimetres away from it
+    /// (up to 9.6 cm seen in a Maze filmstrip, docs/SIMULATION.md).
+    #[serde(default = "yes")]
+    pub press_when_settled_blocked: bool,
+}
+
+fn yes() -> bool {
+    true
 }
 
 impl Default for SkillParams {
@@ -122,6 +134,7 @@ impl Default for SkillParams {
             stall_window_s: 0.1,
             stall_lag_cm: 0.3,
             stall_press_cm: 0.5,
+            press_when_settled_blocked: true,
         }
     }
 }

@@ -716,21 +716,18 @@ impl<R: Robot> World<R> {
                 // The budget, not the settle timeout, ended it.
                 stop = Stop::TimedOut;
             }
+            if s.press_when_settled_blocked
+                && dist2(&self.target.pos, &self.ee.pos) > stall_lag * stall_lag
+                && self.in_contact()
+            {
+                // Blocked short of the goal without a stall being detected (e.g. a slow
+                // slide along a wall): hold it like a stall.
+                self.bounded_press(s.stall_press_cm);
+                self.refresh();
+            }
         } else {
             if stop == Stop::Stalled {
-                // Hold the contact with a bounded push (see `skill.stall_press_cm`).
-                let lag = [
-                    self.target.pos[0] - self.ee.pos[0],
-                    self.target.pos[1] - self.ee.pos[1],
-                    self.target.pos[2] - self.ee.pos[2],
-                ];
-                let n = (lag[0] * lag[0] + lag[1] * lag[1] + lag[2] * lag[2]).sqrt();
-                let press = TaskFrame::cm_to_m(s.stall_press_cm).min(n);
-                if n > 0.0 {
-                    for (k, l) in lag.iter().enumerate() {
-                        self.target.pos[k] = self.ee.pos[k] + l / n * press;
-                    }
-                }
+                self.bounded_press(s.stall_press_cm);
             }
             self.target.vel = [0.0; 3];
             self.refresh();
@@ -746,6 +743,24 @@ impl<R: Robot> World<R> {
             health: self.health(),
             steps: self.steps - steps0,
         })
+    }
+
+    /// Holds the contact with a bounded push: the hold target becomes the actual position
+    /// moved `press_cm` (less if the lag is smaller) along the lag (`skill.stall_press_cm`).
+    fn bounded_press(&mut self, press_cm: f64) {
+        let lag = [
+            self.target.pos[0] - self.ee.pos[0],
+            self.target.pos[1] - self.ee.pos[1],
+            self.target.pos[2] - self.ee.pos[2],
+        ];
+        let n = (lag[0] * lag[0] + lag[1] * lag[1] + lag[2] * lag[2]).sqrt();
+        let press = TaskFrame::cm_to_m(press_cm).min(n);
+        if n > 0.0 {
+            for (k, l) in lag.iter().enumerate() {
+                self.target.pos[k] = self.ee.pos[k] + l / n * press;
+            }
+        }
+        self.target.vel = [0.0; 3];
     }
 
     /// Probes the local contact constraints at the current hold pose (perturbations from

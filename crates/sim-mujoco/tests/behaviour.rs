@@ -263,4 +263,34 @@ both_robots! {
     budget => |make: fn() -> World<_>| budget_cuts_a_skill_short(make());
     yaw => |make: fn() -> World<_>| yaw_goal_is_reached(make());
     bounded => noisy_wall_episodes_stay_bounded;
+    probe_in_place => probe_leaves_blocked_end_effector_in_place;
+}
+
+/// After a skill that ends blocked by the wall short of its goal (straight in, or sliding
+/// along it), the probe leaves the end-effector where its state was recorded: the hold
+/// target is a bounded push, not the unreachable goal.
+fn probe_leaves_blocked_end_effector_in_place<R: Robot>(make: fn() -> World<R>) {
+    for goal in [
+        [10.0, 0.0, 0.0],
+        [10.0, 3.0, 0.0],
+        [8.0, -6.0, 1.0],
+        [6.0, 8.0, 0.0],
+    ] {
+        let mut w = make();
+        let out = w.execute_exact(&Skill::to(goal), 60.0).unwrap();
+        let before = out.state.position_cm;
+        assert!(
+            before[0] < 5.0,
+            "{}: {goal:?} went through the wall",
+            R::KIND
+        );
+        w.observe().unwrap();
+        let after = w.state().position_cm;
+        assert!(
+            dist(before, after) < 1.0,
+            "{}: goal {goal:?}, stop {:?}: recorded {before:?}, after the probe {after:?}",
+            R::KIND,
+            out.stop
+        );
+    }
 }
