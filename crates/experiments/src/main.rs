@@ -621,7 +621,9 @@ fn run(cli: Cli) -> Result<(), BoxError> {
             run_protocol(args)?;
             let text = read(&out.join("summary.csv"))?;
             let rows = experiments::report::parse_summary(&text)?;
-            let report = experiments::report::report(&rows, Some(started.elapsed().as_secs_f64()));
+            let mut report =
+                experiments::report::report(&rows, Some(started.elapsed().as_secs_f64()));
+            report.push_str(&experiments::report::timing_report(&out)?);
             log::write_atomic(&out.join("report.md"), &report)?;
             print!("{report}");
             for path in figures(&out)? {

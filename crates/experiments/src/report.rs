@@ -179,3 +179,45 @@ pub fn report(rows: &[Row], wall_time_s: Option<f64>) -> String {
     }
     s
 }
+
+/// Where the runs' time went, from every `DIR/runs/*/timing.ron`: per group of runs (task,
+/// robot, condition), the summed wall time, the time inside the simulator, and its share.
+/// With several worker threads the simulator time is summed over threads (evaluation
+/// episodes run in parallel), so the share is exact only for runs made with `--threads 1`.
+pub fn timing_report(dir: &std::path::Path) -> Result<String, crate::protocol::ProtocolError> {
+    use crate::protocol::{ProtocolError, Timing};
+    let runs = dir.join("runs");
+    let entries = std::fs::read_dir(&runs)
+        .map_err(|e| ProtocolError::File(format!("{}: {e}", runs.display())))?;
+    let mut groups: BTreeMap<String, (usize, f64, f64, usize)> = BTreeMap::new();
+    for entry in entries {
+        let entry = entry.map_err(|e| ProtocolError::File(format!("{}: {e}", runs.display())))?;
+        let name = entry.file_name().to_string_lossy().into_owned();
+        let t = Timing::read(&entry.path())?;
+        if t == Timing::default() {
+            continue;
+        }
+        let group = name
+            .rsplit_once("-run")
+            .map_or(name.as_str(), |(g, _)| g)
+            .to_string();
+        let g = groups.entry(group).or_default();
+        g.0 += 1;
+        g.1 += t.wall_s;
+        g.2 += t.physics_s;
+        g.3 = g.3.max(t.threads);
+    }
+    let mut s = String::from(
+        "\n## Where the time went\n\nSummed over runs (`runs/*/timing.ron`): wall time, time inside MuJoCo (resets, skills, probes; summed over worker threads), and the rest (model fits, value iteration, the heuristic, files).\n\n| runs | count | wall (s) | simulator (s) | simulator / wall | threads |\n|---|---|---|---|---|---|\n",
+    );
+    for (g, (n, wall, phys, threads)) in &groups {
+        s.push_str(&format!(
+            "| {g} | {n} | {wall:.0} | {phys:.0} | {:.0} % | {threads} |\n",
+            100.0 * phys / wall.max(1e-9)
+        ));
+    }
+    if groups.is_empty() {
+        s.push_str("| (no timing.ron) | 0 | - | - | - | - |\n");
+    }
+    Ok(s)
+}
