@@ -39,7 +39,12 @@ pub struct EpisodeOutcome {
 }
 
 fn run_episode<R: Robot>(env: &mut TaskEnv<R>, seed: u64) -> EpisodeOutcome {
-    let demo = env.task().demonstration();
+    let robot = if R::KIND == "sawyer" {
+        crate::task::RobotKind::Sawyer
+    } else {
+        crate::task::RobotKind::Floating
+    };
+    let demo = env.task().demonstration_for(robot);
     let mut steps = Vec::with_capacity(demo.len());
     let mut label: Option<String> = None;
     match env.reset(seed) {

@@ -49,6 +49,9 @@ enum Command {
         /// Fewer runs (2) and evaluation episodes (30).
         #[arg(long)]
         quick: bool,
+        /// Runs per (task, condition) (default: the paper's 10, or 2 with --quick).
+        #[arg(long)]
+        runs: Option<usize>,
         /// Results folder.
         #[arg(long, default_value = "results")]
         out: PathBuf,
@@ -600,6 +603,7 @@ fn run(cli: Cli) -> Result<(), BoxError> {
         Command::Paper {
             robot,
             quick,
+            runs,
             out,
             threads,
         } => {
@@ -609,7 +613,7 @@ fn run(cli: Cli) -> Result<(), BoxError> {
                 robot,
                 no_contact_modes: false,
                 both_conditions: true,
-                runs: None,
+                runs,
                 seed: 0,
                 config: None,
                 training: None,

@@ -302,7 +302,7 @@ pub fn run_cell(
         Trainer::load(&text).map_err(trainer_err)?
     } else {
         let config = exp.cell_params(cell).check().map_err(trainer_err)?;
-        Trainer::new(config, task.demonstration()).map_err(trainer_err)?
+        Trainer::new(config, task.demonstration_for(exp.robot)).map_err(trainer_err)?
     };
     let before = Timing::read(&cdir)?;
     let started = Instant::now();

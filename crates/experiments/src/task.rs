@@ -129,6 +129,10 @@ pub struct TaskFile {
     pub failure_modes: Vec<StateBox>,
     /// The demonstrated skill sequence.
     pub demonstration: Vec<DemoSkill>,
+    /// The demonstration on the Sawyer, where it differs (the arm follows straight lines less
+    /// stiffly than the floating end-effector, so a demonstrator would aim differently).
+    #[serde(default)]
+    pub sawyer_demonstration: Option<Vec<DemoSkill>>,
     /// Camera for pictures of the task.
     #[serde(default)]
     pub picture: Option<PictureView>,
@@ -251,12 +255,29 @@ impl Task {
                 "needs at least one skill".into(),
             ));
         }
-        for (i, d) in file.demonstration.iter().enumerate() {
-            if d.goal_cm.iter().chain(&d.yaw_rad).any(|v| !v.is_finite()) {
-                return Err(invalid(
-                    format!("demonstration[{i}]"),
-                    "goal is not finite".into(),
-                ));
+        if file
+            .sawyer_demonstration
+            .as_ref()
+            .is_some_and(Vec::is_empty)
+        {
+            return Err(invalid(
+                "sawyer_demonstration".into(),
+                "needs at least one skill (or leave it out)".into(),
+            ));
+        }
+        let demos = std::iter::once(("demonstration", &file.demonstration)).chain(
+            file.sawyer_demonstration
+                .iter()
+                .map(|d| ("sawyer_demonstration", d)),
+        );
+        for (field, demo) in demos {
+            for (i, d) in demo.iter().enumerate() {
+                if d.goal_cm.iter().chain(&d.yaw_rad).any(|v| !v.is_finite()) {
+                    return Err(invalid(
+                        format!("{field}[{i}]"),
+                        "goal is not finite".into(),
+                    ));
+                }
             }
         }
         if !file.object_scale.is_empty() {
@@ -359,11 +380,20 @@ impl Task {
         self.file.floating.yaw_hinge.is_some()
     }
 
-    /// The demonstration as skills `a0, a1, ...` of the learning code.
+    /// The demonstration (the floating end-effector's) as skills `a0, a1, ...` of the learning
+    /// code; see [`Task::demonstration_for`].
     pub fn demonstration(&self) -> Vec<Skill> {
-        self.file
-            .demonstration
-            .iter()
+        self.demonstration_for(RobotKind::Floating)
+    }
+
+    /// The demonstrated skills on `robot`: `sawyer_demonstration` on the Sawyer if the task
+    /// gives one, else `demonstration`.
+    pub fn demonstration_for(&self, robot: RobotKind) -> Vec<Skill> {
+        let demo = match (robot, &self.file.sawyer_demonstration) {
+            (RobotKind::Sawyer, Some(d)) => d,
+            _ => &self.file.demonstration,
+        };
+        demo.iter()
             .enumerate()
             .map(|(i, d)| {
                 let mut goal = d.goal_cm.to_vec();

@@ -117,7 +117,17 @@ fn bad_task_files_name_the_field() {
         drawer,
         "the drawer's object_scale line changed"
     );
+    let maze_sawyer = |s: &str| {
+        base.replace(
+            "sawyer_demonstration: Some([",
+            &format!("sawyer_demonstration: Some([{s}"),
+        )
+    };
     let cases = cases.into_iter().chain([
+        (
+            maze_sawyer("(goal_cm: (0.0, NaN, 0.0)),"),
+            "sawyer_demonstration[0]",
+        ),
         (scale("[1.0]"), "object_scale"),
         (scale("[1.0, -5.5]"), "object_scale[1]"),
     ]);
@@ -130,4 +140,29 @@ fn bad_task_files_name_the_field() {
         Err(TaskError::Parse { .. })
     ));
     assert!(Task::named("maze").unwrap().with_noise(f64::NAN).is_err());
+}
+
+#[test]
+fn the_sawyer_uses_its_own_demonstration_where_the_task_gives_one() {
+    use experiments::task::RobotKind;
+    let maze = Task::named("maze").unwrap();
+    let (f, s) = (
+        maze.demonstration_for(RobotKind::Floating),
+        maze.demonstration_for(RobotKind::Sawyer),
+    );
+    assert_eq!(f.len(), s.len());
+    assert_ne!(f[1].goal, s[1].goal);
+    assert_eq!(f, maze.demonstration());
+    let keyhole = Task::named("keyhole").unwrap();
+    assert_eq!(
+        keyhole.demonstration_for(RobotKind::Sawyer),
+        keyhole.demonstration()
+    );
+    let p = Path::new("bad.ron");
+    let text = std::fs::read_to_string(experiments::task::tasks_dir().join("maze.ron")).unwrap();
+    // An empty Sawyer demonstration is refused, naming the field.
+    let at = text.find("sawyer_demonstration:").unwrap();
+    let empty = format!("{}sawyer_demonstration: Some([]),\n)\n", &text[..at]);
+    let err = Task::parse(p, &empty).unwrap_err();
+    assert!(err.to_string().contains("sawyer_demonstration"), "{err}");
 }
