@@ -76,7 +76,9 @@ fn run_episode<R: Robot>(env: &mut TaskEnv<R>, seed: u64) -> EpisodeOutcome {
                 }
             }
         }
-        Err(EnvError::Sim(_) | EnvError::Probe(_)) => label = Some("sim_error".into()),
+        Err(EnvError::Sim(_) | EnvError::Probe(_) | EnvError::Build(_)) => {
+            label = Some("sim_error".into())
+        }
     }
     let final_s = env.state_vector().to_vec();
     let label = label.unwrap_or_else(|| env.task().classify(&final_s, env.mode()).to_string());

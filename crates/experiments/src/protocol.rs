@@ -27,7 +27,7 @@ use recovery::{NoObserver, Step, Trainer, TrainerParams, environment_seed};
 use serde::{Deserialize, Serialize};
 
 use crate::log::write_atomic;
-use crate::task::{RobotKind, Task};
+use crate::task::{EnvError, RobotKind, Task};
 
 /// With or without the contact-mode observation in the model (the paper's ablation).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
@@ -323,11 +323,15 @@ pub fn run_cell(
     let run = |trainer: &mut Trainer| -> Result<(), ProtocolError> {
         macro_rules! go {
             ($make:expr) => {{
-                let factory = || Timed {
-                    inner: $make(&factory_task).expect("the task was built once before"),
-                    clock: Arc::clone(&clock),
+                let factory = || {
+                    $make(&factory_task)
+                        .map(|inner| Timed {
+                            inner,
+                            clock: Arc::clone(&clock),
+                        })
+                        .map_err(EnvError::from)
                 };
-                let mut env = factory();
+                let mut env = factory().map_err(|e| ProtocolError::File(e.to_string()))?;
                 while trainer.next_step() != Step::Done {
                     let before = trainer.checkpoints().len();
                     trainer

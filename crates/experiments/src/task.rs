@@ -490,6 +490,16 @@ pub enum EnvError {
     /// The contact probe failed.
     #[error("contact probe failed: {0}")]
     Probe(String),
+    /// The environment could not be built (a task file or MJCF changed or vanished while
+    /// a run was using it).
+    #[error("building the task's environment failed: {0}")]
+    Build(String),
+}
+
+impl From<TaskError> for EnvError {
+    fn from(e: TaskError) -> Self {
+        EnvError::Build(e.to_string())
+    }
 }
 
 /// A task running in MuJoCo: the [`SkillEnvironment`] the trainer and the calibration use.

@@ -120,8 +120,11 @@ fn summary_rerun_mismatch_resume_and_shards() {
         task.demonstration(),
     )
     .unwrap();
-    let factory = || task.floating_env().unwrap();
-    let mut env = factory();
+    let factory = || {
+        task.floating_env()
+            .map_err(experiments::task::EnvError::from)
+    };
+    let mut env = factory().unwrap();
     for _ in 0..6 {
         assert_ne!(t.next_step(), Step::Done);
         t.step(&mut env, &factory, &mut NoObserver).unwrap();

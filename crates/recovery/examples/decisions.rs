@@ -129,7 +129,7 @@ fn run(params: TrainerParams) -> Result<Outcome, String> {
     let config = params.check().map_err(|e| e.to_string())?;
     let mut trainer = Trainer::new(config, demonstration()).map_err(|e| e.to_string())?;
     trainer
-        .run(&ToyEnv::default, &mut NoObserver)
+        .run(&ToyEnv::factory, &mut NoObserver)
         .map_err(|e| e.to_string())?;
     let curve = trainer.success_curve();
     Ok(Outcome {

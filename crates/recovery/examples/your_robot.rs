@@ -196,8 +196,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut trainer = Trainer::new(config, demonstration())?;
 
     // The factory gives each evaluation worker its own environment (a real robot: one).
-    let factory = MyRobotEnv::new;
-    let mut env = factory();
+    let factory = || Ok::<_, DriverError>(MyRobotEnv::new());
+    let mut env = MyRobotEnv::new();
     while trainer.next_step() != Step::Done {
         let step = trainer.step(&mut env, &factory, &mut |e: &Event<'_>| match e {
             Event::SkillGenerated { skill, .. } => {

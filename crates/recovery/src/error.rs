@@ -52,6 +52,13 @@ pub enum RecoveryError {
         /// The parser's message.
         message: String,
     },
+    /// The environment factory could not build an environment (for an evaluation worker, or
+    /// the one [`crate::Trainer::run`] uses).
+    #[error("the environment factory failed: {message}")]
+    Factory {
+        /// The factory's error, with its source chain.
+        message: String,
+    },
     /// A saved run or skill library parsed but is inconsistent.
     #[error("invalid {what}: {reason}")]
     Invalid {

@@ -178,12 +178,18 @@ impl Default for ToyEnv {
     }
 }
 
-/// The toy environment never fails; this error type is never constructed.
+/// The toy environment never fails; the type exists for the trait (tests construct it to
+/// stand for a failing factory).
 #[derive(Debug, thiserror::Error)]
 #[error("the toy environment cannot fail")]
 pub struct ToyError;
 
 impl ToyEnv {
+    /// A factory for the trainer: a default toy environment (never fails).
+    pub fn factory() -> Result<ToyEnv, ToyError> {
+        Ok(ToyEnv::default())
+    }
+
     /// A toy environment with the given parameters.
     pub fn new(params: ToyParams) -> Self {
         Self {

@@ -344,13 +344,16 @@ impl Trainer {
 
     /// Runs the whole remaining run with one environment from `factory` for the sequential
     /// phases, and one per worker for the evaluations.
+    ///
+    /// # Errors
+    /// As [`Trainer::step`], and [`RecoveryError::Factory`] if the factory fails.
     pub fn run<E, F, O>(&mut self, factory: &F, observer: &mut O) -> Result<(), RecoveryError>
     where
         E: SkillEnvironment,
-        F: Fn() -> E + Sync,
+        F: Fn() -> Result<E, E::Error> + Sync,
         O: Observer + ?Sized,
     {
-        let mut env = factory();
+        let mut env = factory().map_err(|e| factory_error(&e))?;
         while self.next_step() != Step::Done {
             self.step(&mut env, factory, observer)?;
         }
@@ -363,8 +366,9 @@ impl Trainer {
     /// current rayon pool with one environment per worker from `factory`.
     ///
     /// # Errors
-    /// A model that cannot be fitted or updated, or an environment whose layout does not
-    /// match the demonstration. An environment error inside an episode is not an error: it
+    /// A model that cannot be fitted or updated, an environment whose layout does not
+    /// match the demonstration, or a factory that cannot build an evaluation worker's
+    /// environment ([`RecoveryError::Factory`]). An environment error inside an episode is not an error: it
     /// ends that episode as a recorded failure. After an error the trainer is unchanged.
     pub fn step<E, F, O>(
         &mut self,
@@ -374,7 +378,7 @@ impl Trainer {
     ) -> Result<Step, RecoveryError>
     where
         E: SkillEnvironment,
-        F: Fn() -> E + Sync,
+        F: Fn() -> Result<E, E::Error> + Sync,
         O: Observer + ?Sized,
     {
         let step = self.next_step();
@@ -545,7 +549,7 @@ impl Trainer {
     ) -> Result<Evaluation, RecoveryError>
     where
         E: SkillEnvironment,
-        F: Fn() -> E + Sync,
+        F: Fn() -> Result<E, E::Error> + Sync,
     {
         let cfg = &self.config;
         let selection = match cfg.evaluation_policy {
@@ -564,6 +568,7 @@ impl Trainer {
                     )
                 },
                 |(env, library, scratch, experiences), e| {
+                    let env = env.as_mut().map_err(|err| factory_error(&*err))?;
                     let (env_seed, mut rng) = episode_streams(cfg.seed, phase, e);
                     experiences.clear();
                     match model {
@@ -681,4 +686,16 @@ impl Trainer {
             demonstration: file.demonstration,
         })
     }
+}
+
+/// [`RecoveryError::Factory`] with the error's whole source chain.
+fn factory_error(e: &(dyn std::error::Error + 'static)) -> RecoveryError {
+    let mut message = e.to_string();
+    let mut source = e.source();
+    while let Some(s) = source {
+        message.push_str(": ");
+        message.push_str(&s.to_string());
+        source = s.source();
+    }
+    RecoveryError::Factory { message }
 }

@@ -101,7 +101,7 @@ fn recovery_skills_repair_the_error_and_skip_the_detour() {
     // start shows up as a generated skill rather than as a reused demonstrated one.
     let mut t = trainer(params(5).reuse_radius(None));
     let mut checker = RuleChecker::default();
-    t.run(&ToyEnv::default, &mut |e: &Event<'_>| checker.observe(e))
+    t.run(&ToyEnv::factory, &mut |e: &Event<'_>| checker.observe(e))
         .unwrap();
     assert!(checker.violations.is_empty(), "{:?}", checker.violations);
     assert!(!checker.generated.is_empty());
@@ -178,7 +178,7 @@ fn checkpoint_curve_is_identical_on_one_and_two_threads() {
             .unwrap();
         pool.install(|| {
             let mut t = trainer(params(11).training_episodes(20).checkpoint_every(10));
-            t.run(&ToyEnv::default, &mut NoObserver).unwrap();
+            t.run(&ToyEnv::factory, &mut NoObserver).unwrap();
             (t.success_curve(), t.save().unwrap())
         })
     };
@@ -199,7 +199,7 @@ fn resume_after_save_gives_identical_results() {
         .checkpoint_every(6)
         .evaluation_episodes(20);
     let mut straight = trainer(p.clone());
-    straight.run(&ToyEnv::default, &mut NoObserver).unwrap();
+    straight.run(&ToyEnv::factory, &mut NoObserver).unwrap();
 
     // Save and reload after every step (mid-exploration, after the fit, between training
     // episodes, after checkpoints).
@@ -207,7 +207,7 @@ fn resume_after_save_gives_identical_results() {
     let mut env = ToyEnv::default();
     let mut steps = 0;
     while t.next_step() != Step::Done {
-        t.step(&mut env, &ToyEnv::default, &mut NoObserver).unwrap();
+        t.step(&mut env, &ToyEnv::factory, &mut NoObserver).unwrap();
         let text = t.save().unwrap();
         t = Trainer::load(&text).unwrap();
         assert_eq!(
@@ -266,10 +266,12 @@ impl funnel_core::SkillEnvironment for Flaky {
 
 #[test]
 fn environment_errors_end_episodes_as_recorded_failures() {
-    let factory = || Flaky {
-        inner: ToyEnv::default(),
-        seed: 0,
-        steps: 0,
+    let factory = || {
+        Ok(Flaky {
+            inner: ToyEnv::default(),
+            seed: 0,
+            steps: 0,
+        })
     };
     let mut t = trainer(params(2).training_episodes(10).checkpoint_every(10));
     t.run(&factory, &mut NoObserver).unwrap();
@@ -309,7 +311,7 @@ fn mismatched_environment_is_a_typed_error() {
         s.goal.push(0.0);
     }
     let mut t = Trainer::new(params(0).check().unwrap(), demo).unwrap();
-    let err = t.run(&ToyEnv::default, &mut NoObserver).unwrap_err();
+    let err = t.run(&ToyEnv::factory, &mut NoObserver).unwrap_err();
     assert!(
         matches!(err, RecoveryError::InvalidDemonstration { .. }),
         "{err}"
@@ -326,7 +328,7 @@ fn observer_sees_every_step_and_episode() {
     let mut t = trainer(p);
     let mut steps = Vec::new();
     let (mut episodes, mut updates, mut checkpoints, mut demo) = (0, 0, 0, 0);
-    t.run(&ToyEnv::default, &mut |e: &Event<'_>| match e {
+    t.run(&ToyEnv::factory, &mut |e: &Event<'_>| match e {
         Event::StepStarted { step } => steps.push(*step),
         Event::EpisodeFinished { .. } => episodes += 1,
         Event::ModelUpdated { .. } => updates += 1,
@@ -374,7 +376,7 @@ fn all_skills_training_tries_demonstrated_skills_in_new_regions() {
                 .evaluation_episodes(10)
                 .training_selection(sel),
         );
-        t.run(&ToyEnv::default, &mut NoObserver).unwrap();
+        t.run(&ToyEnv::factory, &mut NoObserver).unwrap();
         let m = t.model().unwrap();
         m.funnels().iter().filter(|f| f.skill.0 < 4).count()
     };
@@ -391,7 +393,7 @@ fn reused_skills_keep_the_library_free_of_copies() {
     let radius = 0.5;
     let run = |p: TrainerParams| {
         let mut t = trainer(p);
-        t.run(&ToyEnv::default, &mut NoObserver).unwrap();
+        t.run(&ToyEnv::factory, &mut NoObserver).unwrap();
         t
     };
     let literal = run(params(5).reuse_radius(None));
@@ -433,4 +435,34 @@ fn reused_skills_keep_the_library_free_of_copies() {
     // And reuse still learns the task.
     let last = reuse.success_curve().last().unwrap().1;
     assert!(last >= 0.9, "final success {last}");
+}
+
+#[test]
+fn a_failing_factory_is_a_typed_error() {
+    use recovery::toy::ToyError;
+    // Fails at once: the run's own environment.
+    let mut t = trainer(params(0));
+    let err = t
+        .run(&|| Err::<ToyEnv, _>(ToyError), &mut NoObserver)
+        .unwrap_err();
+    assert!(matches!(err, RecoveryError::Factory { .. }), "{err}");
+    // Fails for the evaluation workers only: the step that evaluates reports it, and the
+    // trainer is left as it was (the exploration it did is kept).
+    let mut t = trainer(params(0));
+    let mut env = ToyEnv::default();
+    let fail = || Err::<ToyEnv, _>(ToyError);
+    let mut seen = None;
+    for _ in 0..200 {
+        match t.step(&mut env, &fail, &mut NoObserver) {
+            Ok(Step::Done) => break,
+            Ok(_) => {}
+            Err(e) => {
+                seen = Some(e);
+                break;
+            }
+        }
+    }
+    let err = seen.expect("an evaluation must have needed the factory");
+    assert!(err.to_string().contains("factory"), "{err}");
+    assert_eq!(t.exploration().len(), 30);
 }
