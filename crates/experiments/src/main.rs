@@ -104,42 +104,7 @@ enum Command {
     /// Draw a filmstrip (the paper's Fig. 7) of an evaluation episode of one run that reaches
     /// the goal after a generated recovery skill got it out of an error state: replayed in
     /// MuJoCo, a frame after every skill. Needs the `renderer` feature.
-    Filmstrip {
-        /// The run folder, `DIR/runs/TASK-ROBOT-CONDITION-runK`.
-        run: PathBuf,
-        /// The checkpoint whose frozen model and evaluation episodes are used (default: the
-        /// last).
-        #[arg(long)]
-        checkpoint: Option<usize>,
-        /// Replay this evaluation episode instead of searching for one.
-        #[arg(long)]
-        episode: Option<usize>,
-        /// Replay at most this many candidate episodes while searching.
-        #[arg(long, default_value_t = 30)]
-        max_search: usize,
-        /// The task file, if the run's task is not `assets/tasks/TASK.ron`.
-        #[arg(long)]
-        task: Option<String>,
-        /// Camera elevation, degrees (negative looks down).
-        #[arg(long, default_value_t = -75.0, allow_negative_numbers = true)]
-        elevation: f64,
-        /// Camera azimuth, degrees (MuJoCo's convention).
-        #[arg(long, default_value_t = 90.0, allow_negative_numbers = true)]
-        azimuth: f64,
-        /// Camera distance, m (default: the task's picture view).
-        #[arg(long)]
-        distance: Option<f64>,
-        /// Point the camera looks at, task-frame cm, `X,Y,Z` (default: the task's picture
-        /// view).
-        #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
-        lookat: Option<Vec<f64>>,
-        /// Size of one frame, pixels, `WxH` (at most 640x480).
-        #[arg(long, default_value = "240x420")]
-        frame: String,
-        /// The PNG to write (default: RUN/filmstrip-checkpoint-C.png).
-        #[arg(long)]
-        out: Option<PathBuf>,
-    },
+    Filmstrip(FilmstripArgs),
     /// Print a model's regions, funnels and values, or Graphviz DOT of its structure.
     Inspect {
         /// The model file.
@@ -253,18 +218,42 @@ fn pictures(_task: &str, _out: &std::path::Path) -> Result<(), BoxError> {
 }
 
 /// The `filmstrip` subcommand's arguments.
+#[derive(clap::Args)]
 #[cfg_attr(not(feature = "renderer"), allow(dead_code))]
 struct FilmstripArgs {
+    /// The run folder, `DIR/runs/TASK-ROBOT-CONDITION-runK`.
     run: PathBuf,
+    /// The checkpoint whose frozen model and evaluation episodes are used (default: the
+    /// last).
+    #[arg(long)]
     checkpoint: Option<usize>,
+    /// Replay this evaluation episode instead of searching for one.
+    #[arg(long)]
     episode: Option<usize>,
+    /// Replay at most this many candidate episodes while searching.
+    #[arg(long, default_value_t = 30)]
     max_search: usize,
+    /// The task file, if the run's task is not `assets/tasks/TASK.ron`.
+    #[arg(long)]
     task: Option<String>,
+    /// Camera elevation, degrees (negative looks down).
+    #[arg(long, default_value_t = -75.0, allow_negative_numbers = true)]
     elevation: f64,
+    /// Camera azimuth, degrees (MuJoCo's convention).
+    #[arg(long, default_value_t = 90.0, allow_negative_numbers = true)]
     azimuth: f64,
+    /// Camera distance, m (default: the task's picture view).
+    #[arg(long)]
     distance: Option<f64>,
+    /// Point the camera looks at, task-frame cm, `X,Y,Z` (default: the task's picture
+    /// view).
+    #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
     lookat: Option<Vec<f64>>,
+    /// Size of one frame, pixels, `WxH` (at most 640x480).
+    #[arg(long, default_value = "240x420")]
     frame: String,
+    /// The PNG to write (default: RUN/filmstrip-checkpoint-C.png).
+    #[arg(long)]
     out: Option<PathBuf>,
 }
 
@@ -569,31 +558,7 @@ fn run(cli: Cli) -> Result<(), BoxError> {
             }
         }
         Command::Pictures { task, out } => pictures(&task, &out)?,
-        Command::Filmstrip {
-            run,
-            checkpoint,
-            episode,
-            max_search,
-            task,
-            elevation,
-            azimuth,
-            distance,
-            lookat,
-            frame,
-            out,
-        } => filmstrip(FilmstripArgs {
-            run,
-            checkpoint,
-            episode,
-            max_search,
-            task,
-            elevation,
-            azimuth,
-            distance,
-            lookat,
-            frame,
-            out,
-        })?,
+        Command::Filmstrip(args) => filmstrip(args)?,
         Command::Figures { dir } => {
             for path in figures(&dir)? {
                 println!("wrote {}", path.display());

@@ -16,9 +16,8 @@ fn tmp(name: &str) -> PathBuf {
     d
 }
 
-/// A fitted synthetic chain (2-D pose, 3 contact-mode entries, blocked error states) written
-/// as a model file and a CSV experience log.
-fn synthetic(dir: &Path) -> (PathBuf, PathBuf) {
+/// `n` experiences of the synthetic chain (4 skills, 2-D pose, 3 contact-mode entries).
+fn chain_experiences(n: usize) -> Vec<funnel_core::Experience> {
     let spec = ChainSpec {
         skills: 4,
         pose_dim: 2,
@@ -26,7 +25,13 @@ fn synthetic(dir: &Path) -> (PathBuf, PathBuf) {
         mode_dim: 3,
         ..ChainSpec::default()
     };
-    let data = spec.experiences(300, &mut rand_chacha::ChaCha8Rng::seed_from_u64(5));
+    spec.experiences(n, &mut rand_chacha::ChaCha8Rng::seed_from_u64(5))
+}
+
+/// A fitted synthetic chain (2-D pose, 3 contact-mode entries, blocked error states) written
+/// as a model file and a CSV experience log.
+fn synthetic(dir: &Path) -> (PathBuf, PathBuf) {
+    let data = chain_experiences(300);
     let config = FunnelParams::default().check().unwrap();
     let (model, _) = FunnelModel::fit(&data, &config).unwrap();
     let model_path = dir.join("model.ron");
@@ -107,14 +112,7 @@ fn fig3_errors_name_the_bad_file() {
     expect_file_error(e, &bad_log);
     // Fewer experiences than the model was fitted on.
     let short = dir.join("short.csv");
-    let spec = ChainSpec {
-        skills: 4,
-        pose_dim: 2,
-        object_dim: 0,
-        mode_dim: 3,
-        ..ChainSpec::default()
-    };
-    let few = spec.experiences(10, &mut rand_chacha::ChaCha8Rng::seed_from_u64(5));
+    let few = chain_experiences(10);
     write_atomic(&short, &to_csv(&few)).unwrap();
     let e = fig3(&model, &short, &[], "t", &stem, (400, 300)).unwrap_err();
     expect_file_error(e, &short);

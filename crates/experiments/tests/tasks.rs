@@ -19,8 +19,12 @@ fn noise_free_demonstrations_reach_the_goal() {
     }
 }
 
-#[test]
-fn seeded_noisy_batches_repeat_exactly_on_any_thread_count() {
+/// `episodes` seeded noisy episodes of every task on one robot give identical outcomes on one
+/// and two threads, and the noise really acts (not every episode ends in the same state).
+fn seeded_batches_repeat<R: sim_mujoco::Robot>(
+    make: impl Fn(&Task) -> Result<experiments::task::TaskEnv<R>, TaskError> + Sync,
+    episodes: usize,
+) {
     for name in TASKS {
         let task = Task::named(name).unwrap();
         let run = |threads: usize| {
@@ -28,14 +32,18 @@ fn seeded_noisy_batches_repeat_exactly_on_any_thread_count() {
                 .num_threads(threads)
                 .build()
                 .unwrap();
-            pool.install(|| calibrate(|| task.floating_env(), 12, 5).unwrap())
+            pool.install(|| calibrate(|| make(&task), episodes, 5).unwrap())
         };
         let a = run(1);
         let b = run(2);
         assert_eq!(a, b, "{name}");
-        // The noise really acts: not every episode ends in the same state.
-        assert!(a.windows(2).any(|w| w[0].final_s != w[1].final_s));
+        assert!(a.windows(2).any(|w| w[0].final_s != w[1].final_s), "{name}");
     }
+}
+
+#[test]
+fn seeded_noisy_batches_repeat_exactly_on_any_thread_count() {
+    seeded_batches_repeat(Task::floating_env, 12);
 }
 
 #[test]
@@ -74,20 +82,7 @@ fn noise_free_demonstrations_reach_the_goal_on_the_sawyer() {
 
 #[test]
 fn seeded_noisy_batches_repeat_exactly_on_the_sawyer() {
-    for name in TASKS {
-        let task = Task::named(name).unwrap();
-        let run = |threads: usize| {
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(threads)
-                .build()
-                .unwrap();
-            pool.install(|| calibrate(|| task.sawyer_env(), 6, 5).unwrap())
-        };
-        let a = run(1);
-        let b = run(2);
-        assert_eq!(a, b, "{name}");
-        assert!(a.windows(2).any(|w| w[0].final_s != w[1].final_s));
-    }
+    seeded_batches_repeat(Task::sawyer_env, 6);
 }
 
 #[test]
