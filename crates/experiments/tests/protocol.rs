@@ -59,6 +59,7 @@ fn summary_rerun_mismatch_resume_and_shards() {
     let summary = read(&a.join("summary.csv"));
     let lines: Vec<&str> = summary.lines().collect();
     assert_eq!(lines[0], SUMMARY_HEADER);
+    timing_is_written_and_checked(&exp, &a);
     // Per run: demo, mdp at 0, mdp_recovery at 1 and 2 training episodes.
     assert_eq!(lines.len(), 1 + 4 * 4, "{summary}");
     assert!(
@@ -169,4 +170,32 @@ fn report_reads_the_summary_and_pairs_conditions() {
             .unwrap_err()
             .contains(":2:")
     );
+}
+
+/// Every finished run has a `timing.ron` with the simulator's share of its wall time, the
+/// report sums them per group, and a malformed file is an error naming it.
+fn timing_is_written_and_checked(exp: &Experiment, dir: &Path) {
+    use experiments::protocol::Timing;
+    for c in exp.cells() {
+        let cdir = dir.join("runs").join(exp.cell_name(&c));
+        let t = Timing::read(&cdir).unwrap();
+        assert!(t.wall_s > 0.0 && t.physics_s > 0.0, "{t:?}");
+        assert!(t.physics_s <= t.wall_s * t.threads as f64 + 1e-9, "{t:?}");
+    }
+    let report = experiments::report::timing_report(dir).unwrap();
+    assert!(
+        report.contains("| maze-floating-contact_modes | 2 |"),
+        "{report}"
+    );
+    let broken = dir.join("runs").join("broken-run0");
+    std::fs::create_dir_all(&broken).unwrap();
+    std::fs::write(broken.join("timing.ron"), "(wall_s: oops)").unwrap();
+    let err = experiments::report::timing_report(dir)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("broken-run0") && err.contains("timing.ron"),
+        "{err}"
+    );
+    std::fs::remove_dir_all(&broken).unwrap();
 }
