@@ -12,7 +12,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use sim_mujoco::{
     DistanceUnit, FloatingEe, FloatingParams, GripperCommand, GripperParams, Pose, Robot, Sawyer,
-    SawyerParams, SimError, SimParams, World,
+    SawyerParams, SimError, SimParams, SkillParams, World,
 };
 
 /// Which robot runs a task.
@@ -115,6 +115,11 @@ pub struct TaskFile {
     /// hinge's radius in cm reports its angle as the arc length travelled at that radius.
     #[serde(default)]
     pub object_scale: Vec<f64>,
+    /// Skill execution (speed, action noise, settle and stall rules) if not sim-mujoco's
+    /// defaults, any subset of fields, e.g. `skill: Some((press_when_settled_blocked: false))`
+    /// for the behaviour before docs/DECISIONS.md section 15.
+    #[serde(default)]
+    pub skill: Option<SkillParams>,
     /// Gripper, for tasks that have one.
     #[serde(default)]
     pub gripper: Option<GripperParams>,
@@ -335,13 +340,26 @@ impl Task {
                 "needs at least one bound".into(),
             ));
         }
+        let skill = file.skill.clone().unwrap_or_default();
+        SimParams {
+            skill: skill.clone(),
+            ..SimParams::default()
+        }
+        .check()
+        .map_err(|e| invalid("skill".into(), e.to_string()))?;
         let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
         Ok(Self {
             file,
             dir,
             path: path.to_path_buf(),
-            noise_sigma_cm: SimParams::default().skill.noise_sigma_cm,
+            noise_sigma_cm: skill.noise_sigma_cm,
         })
+    }
+
+    /// The action noise of this task's skills, cm (the file's `skill.noise_sigma_cm`, 1 by
+    /// default, or what [`Task::with_noise`] set).
+    pub fn noise_sigma_cm(&self) -> f64 {
+        self.noise_sigma_cm
     }
 
     /// The same task with another action-noise level (cm; paper: 1). Zero gives the
@@ -428,6 +446,7 @@ impl Task {
             task_frame_site: Some("task".into()),
             object_joints: self.file.object_joints.clone(),
             gripper: self.file.gripper.clone(),
+            skill: self.file.skill.clone().unwrap_or_default(),
             ..SimParams::default()
         };
         p.skill.noise_sigma_cm = self.noise_sigma_cm;

@@ -126,6 +126,32 @@ fn bad_task_files_name_the_field() {
         (scale("[1.0]"), "object_scale"),
         (scale("[1.0, -5.5]"), "object_scale[1]"),
     ]);
+    let with_skill = |s: &str| {
+        base.replace(
+            "time_limit_s: 60.0,",
+            &format!("time_limit_s: 60.0, skill: Some({s}),"),
+        )
+    };
+    let cases = cases.chain([
+        (with_skill("(stall_press_cm: -1.0)"), "stall_press_cm"),
+        (with_skill("(no_such_field: 1.0)"), "no_such_field"),
+    ]);
+    // The previous settle behaviour is one field away, and the noise follows the file.
+    let old = Task::parse(
+        &experiments::task::tasks_dir().join("maze.ron"),
+        &with_skill("(press_when_settled_blocked: false, noise_sigma_cm: 0.5)"),
+    )
+    .unwrap();
+    assert_eq!(
+        old.file()
+            .skill
+            .as_ref()
+            .map(|s| s.press_when_settled_blocked),
+        Some(false)
+    );
+    assert_eq!(old.noise_sigma_cm(), 0.5);
+    let mut env = old.floating_env().unwrap();
+    assert!(env.reset(0).is_ok());
     for (text, field) in cases {
         let err = Task::parse(p, &text).unwrap_err();
         assert!(err.to_string().contains(field), "{field}: {err}");
