@@ -129,6 +129,16 @@ fn tiny_config(dir: &Path, eval: usize) -> PathBuf {
     cfg
 }
 
+/// `out` of a command that must have succeeded (else its stderr is the failure message).
+fn succeeded(out: std::process::Output) -> std::process::Output {
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
 fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_experiments"))
 }
@@ -146,11 +156,7 @@ fn fit_then_inspect_from_the_command_line() {
         .arg(&model_path)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let out = succeeded(out);
     assert!(String::from_utf8_lossy(&out.stdout).contains("converged"));
     let model = FunnelModel::from_ron(&std::fs::read_to_string(&model_path).unwrap()).unwrap();
     assert_eq!(
@@ -223,11 +229,7 @@ fn calibrate_prints_outcomes_and_the_success_rate() {
         ])
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let out = succeeded(out);
     let text = String::from_utf8_lossy(&out.stdout);
     let line = text
         .lines()
@@ -270,12 +272,7 @@ fn run_writes_a_summary_and_refuses_another_experiment_in_the_same_folder() {
             .output()
             .unwrap()
     };
-    let out = run("1");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    succeeded(run("1"));
     let summary = std::fs::read_to_string(d.join("out/summary.csv")).unwrap();
     assert!(summary.starts_with(
         "task,robot,condition,policy,checkpoint,run,episodes,successes,success_rate,mean_time_s\n"
@@ -314,11 +311,7 @@ fn a_task_given_by_path_is_named_by_its_file() {
         .arg(d.join("out"))
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    succeeded(out);
     assert!(
         d.join("out/runs/maze-floating-contact_modes-run0/done")
             .exists()
