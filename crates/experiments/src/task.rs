@@ -11,8 +11,8 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use sim_mujoco::{
-    DistanceUnit, FloatingEe, FloatingParams, GripperCommand, GripperParams, Pose, Robot, Sawyer,
-    SawyerParams, SimError, SimParams, SkillParams, World,
+    DistanceUnit, FloatingEe, FloatingParams, GripperCommand, GripperParams, GripperReading, Pose,
+    Robot, Sawyer, SawyerParams, SimError, SimParams, SkillParams, World,
 };
 
 /// Which robot runs a task.
@@ -123,6 +123,9 @@ pub struct TaskFile {
     /// Gripper, for tasks that have one.
     #[serde(default)]
     pub gripper: Option<GripperParams>,
+    /// The gripper's proprioception in `s`, after the object joints (needs `gripper`).
+    #[serde(default)]
+    pub gripper_sense: Option<GripperSense>,
     /// Episode time limit, s. Paper: 60.
     pub time_limit_s: f64,
     /// Unit of the distance `d` in the reward `r = -d - [s not in G] dt`.
@@ -141,6 +144,38 @@ pub struct TaskFile {
     /// Camera for pictures of the task.
     #[serde(default)]
     pub picture: Option<PictureView>,
+}
+
+/// Which of the gripper's own readings join `s`, each with the factor that makes it
+/// comparable to the palm's centimetres for the clustering radius `eps_s`
+/// (docs/DECISIONS.md section 16 states the rule the shipped tasks use).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GripperSense {
+    /// The fingers' opening (cm per finger, from each finger's zero), times this factor.
+    #[serde(default)]
+    pub opening_scale: Option<f64>,
+    /// The fingers' drive effort (N), times this factor (cm per N).
+    #[serde(default)]
+    pub effort_scale: Option<f64>,
+}
+
+impl GripperSense {
+    /// Number of entries it adds to `s`.
+    pub fn len(&self) -> usize {
+        usize::from(self.opening_scale.is_some()) + usize::from(self.effort_scale.is_some())
+    }
+
+    /// Whether it adds nothing.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Appends the chosen readings, scaled, to `out`.
+    pub fn extend(&self, reading: &GripperReading, out: &mut Vec<f64>) {
+        out.extend(self.opening_scale.map(|k| k * reading.opening_cm));
+        out.extend(self.effort_scale.map(|k| k * reading.effort_n));
+    }
 }
 
 /// Where the camera of a task's picture looks.
@@ -213,6 +248,40 @@ pub struct Task {
     dir: PathBuf,
     path: PathBuf,
     noise_sigma_cm: f64,
+}
+
+/// Entries of `s` after the pose: the object joints, then the gripper's readings.
+fn object_dim(file: &TaskFile) -> usize {
+    file.object_joints.len() + file.gripper_sense.map_or(0, |g| g.len())
+}
+
+fn check_gripper_sense(file: &TaskFile) -> Result<(), (String, String)> {
+    let Some(sense) = file.gripper_sense else {
+        return Ok(());
+    };
+    if file.gripper.is_none() {
+        return Err(("gripper_sense".into(), "needs a `gripper` to read".into()));
+    }
+    if sense.is_empty() {
+        return Err((
+            "gripper_sense".into(),
+            "chooses no reading: give `opening_scale` or `effort_scale` (or leave it out)".into(),
+        ));
+    }
+    for (field, v) in [
+        ("opening_scale", sense.opening_scale),
+        ("effort_scale", sense.effort_scale),
+    ] {
+        if let Some(k) = v
+            && !(k.is_finite() && k > 0.0)
+        {
+            return Err((
+                format!("gripper_sense.{field}"),
+                format!("is {k}, must be finite and > 0"),
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// The folder with the shipped task files.
@@ -307,7 +376,8 @@ impl Task {
                 ));
             }
         }
-        let n_s = 3 + usize::from(file.floating.yaw_hinge.is_some()) + file.object_joints.len();
+        check_gripper_sense(&file).map_err(|(field, reason)| invalid(field, reason))?;
+        let n_s = 3 + usize::from(file.floating.yaw_hinge.is_some()) + object_dim(&file);
         for (what, b) in std::iter::once(("goal", &file.goal))
             .chain(file.failure_modes.iter().map(|m| ("failure_modes", m)))
         {
@@ -586,6 +656,12 @@ impl<R: Robot> TaskEnv<R> {
         for (v, k) in objects.iter_mut().zip(&self.task.file.object_scale) {
             *v *= k;
         }
+        if let Some(sense) = &self.task.file.gripper_sense {
+            let reading = o.state.gripper.ok_or_else(|| {
+                EnvError::Probe("gripper_sense: the world has no gripper to read".into())
+            })?;
+            sense.extend(&reading, &mut objects);
+        }
         self.s.extend_from_slice(&objects);
         self.mode.clear();
         self.mode.extend_from_slice(&o.mode);
@@ -602,7 +678,7 @@ impl<R: Robot> SkillEnvironment for TaskEnv<R> {
     fn layout(&self) -> StateLayout {
         StateLayout {
             pose: 3 + usize::from(self.task.has_yaw()),
-            object: self.task.file.object_joints.len(),
+            object: object_dim(&self.task.file),
             mode: 3,
         }
     }

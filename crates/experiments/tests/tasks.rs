@@ -187,3 +187,91 @@ fn the_sawyer_uses_its_own_demonstration_where_the_task_gives_one() {
     let err = Task::parse(p, &empty).unwrap_err();
     assert!(err.to_string().contains("sawyer_demonstration"), "{err}");
 }
+
+/// The Drawer's gripper reports its opening and effort; the opening in `s` tells a grasped
+/// bar from fingers closed on nothing by more than the clustering radius (before the gripper
+/// was in `s`, the two states differed only by the palm's noise).
+#[test]
+fn the_drawer_state_tells_holding_the_bar_from_closing_on_nothing() {
+    use sim_mujoco::GripperReading;
+    let task = Task::named("drawer").unwrap().with_noise(0.0).unwrap();
+    let demo = task.demonstration();
+    let mut env = task.floating_env().unwrap();
+    let layout = env.layout();
+    let last = layout.pose + layout.object - 1;
+    let run = |env: &mut experiments::task::TaskEnv<_>, skills: &[funnel_core::Skill]| {
+        env.reset(0).unwrap();
+        for k in skills {
+            env.execute(k).unwrap();
+        }
+        let reading: GripperReading = env.world().state().gripper.unwrap();
+        (reading, env.state_vector()[last])
+    };
+    // Open, reach, grasp: the fingers stop on the bar and squeeze it.
+    let (held, s_held) = run(&mut env, &demo[..3]);
+    // Open, then close at the pre-grasp, in free space.
+    let mut close_here = demo[0].clone();
+    close_here.gripper = demo[2].gripper;
+    let (empty, s_empty) = run(&mut env, &[demo[0].clone(), close_here]);
+    assert!(held.effort_n > 10.0, "{held:?}");
+    assert!(empty.effort_n < 3.0, "{empty:?}");
+    assert!(
+        held.opening_cm > empty.opening_cm + 0.05,
+        "{held:?} {empty:?}"
+    );
+    let scale = task.file().gripper_sense.unwrap().opening_scale.unwrap();
+    // `s` is read before the probe, the reading here after it: the fingers barely move.
+    assert!(
+        (s_held - scale * held.opening_cm).abs() < 0.01 * scale,
+        "{s_held} {held:?}"
+    );
+    assert!(s_held - s_empty > 2.0, "held {s_held}, empty {s_empty}");
+}
+
+#[test]
+fn gripper_sense_is_validated() {
+    let p = Path::new("bad.ron");
+    let drawer =
+        std::fs::read_to_string(experiments::task::tasks_dir().join("drawer.ron")).unwrap();
+    let line = "gripper_sense: Some((opening_scale: Some(20.0))),";
+    assert!(
+        drawer.contains(line),
+        "the drawer's gripper_sense line changed"
+    );
+    let with = |s: &str| drawer.replace(line, s);
+    let cases = [
+        (with("gripper_sense: Some(()),"), "gripper_sense"),
+        (
+            with("gripper_sense: Some((opening_scale: Some(-1.0))),"),
+            "gripper_sense.opening_scale",
+        ),
+        (
+            with("gripper_sense: Some((effort_scale: Some(NaN))),"),
+            "gripper_sense.effort_scale",
+        ),
+        (
+            with("gripper_sense: Some((opening_scale: Some(1.0), force: Some(1.0))),"),
+            "force",
+        ),
+    ];
+    for (text, field) in cases {
+        let err = Task::parse(p, &text).unwrap_err();
+        assert!(err.to_string().contains(field), "{field}: {err}");
+    }
+    // Without a gripper there is nothing to read.
+    let maze = std::fs::read_to_string(experiments::task::tasks_dir().join("maze.ron")).unwrap();
+    let text = maze.replace(
+        "time_limit_s: 60.0,",
+        "time_limit_s: 60.0, gripper_sense: Some((opening_scale: Some(1.0))),",
+    );
+    let err = Task::parse(p, &text).unwrap_err();
+    assert!(err.to_string().contains("gripper_sense"), "{err}");
+    // Both readings: two entries after the object joints.
+    let both = Task::parse(
+        &experiments::task::tasks_dir().join("drawer.ron"),
+        &with("gripper_sense: Some((opening_scale: Some(1.0), effort_scale: Some(0.16))),"),
+    )
+    .unwrap();
+    let env = both.floating_env().unwrap();
+    assert_eq!(env.layout().object, 4);
+}

@@ -7,9 +7,9 @@ use serde::{Deserialize, Serialize};
 use crate::algorithm1::{ClusterReport, algorithm1};
 use crate::chi2::chi2_quantile;
 use crate::features::regulariser;
-use crate::qfit::{QFitReport, WeightMatrix, fit_q};
+use crate::qfit::{Prior, QFitReport, WeightMatrix, fit_q};
 use crate::{
-    AugmentedState, Experience, FunnelConfig, FunnelError, Gaussian, SkillGate, SkillId,
+    AugmentedState, Experience, FunnelConfig, FunnelError, Gaussian, QUpdate, SkillGate, SkillId,
     StateLayout, Terminal, validate_experiences,
 };
 
@@ -50,6 +50,10 @@ pub struct Funnel {
     pub reward: f64,
     /// Value `q_i`.
     pub q: f64,
+    /// Pessimistic value for the greedy policy (`FunnelParams::greedy_prior_count`); `None`
+    /// when that is 0, and then the greedy policy uses `q`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub q_greedy: Option<f64>,
 }
 
 /// What a model update did.
@@ -164,6 +168,7 @@ impl FunnelModel {
                 skill,
                 reward: 0.0,
                 q: 0.0,
+                q_greedy: None,
             })
             .collect();
         let mut model = Self {
@@ -266,6 +271,7 @@ impl FunnelModel {
                     skill: e.skill,
                     reward: 0.0,
                     q: 0.0,
+                    q_greedy: None,
                 });
             }
             e.z_next.features_into(with_mode, &mut feat_next);
@@ -364,10 +370,12 @@ impl FunnelModel {
             cfg.alpha,
             cfg.tolerance,
             cfg.max_sweeps,
+            None,
         )?;
-        for (f, v) in self.funnels.iter_mut().zip(q) {
-            f.q = v;
+        for (f, v) in self.funnels.iter_mut().zip(&q) {
+            f.q = *v;
         }
+        self.fit_greedy_values(&w, q)?;
         Ok(FitReport {
             clusters: None,
             regions: nr,
@@ -376,6 +384,37 @@ impl FunnelModel {
             weights: w.nnz(),
             q_fit,
         })
+    }
+
+    /// The pessimistic values of `FunnelParams::greedy_prior_count`, warm-started from `q`.
+    fn fit_greedy_values(&mut self, w: &WeightMatrix, mut q: Vec<f64>) -> Result<(), FunnelError> {
+        let cfg = &self.config;
+        if cfg.greedy_prior_count == 0.0 {
+            self.funnels.iter_mut().for_each(|f| f.q_greedy = None);
+            return Ok(());
+        }
+        let r_min = w.reward.iter().copied().fold(0.0f64, f64::min);
+        let prior = Prior {
+            count: cfg.greedy_prior_count,
+            value: r_min / (1.0 - cfg.gamma),
+        };
+        for (v, f) in q.iter_mut().zip(&self.funnels) {
+            *v = f.q_greedy.unwrap_or(*v);
+        }
+        fit_q(
+            w,
+            &mut q,
+            QUpdate::TargetAverage,
+            cfg.gamma,
+            cfg.alpha,
+            cfg.tolerance,
+            cfg.max_sweeps,
+            Some(prior),
+        )?;
+        for (f, v) in self.funnels.iter_mut().zip(q) {
+            f.q_greedy = Some(v);
+        }
+        Ok(())
     }
 
     fn rebuild_index(&mut self) {
@@ -509,6 +548,16 @@ impl FunnelModel {
     }
 
     fn skill_value(&self, s: usize, log_r: &[f64], buf: &mut Vec<(u32, f64)>) -> f64 {
+        self.skill_value_of(s, log_r, buf, |f| f.q)
+    }
+
+    fn skill_value_of(
+        &self,
+        s: usize,
+        log_r: &[f64],
+        buf: &mut Vec<(u32, f64)>,
+        value: impl Fn(&Funnel) -> f64,
+    ) -> f64 {
         normalise(
             self.by_skill[s]
                 .1
@@ -518,7 +567,7 @@ impl FunnelModel {
             buf,
         );
         buf.iter()
-            .map(|&(i, w)| w * self.funnels[i as usize].q)
+            .map(|&(i, w)| w * value(&self.funnels[i as usize]))
             .sum()
     }
 
@@ -542,6 +591,28 @@ impl FunnelModel {
         gate: SkillGate,
         scratch: &'s mut QueryScratch,
     ) -> Result<&'s [(SkillId, f64)], FunnelError> {
+        self.values_into(z, gate, scratch, |f| f.q)
+    }
+
+    /// The values the greedy policy ranks, for every selectable skill at `z`: the
+    /// pessimistic values of `FunnelParams::greedy_prior_count` (`Q(z, a)` when it is 0).
+    #[track_caller]
+    pub fn greedy_values<'s>(
+        &self,
+        z: &AugmentedState,
+        scratch: &'s mut QueryScratch,
+    ) -> Result<&'s [(SkillId, f64)], FunnelError> {
+        self.values_into(z, self.config.gate, scratch, |f| f.q_greedy.unwrap_or(f.q))
+    }
+
+    #[track_caller]
+    fn values_into<'s>(
+        &self,
+        z: &AugmentedState,
+        gate: SkillGate,
+        scratch: &'s mut QueryScratch,
+        value: impl Fn(&Funnel) -> f64 + Copy,
+    ) -> Result<&'s [(SkillId, f64)], FunnelError> {
         let region = self.current_region(z, scratch)?;
         scratch.skills.clear();
         match gate {
@@ -555,7 +626,7 @@ impl FunnelModel {
         scratch.values.clear();
         for k in 0..scratch.skills.len() {
             let s = scratch.skills[k];
-            let v = self.skill_value(s, &scratch.log_r, &mut scratch.weights);
+            let v = self.skill_value_of(s, &scratch.log_r, &mut scratch.weights, value);
             scratch.values.push((self.by_skill[s].0, v));
         }
         Ok(&scratch.values)
@@ -627,7 +698,8 @@ impl FunnelModel {
         ))
     }
 
-    /// The greedy skill `argmax_a Q(z, a)` over the selectable skills (ties: lowest id);
+    /// The greedy skill `argmax_a` of [`FunnelModel::greedy_values`] over the selectable
+    /// skills (ties: lowest id);
     /// `None` if the model has no funnels.
     #[track_caller]
     pub fn greedy(
@@ -635,7 +707,7 @@ impl FunnelModel {
         z: &AugmentedState,
         scratch: &mut QueryScratch,
     ) -> Result<Option<SkillId>, FunnelError> {
-        let values = self.q_values(z, scratch)?;
+        let values = self.greedy_values(z, scratch)?;
         let mut best: Option<(SkillId, f64)> = None;
         for &(s, v) in values {
             if best.is_none_or(|(_, b)| v > b) {
@@ -710,8 +782,13 @@ impl FunnelModel {
                     file.regions.len()
                 )));
             }
-            if !f.q.is_finite() || !f.reward.is_finite() {
-                return Err(bad(format!("funnel {i} has a non-finite q or reward")));
+            if !f.q.is_finite()
+                || !f.reward.is_finite()
+                || f.q_greedy.is_some_and(|v| !v.is_finite())
+            {
+                return Err(bad(format!(
+                    "funnel {i} has a non-finite q, q_greedy or reward"
+                )));
             }
             if !seen.insert((f.region, f.skill)) {
                 return Err(bad(format!(

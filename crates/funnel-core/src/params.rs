@@ -100,6 +100,14 @@ pub struct FunnelParams {
     pub successor_threshold: f64,
     /// Probability per skill selection of generating a recovery skill. Paper: 0.1.
     pub p_gen: f64,
+    /// Pessimistic greedy values: the number of pseudo-experiences, each with the lowest
+    /// possible value (the worst reward seen, forever), that join every funnel's average of
+    /// targets in a second value iteration whose values only [`crate::FunnelModel::greedy`]
+    /// uses. A funnel with few experiences is pulled far towards failure, one with many
+    /// hardly moves, so the greedy policy does not switch to a skill on the strength of a
+    /// few lucky samples. 0 is the paper's greedy policy on `q`. Our choice: 1
+    /// (docs/DECISIONS.md section 16).
+    pub greedy_prior_count: f64,
 }
 
 impl Default for FunnelParams {
@@ -127,6 +135,7 @@ impl Default for FunnelParams {
             temperature: 1.0,
             successor_threshold: 0.1,
             p_gen: 0.1,
+            greedy_prior_count: 1.0,
         }
     }
 }
@@ -195,6 +204,8 @@ builder_setters! { FunnelParams {
     successor_threshold: f64,
     /// Sets `p_gen`.
     p_gen: f64,
+    /// Sets `greedy_prior_count`.
+    greedy_prior_count: f64,
 }}
 
 fn invalid(
@@ -266,6 +277,13 @@ impl FunnelParams {
         open_unit("successor_threshold", self.successor_threshold)?;
         if !(0.0..=1.0).contains(&self.p_gen) {
             return Err(invalid("p_gen", self.p_gen, "must lie in [0, 1]"));
+        }
+        if !(self.greedy_prior_count.is_finite() && self.greedy_prior_count >= 0.0) {
+            return Err(invalid(
+                "greedy_prior_count",
+                self.greedy_prior_count,
+                "must be finite and >= 0",
+            ));
         }
         Ok(FunnelConfig(self))
     }

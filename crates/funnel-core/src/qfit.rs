@@ -112,6 +112,16 @@ impl WeightMatrix {
     }
 }
 
+/// Pseudo-experiences added to every funnel's average by [`QUpdate::TargetAverage`]:
+/// `count` of them, each with target `value`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Prior {
+    /// Number of pseudo-experiences (a weight, like the experiences' own).
+    pub count: f64,
+    /// Their target.
+    pub value: f64,
+}
+
 /// How Q fitting ended.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct QFitReport {
@@ -126,6 +136,7 @@ pub struct QFitReport {
 /// Sweeps the chosen update rule over all experiences until the largest change of any `q_i`
 /// is below `tolerance` or `max_sweeps` is reached. `q` holds the initial values and receives
 /// the result. A non-finite value is an error (the previous values are left in `q`).
+/// `prior` (used by `TargetAverage` only) joins every funnel's weighted average of targets.
 #[allow(clippy::too_many_arguments)]
 pub fn fit_q(
     w: &WeightMatrix,
@@ -135,6 +146,7 @@ pub fn fit_q(
     alpha: f64,
     tolerance: f64,
     max_sweeps: usize,
+    prior: Option<Prior>,
 ) -> Result<QFitReport, FunnelError> {
     let nf = q.len();
     let mut num = vec![0.0; nf];
@@ -152,7 +164,10 @@ pub fn fit_q(
     }
     // Every return lies within max|r| / (1 - gamma) of zero; a value far outside that has run
     // away (the fitted values are regression coefficients, so allow a wide margin).
-    let r_max = w.reward.iter().fold(0.0f64, |m, r| m.max(r.abs()));
+    let r_max = w
+        .reward
+        .iter()
+        .fold(prior.map_or(0.0, |p| p.value.abs()), |m, r| m.max(r.abs()));
     let bound =
         1e3 * (r_max / (1.0 - gamma)).max(1.0) + q.iter().fold(0.0f64, |m, v| m.max(v.abs()));
     for sweep in 1..=max_sweeps {
@@ -170,8 +185,16 @@ pub fn fit_q(
             QUpdate::TargetAverage | QUpdate::BatchGradient | QUpdate::BatchAverage => {
                 // One pass accumulates, per funnel, the weighted sum of the targets (averager)
                 // or of the TD errors (regression forms), with the total weight.
-                num.fill(0.0);
-                den.fill(0.0);
+                match prior {
+                    Some(p) if rule == QUpdate::TargetAverage => {
+                        num.fill(p.count * p.value);
+                        den.fill(p.count);
+                    }
+                    _ => {
+                        num.fill(0.0);
+                        den.fill(0.0);
+                    }
+                }
                 for t in 0..w.len() {
                     let x = if rule == QUpdate::TargetAverage {
                         w.target(t, q, gamma)

@@ -522,3 +522,57 @@ fn softmax_sampling_follows_the_values() {
         );
     }
 }
+
+/// Skill 0 reaches the goal from A at reward -3 in every one of its 20 experiences; skill 1
+/// did so at -1 in the `lucky` experiences it has. Both have a funnel in A.
+fn reliable_and_lucky(lucky: usize) -> Vec<Experience> {
+    let mut v = Vec::new();
+    for k in 0..20 {
+        let goal = st(near([20.0, 0.0], k), FREE);
+        v.push(exp(
+            st(near([0.0, 0.0], k), FREE),
+            0,
+            -3.0,
+            goal,
+            Some(Terminal::Goal),
+        ));
+    }
+    for k in 0..lucky {
+        let goal = st(near([20.0, 0.0], k), FREE);
+        v.push(exp(
+            st(near([0.0, 0.0], k + 7), FREE),
+            1,
+            -1.0,
+            goal,
+            Some(Terminal::Goal),
+        ));
+    }
+    v
+}
+
+#[test]
+fn greedy_values_do_not_follow_a_few_lucky_samples() {
+    let z = st([0.0, 0.0], FREE);
+    let greedy = |count: f64, lucky: usize| {
+        let cfg = FunnelParams::default()
+            .greedy_prior_count(count)
+            .check()
+            .unwrap();
+        let (m, _) = FunnelModel::fit(&reliable_and_lucky(lucky), &cfg).unwrap();
+        let mut scratch = QueryScratch::default();
+        let values = m.q_values(&z, &mut scratch).unwrap().to_vec();
+        assert_eq!(values.len(), 2, "both skills selectable in A: {values:?}");
+        (m.greedy(&z, &mut scratch).unwrap(), values)
+    };
+    // The paper's greedy policy ranks the mean values: two lucky samples win.
+    let (pick, values) = greedy(0.0, 2);
+    assert_eq!(pick, Some(SkillId(1)), "{values:?}");
+    // One pessimistic pseudo-experience (value -3 / (1 - gamma) = -60) outweighs two samples
+    // but not twenty: (2 * -1 - 60) / 3 = -20.7 against (20 * -3 - 60) / 21 = -5.7.
+    let (pick, values) = greedy(1.0, 2);
+    assert_eq!(pick, Some(SkillId(0)));
+    // The mean values, which the softmax and the heuristic use, are unchanged.
+    assert_eq!(values, greedy(0.0, 2).1);
+    // With as much evidence as the other skill, the better skill wins again.
+    assert_eq!(greedy(1.0, 20).0, Some(SkillId(1)));
+}

@@ -61,6 +61,11 @@ fn each_rule_names_its_field() {
     );
     assert_eq!(field_of(d().p_gen(1.1)), "p_gen");
     assert_eq!(field_of(d().p_gen(f64::NAN)), "p_gen");
+    assert_eq!(field_of(d().greedy_prior_count(-1.0)), "greedy_prior_count");
+    assert_eq!(
+        field_of(d().greedy_prior_count(f64::INFINITY)),
+        "greedy_prior_count"
+    );
 }
 
 #[test]

@@ -114,6 +114,14 @@ pub struct SkillParams {
     /// (up to 9.6 cm seen in a Maze filmstrip, docs/SIMULATION.md).
     #[serde(default = "yes")]
     pub press_when_settled_blocked: bool,
+    /// A skill (and each settle of the probe) also waits for the gripper's fingers to come
+    /// to rest below `settle_speed_cm_s`, as a real gripper's blocking command does, so that
+    /// the state after a grasp is read with the fingers closed, not on their way. Default
+    /// true; `false` settles on the end-effector alone (the earlier behaviour: after a
+    /// grasp without palm motion the state was read with the fingers 0.9 cm short of the
+    /// bar, docs/DECISIONS.md section 16).
+    #[serde(default = "yes")]
+    pub settle_gripper: bool,
 }
 
 fn yes() -> bool {
@@ -135,6 +143,7 @@ impl Default for SkillParams {
             stall_lag_cm: 0.3,
             stall_press_cm: 0.5,
             press_when_settled_blocked: true,
+            settle_gripper: true,
         }
     }
 }

@@ -17,8 +17,8 @@ pub use frame::TaskFrame;
 pub use reward::{DistanceUnit, TimeBudget, reward};
 pub use robot::{FloatingEe, FloatingParams, Robot, Sawyer, SawyerParams};
 pub use world::{
-    GripperCommand, Health, Observation, Pose, ProbeOutcome, Skill, SkillOutcome, State, Stop,
-    World,
+    GripperCommand, GripperReading, Health, Observation, Pose, ProbeOutcome, Skill, SkillOutcome,
+    State, Stop, World,
 };
 
 /// MuJoCo's version string (the linked library's).

@@ -72,6 +72,22 @@ pub struct State {
     pub yaw_rad: Option<f64>,
     /// Positions of `SimParams::object_joints`, in order: slide joints in cm, hinges in rad.
     pub objects: Vec<f64>,
+    /// What the gripper reports of itself (`None` without a gripper). Not part of
+    /// [`State::to_vec`]: a task chooses whether and how it joins `s`.
+    #[serde(default)]
+    pub gripper: Option<GripperReading>,
+}
+
+/// The gripper's proprioception, as a real parallel gripper reports it: its opening and the
+/// effort of its drives (e.g. a Franka Hand's width and force, a Robotiq's position and
+/// current). Means over the gripper's actuators.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct GripperReading {
+    /// Actuator length (joint position times gear) in cm: each finger's travel from its zero.
+    pub opening_cm: f64,
+    /// Magnitude of the actuator force, N: about zero when the fingers rest at their command,
+    /// up to the force limit while they squeeze an object.
+    pub effort_n: f64,
 }
 
 impl State {
@@ -178,12 +194,22 @@ pub struct World<R: Robot> {
     keyframe: Option<usize>,
     robot_geom: Vec<bool>,
     objects: Vec<(usize, bool)>,
-    gripper: Option<(Vec<usize>, f64, f64)>,
+    gripper: Option<GripperBinding>,
     target: Target,
     ee: EeState,
     diverged: bool,
     steps: u64,
     record: Option<Vec<f64>>,
+}
+
+/// The gripper's actuators: control index and force-output address of each, and the two
+/// control values.
+#[derive(Clone, Debug)]
+struct GripperBinding {
+    ctrl: Vec<usize>,
+    out: Vec<usize>,
+    open: f64,
+    closed: f64,
 }
 
 impl<R: Robot> std::fmt::Debug for World<R> {
@@ -306,7 +332,16 @@ impl<R: Robot> World<R> {
                         "SimParams.gripper.actuators",
                     )?);
                 }
-                Some((ids, g.open, g.closed))
+                let out = ids
+                    .iter()
+                    .map(|&a| model.actuator_outadr()[a] as usize)
+                    .collect();
+                Some(GripperBinding {
+                    ctrl: ids,
+                    out,
+                    open: g.open,
+                    closed: g.closed,
+                })
             }
             None => None,
         };
@@ -467,7 +502,20 @@ impl<R: Robot> World<R> {
                     }
                 })
                 .collect(),
+            gripper: self.gripper_reading(),
         }
+    }
+
+    fn gripper_reading(&self) -> Option<GripperReading> {
+        let g = self.gripper.as_ref()?;
+        let (length, force) = (self.data.actuator_length(), self.data.actuator_force());
+        let n = g.out.len() as f64;
+        let opening: f64 = g.out.iter().map(|&k| length[k]).sum::<f64>() / n;
+        let effort: f64 = g.out.iter().map(|&k| force[k].abs()).sum::<f64>() / n;
+        Some(GripperReading {
+            opening_cm: TaskFrame::m_to_cm(opening),
+            effort_n: effort,
+        })
     }
 
     /// The desired (hold) position in the task frame, cm.
@@ -545,6 +593,18 @@ impl<R: Robot> World<R> {
         v[0] * v[0] + v[1] * v[1] + v[2] * v[2]
     }
 
+    /// Largest squared speed of a gripper actuator, (m/s)^2; 0 without a gripper or when
+    /// `skill.settle_gripper` is off.
+    fn gripper_speed2(&self) -> f64 {
+        match &self.gripper {
+            Some(g) if self.config.skill().settle_gripper => {
+                let v = self.data.actuator_velocity();
+                g.out.iter().map(|&k| v[k] * v[k]).fold(0.0, f64::max)
+            }
+            _ => 0.0,
+        }
+    }
+
     /// Steps with a fixed target until the end-effector settles, the settle timeout passes,
     /// or `max_steps` are taken. Returns the steps taken and whether it settled.
     fn settle(&mut self, max_steps: u64) -> Result<(u64, bool), SimError> {
@@ -560,7 +620,7 @@ impl<R: Robot> World<R> {
         while n < limit {
             self.step()?;
             n += 1;
-            if self.speed2() < v_tol * v_tol {
+            if self.speed2().max(self.gripper_speed2()) < v_tol * v_tol {
                 calm += 1;
                 if calm > window {
                     settled = true;
@@ -635,15 +695,15 @@ impl<R: Robot> World<R> {
             return Err(SimError::NonFiniteGoal(g));
         }
         if let Some(cmd) = gripper {
-            let Some((ids, open, closed)) = &self.gripper else {
+            let Some(g) = &self.gripper else {
                 return Err(SimError::NoGripper);
             };
             let value = match cmd {
-                GripperCommand::Open => *open,
-                GripperCommand::Close => *closed,
+                GripperCommand::Open => g.open,
+                GripperCommand::Close => g.closed,
             };
             let ctrl = self.data.ctrl_mut();
-            for &a in ids {
+            for &a in &g.ctrl {
                 ctrl[a] = value;
             }
         }
