@@ -111,6 +111,12 @@ fn conditions() -> Vec<Condition> {
         ("contact_modes=off", |p| {
             funnel(p, |f| f.use_contact_modes(false))
         }),
+        ("greedy_prior_count=0 (paper: greedy on q)", |p| {
+            funnel(p, |f| f.greedy_prior_count(0.0))
+        }),
+        ("greedy_prior_count=3", |p| {
+            funnel(p, |f| f.greedy_prior_count(3.0))
+        }),
     ]
 }
 
