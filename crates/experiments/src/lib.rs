@@ -9,4 +9,5 @@ pub mod log;
 pub mod picture;
 pub mod protocol;
 pub mod report;
+pub mod sweep;
 pub mod task;

@@ -5,6 +5,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 use experiments::protocol::{self, Condition, Experiment};
+use experiments::sweep::{self, SweepParam};
 use experiments::task::{RobotKind, Task};
 use experiments::{calibrate, inspect, log};
 use funnel_core::{FunnelConfig, FunnelModel, FunnelParams};
@@ -40,6 +41,20 @@ enum Command {
     /// The paper's protocol on a grid of (task, condition, run): exploration, the initial
     /// model, training with recovery skills, frozen evaluations; results in DIR.
     Run(RunArgs),
+    /// `run` over a grid of parameter settings: every option of `run`, plus `--set
+    /// PATH=V1,V2,...` (repeatable; the settings are the cross product), paired (the same
+    /// seeds in every setting); `DIR/summary.csv` gets a column per swept parameter and
+    /// `DIR/report.md` the paired differences (docs/RESULTS.md, the contact-mode study).
+    Sweep {
+        /// The grid, as for `run`.
+        #[command(flatten)]
+        run: RunArgs,
+        /// A swept parameter and its values, e.g. `funnel.mode_distance_weight=1,3,10`;
+        /// paths name fields of the trainer (`reuse_radius`), the model (`funnel.eps_s`) or
+        /// the skills (`skill.speed_cm_s`); values are written as in a RON config.
+        #[arg(long = "set", required = true)]
+        set: Vec<String>,
+    },
     /// Every task, both conditions, the paper's episode counts and 10 runs (2 with --quick),
     /// then `DIR/summary.csv` and `DIR/report.md`.
     Paper {
@@ -373,7 +388,7 @@ fn filmstrip(_: FilmstripArgs) -> Result<(), BoxError> {
     )
 }
 
-fn run_protocol(args: RunArgs) -> Result<(), BoxError> {
+fn run_protocol(args: RunArgs, sweep: Vec<SweepParam>) -> Result<Experiment, BoxError> {
     let RunArgs {
         task,
         robot,
@@ -424,15 +439,22 @@ fn run_protocol(args: RunArgs) -> Result<(), BoxError> {
         runs: runs.unwrap_or(if quick { 2 } else { 10 }),
         seed,
         params,
+        sweep,
     };
-    // Validate every cell's parameters before anything runs.
+    // Validate the sweep and every cell's parameters before anything runs.
+    for t in &loaded {
+        sweep::validate(&exp.sweep, &exp.params, &t.skill_params())?;
+    }
     for c in exp.cells() {
-        exp.cell_params(&c).check().map_err(|e| {
+        exp.cell_params(&c)?.check().map_err(|e| {
             let where_ = config
                 .as_ref()
                 .map_or("parameters".to_string(), |p| p.display().to_string());
             format!("{where_}: {e}")
         })?;
+    }
+    for c in exp.cells() {
+        exp.cell_task(&c, &loaded[c.task])?;
     }
     let cells = match &shard {
         Some(s) => {
@@ -452,17 +474,15 @@ fn run_protocol(args: RunArgs) -> Result<(), BoxError> {
         )
         .map_err(|e| e.to_string())?,
     );
-    let total: usize = cells
-        .iter()
-        .map(|c| {
-            let p = exp.cell_params(c);
-            p.exploration_episodes
-                + p.training_episodes
-                + 2
-                + p.training_episodes.div_ceil(p.checkpoint_every)
-                + 1
-        })
-        .sum();
+    let mut total = 0;
+    for c in &cells {
+        let p = exp.cell_params(c)?;
+        total += p.exploration_episodes
+            + p.training_episodes
+            + 2
+            + p.training_episodes.div_ceil(p.checkpoint_every)
+            + 1;
+    }
     bar.set_length(total as u64);
     bar.set_message(format!("{} runs", cells.len()));
     let started = std::time::Instant::now();
@@ -470,7 +490,10 @@ fn run_protocol(args: RunArgs) -> Result<(), BoxError> {
         use rayon::prelude::*;
         cells
             .par_iter()
-            .map(|c| protocol::run_cell(&exp, c, &loaded[c.task], &out, &|_, _| bar.inc(1)))
+            .map(|c| {
+                let task = exp.cell_task(c, &loaded[c.task])?;
+                protocol::run_cell(&exp, c, &task, &out, &|_, _| bar.inc(1))
+            })
             .collect()
     });
     bar.finish_and_clear();
@@ -484,7 +507,7 @@ fn run_protocol(args: RunArgs) -> Result<(), BoxError> {
         started.elapsed().as_secs_f64(),
         out.join("summary.csv").display()
     );
-    Ok(())
+    Ok(exp)
 }
 
 fn figures(dir: &std::path::Path) -> Result<Vec<PathBuf>, BoxError> {
@@ -564,7 +587,19 @@ fn run(cli: Cli) -> Result<(), BoxError> {
                 println!("wrote {}", path.display());
             }
         }
-        Command::Run(args) => run_protocol(args)?,
+        Command::Run(args) => drop(run_protocol(args, Vec::new())?),
+        Command::Sweep { run, set } => {
+            let out = run.out.clone();
+            let sweep = set
+                .iter()
+                .map(|a| sweep::parse_set(a))
+                .collect::<Result<Vec<_>, _>>()?;
+            let exp = run_protocol(run, sweep)?;
+            let text = read(&out.join("summary.csv"))?;
+            let report = sweep::report(&exp, &text)?;
+            log::write_atomic(&out.join("report.md"), &report)?;
+            print!("{report}");
+        }
         Command::Paper {
             robot,
             quick,
@@ -587,7 +622,7 @@ fn run(cli: Cli) -> Result<(), BoxError> {
                 shard: None,
                 threads,
             };
-            run_protocol(args)?;
+            run_protocol(args, Vec::new())?;
             let text = read(&out.join("summary.csv"))?;
             let rows = experiments::report::parse_summary(&text)?;
             let mut report =

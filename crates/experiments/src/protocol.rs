@@ -27,6 +27,7 @@ use recovery::{NoObserver, Step, Trainer, TrainerParams, environment_seed};
 use serde::{Deserialize, Serialize};
 
 use crate::log::write_atomic;
+use crate::sweep::{Setting, SweepParam};
 use crate::task::{EnvError, RobotKind, Task};
 
 /// With or without the contact-mode observation in the model (the paper's ablation).
@@ -75,6 +76,10 @@ pub struct Experiment {
     pub params: TrainerParams,
     /// Training episodes per task, in the order of `tasks`.
     pub training_episodes: Vec<usize>,
+    /// Swept parameters (`experiments sweep`); empty for a plain run. Every setting (their
+    /// cross product) runs the whole grid with the same seeds, so settings are paired too.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub sweep: Vec<SweepParam>,
 }
 
 /// One cell of the grid.
@@ -82,6 +87,8 @@ pub struct Experiment {
 pub struct Cell {
     /// Index into `Experiment::tasks`.
     pub task: usize,
+    /// Index into [`Experiment::settings`] (0 for a plain run).
+    pub setting: usize,
     /// Condition.
     pub condition: Condition,
     /// Run index.
@@ -111,6 +118,9 @@ pub enum ProtocolError {
     /// The task could not be loaded or built.
     #[error(transparent)]
     Task(#[from] crate::task::TaskError),
+    /// A swept setting does not apply.
+    #[error(transparent)]
+    Sweep(#[from] crate::sweep::SweepError),
     /// The trainer failed.
     #[error("{cell}: {source}")]
     Trainer {
@@ -137,17 +147,26 @@ pub fn parse_shard(s: &str) -> Result<(usize, usize), ProtocolError> {
 }
 
 impl Experiment {
-    /// Every cell of the grid, in a fixed order (task, condition, run).
+    /// The settings of the sweep (one empty setting for a plain run).
+    pub fn settings(&self) -> Vec<Setting> {
+        crate::sweep::settings(&self.sweep)
+    }
+
+    /// Every cell of the grid, in a fixed order (task, setting, condition, run).
     pub fn cells(&self) -> Vec<Cell> {
         let mut v = Vec::new();
+        let settings = self.settings().len();
         for task in 0..self.tasks.len() {
-            for &condition in &self.conditions {
-                for run in 0..self.runs {
-                    v.push(Cell {
-                        task,
-                        condition,
-                        run,
-                    });
+            for setting in 0..settings {
+                for &condition in &self.conditions {
+                    for run in 0..self.runs {
+                        v.push(Cell {
+                            task,
+                            setting,
+                            condition,
+                            run,
+                        });
+                    }
                 }
             }
         }
@@ -164,10 +183,16 @@ impl Experiment {
             .collect()
     }
 
-    /// The folder name of a cell.
+    /// The folder name of a cell: `TASK-ROBOT-CONDITION-runK`, with `-setS` after the robot
+    /// in a sweep.
     pub fn cell_name(&self, c: &Cell) -> String {
+        let setting = if self.sweep.is_empty() {
+            String::new()
+        } else {
+            format!("-set{}", c.setting)
+        };
         format!(
-            "{}-{}-{}-run{}",
+            "{}-{}{setting}-{}-run{}",
             self.tasks[c.task],
             self.robot.name(),
             c.condition.name(),
@@ -175,13 +200,39 @@ impl Experiment {
         )
     }
 
-    /// The trainer parameters of a cell.
-    pub fn cell_params(&self, c: &Cell) -> TrainerParams {
+    /// The trainer parameters of a cell (its setting applied; unchecked).
+    pub fn cell_params(&self, c: &Cell) -> Result<TrainerParams, ProtocolError> {
+        Ok(self.cell_setup(c, None)?.0)
+    }
+
+    /// The task of a cell: `task` with the cell's `skill.*` settings applied.
+    pub fn cell_task(&self, c: &Cell, task: &Task) -> Result<Task, ProtocolError> {
+        Ok(self
+            .cell_setup(c, Some(task))?
+            .1
+            .unwrap_or_else(|| task.clone()))
+    }
+
+    fn cell_setup(
+        &self,
+        c: &Cell,
+        task: Option<&Task>,
+    ) -> Result<(TrainerParams, Option<Task>), ProtocolError> {
         let mut p = self.params.clone();
+        let setting = self.settings().swap_remove(c.setting);
+        let mut skill = task.map(Task::skill_params).unwrap_or_default();
+        let touches_skill = setting.iter().any(|(path, _)| path.starts_with("skill."));
+        for (path, value) in &setting {
+            crate::sweep::apply(&mut p, &mut skill, path, value)?;
+        }
         p.seed = self.seed + c.run as u64;
         p.training_episodes = self.training_episodes[c.task];
         p.funnel.use_contact_modes = c.condition == Condition::ContactModes;
-        p
+        let task = match task {
+            Some(t) if touches_skill => Some(t.clone().with_skill(skill)),
+            _ => None,
+        };
+        Ok((p, task))
     }
 
     /// Writes `DIR/experiment.ron`, or checks that the one there is identical.
@@ -301,7 +352,7 @@ pub fn run_cell(
         let text = std::fs::read_to_string(&state).map_err(io)?;
         Trainer::load(&text).map_err(trainer_err)?
     } else {
-        let config = exp.cell_params(cell).check().map_err(trainer_err)?;
+        let config = exp.cell_params(cell)?.check().map_err(trainer_err)?;
         Trainer::new(config, task.demonstration_for(exp.robot)).map_err(trainer_err)?
     };
     let before = Timing::read(&cdir)?;
@@ -430,9 +481,16 @@ pub const SUMMARY_HEADER: &str =
 /// Rebuilds `DIR/summary.csv` from every finished run in `DIR/runs` (all shards): the
 /// demonstration (`demo`, checkpoint 0), the initial model (`mdp`, checkpoint 0) and the model
 /// with recovery skills (`mdp_recovery`) at every later checkpoint (training episodes done).
+/// A sweep adds one column per swept parameter, named by its path, after the usual ones.
 pub fn write_summary(exp: &Experiment, dir: &Path) -> Result<usize, ProtocolError> {
-    let mut rows = vec![SUMMARY_HEADER.to_string()];
+    let mut header = SUMMARY_HEADER.to_string();
+    for p in &exp.sweep {
+        header.push(',');
+        header.push_str(&p.path);
+    }
+    let mut rows = vec![header];
     let mut finished = 0;
+    let settings = exp.settings();
     for cell in exp.cells() {
         let cdir = dir.join("runs").join(exp.cell_name(&cell));
         if !cdir.join("done").exists() {
@@ -450,9 +508,13 @@ pub fn write_summary(exp: &Experiment, dir: &Path) -> Result<usize, ProtocolErro
             exp.robot.name(),
             cell.condition.name()
         );
+        let values: String = settings[cell.setting]
+            .iter()
+            .map(|(_, v)| format!(",{v}"))
+            .collect();
         let mut push = |policy: &str, checkpoint: usize, e: &recovery::Evaluation| {
             rows.push(format!(
-                "{prefix},{policy},{checkpoint},{},{},{},{:.4},{:.3}",
+                "{prefix},{policy},{checkpoint},{},{},{},{:.4},{:.3}{values}",
                 cell.run,
                 e.episodes.len(),
                 e.successes(),

@@ -28,23 +28,41 @@ pub struct Row {
     pub episodes: usize,
     /// Success rate.
     pub success_rate: f64,
+    /// The swept parameters' values, in the order of the header's extra columns (empty for a
+    /// plain run).
+    pub setting: Vec<String>,
 }
 
-/// Parses `summary.csv` text (the header of [`crate::protocol::SUMMARY_HEADER`]).
+/// Parses `summary.csv` text (the header of [`crate::protocol::SUMMARY_HEADER`], plus a
+/// sweep's parameter columns).
 pub fn parse_summary(text: &str) -> Result<Vec<Row>, String> {
+    Ok(parse_summary_with_params(text)?.0)
+}
+
+/// [`parse_summary`], also returning the names of the swept parameters' columns.
+pub fn parse_summary_with_params(text: &str) -> Result<(Vec<Row>, Vec<String>), String> {
     let mut lines = text.lines();
-    match lines.next() {
-        Some(h) if h == crate::protocol::SUMMARY_HEADER => {}
+    let params: Vec<String> = match lines.next() {
+        Some(h) if h.starts_with(crate::protocol::SUMMARY_HEADER) => h
+            [crate::protocol::SUMMARY_HEADER.len()..]
+            .split(',')
+            .skip(1)
+            .map(String::from)
+            .collect(),
         other => return Err(format!("summary.csv: unexpected header {other:?}")),
+    };
+    if params.iter().any(String::is_empty) {
+        return Err("summary.csv: an empty parameter column in the header".into());
     }
-    lines
+    let n = 10 + params.len();
+    let rows = lines
         .enumerate()
         .filter(|(_, l)| !l.trim().is_empty())
         .map(|(i, l)| {
             let f: Vec<&str> = l.split(',').collect();
             let bad = |what: &str| format!("summary.csv:{}: {what}", i + 2);
-            if f.len() != 10 {
-                return Err(bad("expected 10 fields"));
+            if f.len() != n {
+                return Err(bad(&format!("expected {n} fields")));
             }
             Ok(Row {
                 task: f[0].into(),
@@ -55,9 +73,11 @@ pub fn parse_summary(text: &str) -> Result<Vec<Row>, String> {
                 run: f[5].parse().map_err(|_| bad("run"))?,
                 episodes: f[6].parse().map_err(|_| bad("episodes"))?,
                 success_rate: f[8].parse().map_err(|_| bad("success_rate"))?,
+                setting: f[10..].iter().map(|v| v.to_string()).collect(),
             })
         })
-        .collect()
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok((rows, params))
 }
 
 /// Mean and sample standard deviation (0 for fewer than two values).

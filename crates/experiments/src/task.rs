@@ -449,6 +449,21 @@ impl Task {
         Ok(self)
     }
 
+    /// The skill-execution parameters its environments use (the file's `skill` over
+    /// sim-mujoco's defaults, with this task's action noise).
+    pub fn skill_params(&self) -> SkillParams {
+        let mut p = self.file.skill.clone().unwrap_or_default();
+        p.noise_sigma_cm = self.noise_sigma_cm;
+        p
+    }
+
+    /// The same task with other skill-execution parameters (the action noise stays this
+    /// task's; [`Task::with_noise`] sets it). They are checked when an environment is built.
+    pub fn with_skill(mut self, skill: SkillParams) -> Self {
+        self.file.skill = Some(skill);
+        self
+    }
+
     /// The task's content.
     pub fn file(&self) -> &TaskFile {
         &self.file

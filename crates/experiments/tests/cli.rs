@@ -326,3 +326,48 @@ fn a_task_given_by_path_is_named_by_its_file() {
         "{summary}"
     );
 }
+
+#[test]
+fn sweep_checks_every_set_before_anything_runs_and_writes_a_report() {
+    let d = tmp("sweep");
+    let _ = std::fs::remove_dir_all(d.join("out"));
+    let cfg = tiny_config(&d, 2);
+    let sweep = |sets: &[&str], out: &str| {
+        let mut c = bin();
+        c.args([
+            "sweep",
+            "--task",
+            "maze",
+            "--runs",
+            "1",
+            "--training",
+            "1",
+            "--config",
+        ])
+        .arg(&cfg)
+        .arg("--out")
+        .arg(d.join(out));
+        for s in sets {
+            c.args(["--set", s]);
+        }
+        c.output().unwrap()
+    };
+    for (set, says) in [
+        ("funnel.eps=1", "no field `eps`"),
+        ("funnel.eps_s=0", "eps_s"),
+        ("funnel.eps_s", "expected PATH=V1"),
+        ("seed=1,2", "the grid sets it"),
+    ] {
+        let out = sweep(&[set], "never");
+        assert!(!out.status.success(), "{set}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(says), "{set}: {err}");
+        assert!(!d.join("never").exists(), "{set}");
+    }
+    let out = succeeded(sweep(&["funnel.p_gen=0.1,0"], "out"));
+    let report = String::from_utf8_lossy(&out.stdout);
+    assert!(report.contains("| set1: p_gen=0 |"), "{report}");
+    let summary = std::fs::read_to_string(d.join("out/summary.csv")).unwrap();
+    assert!(summary.lines().next().unwrap().ends_with(",funnel.p_gen"));
+    assert!(d.join("out/report.md").exists());
+}

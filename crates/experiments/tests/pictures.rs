@@ -44,9 +44,11 @@ fn tiny_run(dir: &std::path::Path) -> std::path::PathBuf {
             ..TrainerParams::default()
         },
         training_episodes: vec![1],
+        sweep: vec![],
     };
     let cell = Cell {
         task: 0,
+        setting: 0,
         condition: Condition::ContactModes,
         run: 0,
     };

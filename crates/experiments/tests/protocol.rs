@@ -35,6 +35,7 @@ fn tiny() -> Experiment {
         seed: 9,
         params,
         training_episodes: vec![2],
+        sweep: vec![],
     }
 }
 
@@ -112,12 +113,13 @@ fn summary_rerun_mismatch_resume_and_shards() {
     exp.claim(&b).unwrap();
     let cell = Cell {
         task: 0,
+        setting: 0,
         condition: Condition::ContactModes,
         run: 1,
     };
     let task = Task::named("maze").unwrap();
     let mut t = Trainer::new(
-        exp.cell_params(&cell).check().unwrap(),
+        exp.cell_params(&cell).unwrap().check().unwrap(),
         task.demonstration(),
     )
     .unwrap();
@@ -198,4 +200,79 @@ fn timing_is_written_and_checked(exp: &Experiment, dir: &Path) {
         "{err}"
     );
     std::fs::remove_dir_all(&broken).unwrap();
+}
+
+/// A sweep runs the grid once per setting with the same seeds: two settings that are equal
+/// (written differently) give identical runs, a different one gives other runs; the summary
+/// has a column per swept parameter; an interrupted sweep cell resumes to the same episodes.
+#[test]
+fn sweep_settings_are_paired_and_resume() {
+    use experiments::sweep::{parse_set, report};
+    let mut exp = tiny();
+    exp.conditions = vec![Condition::ContactModes];
+    exp.runs = 1;
+    exp.sweep = vec![
+        parse_set("reuse_radius=0.5,Some(0.5),None").unwrap(),
+        parse_set("skill.speed_cm_s=5").unwrap(),
+    ];
+    let cells = exp.cells();
+    assert_eq!(cells.len(), 3);
+    let d = tmp("sweep");
+    let task = Task::named("maze").unwrap();
+    exp.claim(&d).unwrap();
+    for c in &cells {
+        let t = exp.cell_task(c, &task).unwrap();
+        run_cell(&exp, c, &t, &d, &|_, _| {}).unwrap();
+    }
+    write_summary(&exp, &d).unwrap();
+    let episodes = |s: usize| {
+        read(&d.join(format!(
+            "runs/maze-floating-set{s}-contact_modes-run0/episodes.csv"
+        )))
+    };
+    assert_eq!(episodes(0), episodes(1), "equal settings, same seed");
+    let summary = read(&d.join("summary.csv"));
+    let header = summary.lines().next().unwrap();
+    assert_eq!(
+        header,
+        format!("{SUMMARY_HEADER},reuse_radius,skill.speed_cm_s")
+    );
+    assert!(summary.lines().any(|l| l.ends_with(",None,5")), "{summary}");
+    // The report pairs every setting with the default one (set0: 0.5 is the default radius
+    // and 5 cm/s the default speed), so set1 differs from it by exactly 0.
+    let r = report(&exp, &summary).unwrap();
+    assert!(r.contains("Default setting: set0"), "{r}");
+    assert!(
+        r.contains("| set1: reuse_radius=Some(0.5), speed_cm_s=5 |"),
+        "{r}"
+    );
+    assert!(r.contains("+0.0 ± 0.0 (n 1)"), "{r}");
+
+    // Resume: set2's cell interrupted after a few steps finishes with the same episodes.
+    let e = tmp("sweep-resume");
+    exp.claim(&e).unwrap();
+    let cell = cells[2].clone();
+    let t = exp.cell_task(&cell, &task).unwrap();
+    let mut trainer = Trainer::new(
+        exp.cell_params(&cell).unwrap().check().unwrap(),
+        t.demonstration(),
+    )
+    .unwrap();
+    let factory = || t.floating_env().map_err(experiments::task::EnvError::from);
+    let mut env = factory().unwrap();
+    for _ in 0..7 {
+        trainer.step(&mut env, &factory, &mut NoObserver).unwrap();
+    }
+    let cdir = e.join("runs").join(exp.cell_name(&cell));
+    std::fs::create_dir_all(&cdir).unwrap();
+    std::fs::write(cdir.join("state.ron"), trainer.save().unwrap()).unwrap();
+    run_cell(&exp, &cell, &t, &e, &|_, _| {}).unwrap();
+    assert_eq!(read(&cdir.join("episodes.csv")), episodes(2));
+    // A sweep of other values in the same folder is refused.
+    let mut other = exp.clone();
+    other.sweep[0].values.pop();
+    assert!(matches!(
+        other.claim(&d),
+        Err(ProtocolError::Mismatch { .. })
+    ));
 }
