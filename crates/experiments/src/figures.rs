@@ -145,6 +145,10 @@ macro_rules! png_and_svg {
     }};
 }
 
+#[path = "figures_sweep.rs"]
+mod sweep;
+pub use sweep::fig_sweep;
+
 type Group = BTreeMap<String, Vec<Row>>;
 
 fn fig5_series(rows: &[&Row]) -> (Vec<Series>, f64) {

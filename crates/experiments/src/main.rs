@@ -101,7 +101,8 @@ enum Command {
         contacts: bool,
     },
     /// (Re)draw the figures (Fig. 5 and Fig. 6, PNG and SVG; Fig. 3 when DIR has a Maze run
-    /// with contact modes) from the results in DIR (all shards merged) into DIR/figures.
+    /// with contact modes) from the results in DIR (all shards merged) into DIR/figures; for
+    /// a sweep's folder, the contact-mode effect per setting (`fig_sweep_TASK_ROBOT`).
     Figures {
         /// The results folder.
         dir: PathBuf,
@@ -513,6 +514,11 @@ fn run_protocol(args: RunArgs, sweep: Vec<SweepParam>) -> Result<Experiment, Box
 fn figures(dir: &std::path::Path) -> Result<Vec<PathBuf>, BoxError> {
     let out = dir.join("figures");
     std::fs::create_dir_all(&out).map_err(|e| format!("{}: {e}", out.display()))?;
+    // A sweep's folder gets the sweep figure; Fig. 5 and 6 would mix its settings.
+    let swept = experiments::figures::fig_sweep(dir, &out)?;
+    if !swept.is_empty() {
+        return Ok(swept);
+    }
     let mut written = experiments::figures::fig5(dir, &out)?;
     written.extend(experiments::figures::fig6(dir, &out)?);
     written.extend(experiments::figures::fig3_results(dir, &out)?);

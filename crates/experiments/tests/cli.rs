@@ -342,6 +342,7 @@ fn sweep_checks_every_set_before_anything_runs_and_writes_a_report() {
             "1",
             "--training",
             "1",
+            "--both-conditions",
             "--config",
         ])
         .arg(&cfg)
@@ -370,4 +371,18 @@ fn sweep_checks_every_set_before_anything_runs_and_writes_a_report() {
     let summary = std::fs::read_to_string(d.join("out/summary.csv")).unwrap();
     assert!(summary.lines().next().unwrap().ends_with(",funnel.p_gen"));
     assert!(d.join("out/report.md").exists());
+    assert!(report.contains("contact-mode effect"), "{report}");
+    // The figures of a sweep: the contact-mode effect per setting, PNG and SVG.
+    let out = succeeded(bin().arg("figures").arg(d.join("out")).output().unwrap());
+    let listed = String::from_utf8_lossy(&out.stdout);
+    for ext in ["png", "svg"] {
+        let f = d.join(format!("out/figures/fig_sweep_maze_floating.{ext}"));
+        assert!(listed.contains(&f.display().to_string()), "{listed}");
+        assert!(
+            std::fs::metadata(&f).unwrap().len() > 3_000,
+            "{}",
+            f.display()
+        );
+    }
+    assert!(!d.join("out/figures/fig5_maze_floating.png").exists());
 }
