@@ -15,6 +15,16 @@ fn params(seed: u64) -> TrainerParams {
         .evaluation_episodes(50)
 }
 
+/// The paper's greedy rule on `q` for the frozen policies: with the pessimistic greedy values
+/// (the default, docs/DECISIONS.md section 16) the policy adopts a backtrack from the toy's
+/// rare error state only after more experience than these 40 training episodes give (the
+/// decisions example: 0.905 after 25 episodes against 0.953). The tests that use it check
+/// what the generated skills do, not when the greedy policy trusts them.
+fn paper_greedy(p: TrainerParams) -> TrainerParams {
+    let funnel = p.funnel.clone().greedy_prior_count(0.0);
+    p.funnel(funnel)
+}
+
 fn trainer(p: TrainerParams) -> Trainer {
     Trainer::new(p.check().unwrap(), demonstration()).unwrap()
 }
@@ -99,7 +109,7 @@ impl RuleChecker {
 fn recovery_skills_repair_the_error_and_skip_the_detour() {
     // The paper's literal rule (every proposal becomes a new skill), so that the skip from the
     // start shows up as a generated skill rather than as a reused demonstrated one.
-    let mut t = trainer(params(5).reuse_radius(None));
+    let mut t = trainer(paper_greedy(params(5).reuse_radius(None)));
     let mut checker = RuleChecker::default();
     t.run(&ToyEnv::factory, &mut |e: &Event<'_>| checker.observe(e))
         .unwrap();
@@ -396,8 +406,8 @@ fn reused_skills_keep_the_library_free_of_copies() {
         t.run(&ToyEnv::factory, &mut NoObserver).unwrap();
         t
     };
-    let literal = run(params(5).reuse_radius(None));
-    let reuse = run(params(5).reuse_radius(Some(radius)));
+    let literal = run(paper_greedy(params(5).reuse_radius(None)));
+    let reuse = run(paper_greedy(params(5).reuse_radius(Some(radius))));
     // No two skills with the same gripper command closer than the radius (the demonstrated
     // ones are apart by construction).
     let skills = reuse.library().skills();
