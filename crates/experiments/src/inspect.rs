@@ -86,6 +86,8 @@ pub fn dot(
         let nr = model.regions().len();
         // counts[funnel][region or goal]
         let mut counts = vec![vec![0usize; nr + 1]; nf];
+        // Every state must have the model's layout (the queries below assume it).
+        funnel_core::validate_experiences(exps, Some(model.layout()))?;
         for e in exps {
             let r = model.current_region(&e.z, &mut scratch)?;
             let Some(i) = model

@@ -11,13 +11,18 @@
 //! - `skill`: non-negative integer id; `reward`; `duration` in seconds; `terminal`: empty,
 //!   `goal` or `timeout`.
 //! - State columns `z.PART.K` and `z_next.PART.K` with PART in `pose`, `object`, `mode` and
-//!   K = 0, 1, ... without gaps; each PART has the same width in `z` and `z_next`. Any column
-//!   order. Positions in cm in the task frame, modes dimensionless.
+//!   K = 0, 1, ... without gaps; each PART has the same width in `z` and `z_next`, at most
+//!   [`MAX_PART_WIDTH`] entries (far beyond what the clustering can use: every region holds
+//!   a full covariance of the state's size). Any column order. Positions in cm in the task
+//!   frame, modes dimensionless.
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use funnel_core::{AugmentedState, Experience, SkillId, Terminal, validate_experiences};
+
+/// The most entries a state part (`pose`, `object`, `mode`) may have in a CSV log.
+pub const MAX_PART_WIDTH: usize = 256;
 
 /// What can go wrong reading or writing a log or model file.
 #[derive(Debug, thiserror::Error)]
@@ -133,6 +138,13 @@ fn parse_header(path: &Path, header: &str) -> Result<(Vec<Col>, [usize; 3]), Log
                 let k: usize = k.parse().map_err(|_| {
                     err(format!("column {} `{name}`: index is not a number", i + 1))
                 })?;
+                if k >= MAX_PART_WIDTH {
+                    return Err(err(format!(
+                        "column {} `{name}`: index {k} is beyond the limit of {MAX_PART_WIDTH} \
+                         entries per state part",
+                        i + 1
+                    )));
+                }
                 let w = &mut width[next as usize][part as usize];
                 *w = (*w).max(k + 1);
                 Col::State { next, part, k }

@@ -205,6 +205,9 @@ fn load_config(path: Option<&PathBuf>, no_modes: bool) -> Result<FunnelConfig, B
     params.check().map_err(|e| format!("{where_}: {e}").into())
 }
 
+/// The most worker threads `--threads` accepts.
+const MAX_THREADS: usize = 256;
+
 /// The shipped tasks, in the paper's order.
 const TASKS: [&str; 3] = ["maze", "keyhole", "drawer"];
 
@@ -404,6 +407,16 @@ fn run_protocol(args: RunArgs, sweep: Vec<SweepParam>) -> Result<Experiment, Box
         shard,
         threads,
     } = args;
+    if runs == Some(0) {
+        return Err("--runs 0: a grid needs at least one run".into());
+    }
+    if threads > MAX_THREADS {
+        return Err(format!(
+            "--threads {threads}: at most {MAX_THREADS} (0 = one per core; results do not \
+             depend on it)"
+        )
+        .into());
+    }
     let tasks: Vec<String> = if task == "all" {
         TASKS.iter().map(|s| s.to_string()).collect()
     } else {
@@ -460,7 +473,15 @@ fn run_protocol(args: RunArgs, sweep: Vec<SweepParam>) -> Result<Experiment, Box
     let cells = match &shard {
         Some(s) => {
             let (i, n) = protocol::parse_shard(s)?;
-            exp.shard(i, n)
+            let cells = exp.shard(i, n);
+            if cells.is_empty() {
+                return Err(format!(
+                    "--shard {s}: this shard has no runs (the grid has {}; use N <= {0})",
+                    exp.cells().len()
+                )
+                .into());
+            }
+            cells
         }
         None => exp.cells(),
     };
@@ -529,8 +550,18 @@ fn load_task(name: &str) -> Result<Task, BoxError> {
     let as_path = std::path::Path::new(name);
     Ok(if as_path.extension().is_some_and(|e| e == "ron") {
         Task::load(as_path)?
-    } else {
+    } else if experiments::task::tasks_dir()
+        .join(format!("{name}.ron"))
+        .exists()
+    {
         Task::named(name)?
+    } else {
+        return Err(format!(
+            "unknown task `{name}`: the shipped tasks are {} (or `all`, or a path to a task \
+             file ending in .ron)",
+            TASKS.join(", ")
+        )
+        .into());
     })
 }
 

@@ -317,6 +317,21 @@ impl Task {
             field,
             reason,
         };
+        if file.name.is_empty()
+            || !file
+                .name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '_')
+        {
+            return Err(invalid(
+                "name".into(),
+                format!(
+                    "`{}`: a task name is a non-empty word of letters, digits and `_` (it names \
+                     results folders)",
+                    file.name
+                ),
+            ));
+        }
         if !(file.time_limit_s.is_finite() && file.time_limit_s > 0.0) {
             return Err(invalid(
                 "time_limit_s".into(),
@@ -400,6 +415,14 @@ impl Task {
                     return Err(invalid(
                         format!("{what} `{}`.bounds[{k}]", b.name),
                         "bound is not finite".into(),
+                    ));
+                }
+                if let (Some(lo), Some(hi)) = (bound.min, bound.max)
+                    && lo > hi
+                {
+                    return Err(invalid(
+                        format!("{what} `{}`.bounds[{k}]", b.name),
+                        format!("min {lo} > max {hi}: the box is empty"),
                     ));
                 }
             }

@@ -386,3 +386,122 @@ fn sweep_checks_every_set_before_anything_runs_and_writes_a_report() {
     }
     assert!(!d.join("out/figures/fig5_maze_floating.png").exists());
 }
+
+/// Bad input found by trying the binary as a skeptical user would: each is one clear error
+/// (exit 1, no panic, nothing written outside `--out`), never a crash or a silent success.
+#[test]
+fn bad_inputs_are_clear_errors_not_panics() {
+    let d = tmp("bad-inputs");
+    let fails = |args: &[&str], says: &str| {
+        let out = bin().current_dir(&d).args(args).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{args:?}: {err}");
+        assert!(!err.contains("panicked"), "{args:?}: {err}");
+        assert!(err.contains(says), "{args:?}: {err}");
+    };
+    // A header index that would overflow (it used to panic in the log reader).
+    let huge = d.join("huge.csv");
+    std::fs::write(
+        &huge,
+        "skill,reward,duration,terminal,z.pose.0,z_next.pose.0,z.pose.18446744073709551615,\
+         z_next.pose.18446744073709551615\n0,-1,1,,1,2,3,4\n",
+    )
+    .unwrap();
+    let m = d.join("m.ron").display().to_string();
+    fails(
+        &[
+            "fit",
+            "--experiences",
+            &huge.display().to_string(),
+            "--out",
+            &m,
+        ],
+        "beyond the limit of 256",
+    );
+    // `inspect --dot` with a log of another layout (it used to panic on an assertion).
+    let log = d.join("log.csv");
+    std::fs::write(&log, to_csv(&data(200))).unwrap();
+    let log = log.display().to_string();
+    succeeded(
+        bin()
+            .args(["fit", "--experiences", &log, "--out", &m])
+            .output()
+            .unwrap(),
+    );
+    let other = d.join("other.csv");
+    std::fs::write(
+        &other,
+        "skill,reward,duration,terminal,z.pose.0,z_next.pose.0\n0,-1,1,,1,2\n",
+    )
+    .unwrap();
+    fails(
+        &[
+            "inspect",
+            &m,
+            "--dot",
+            "--experiences",
+            &other.display().to_string(),
+        ],
+        "experience 0",
+    );
+    // Task names that would escape --out or name nothing; an empty goal box.
+    let maze = std::fs::read_to_string(experiments::task::tasks_dir().join("maze.ron")).unwrap();
+    for (name, text, says) in [
+        (
+            "escape",
+            maze.replace("name: \"maze\"", "name: \"../../escape\""),
+            "name",
+        ),
+        (
+            "empty",
+            maze.replace("name: \"maze\"", "name: \"\""),
+            "name",
+        ),
+        (
+            "box",
+            maze.replace(
+                "(index: 1, min: Some(41.0))",
+                "(index: 1, min: Some(41.0), max: Some(1.0))",
+            ),
+            "the box is empty",
+        ),
+    ] {
+        assert_ne!(text, maze, "{name}: the maze file changed");
+        // Checked when the file is parsed, before its MJCF (not beside it here) is loaded.
+        let path = d.join(format!("{name}.ron"));
+        std::fs::write(&path, text).unwrap();
+        let out = d.join(format!("out-{name}")).display().to_string();
+        fails(
+            &["run", "--task", &path.display().to_string(), "--out", &out],
+            says,
+        );
+    }
+    assert!(!d.join("../../escape-floating-contact_modes-run0").exists());
+    let out = d.join("out").display().to_string();
+    fails(
+        &["run", "--task", "maze", "--runs", "0", "--out", &out],
+        "--runs 0",
+    );
+    fails(
+        &[
+            "run",
+            "--task",
+            "maze",
+            "--threads",
+            "100000",
+            "--out",
+            &out,
+        ],
+        "at most 256",
+    );
+    fails(
+        &[
+            "run", "--task", "maze", "--runs", "1", "--shard", "2/3", "--out", &out,
+        ],
+        "this shard has no runs",
+    );
+    fails(
+        &["run", "--task", "mazee", "--out", &out],
+        "maze, keyhole, drawer",
+    );
+}

@@ -27,6 +27,14 @@ pub enum FunnelError {
         /// Which part of the experience (`z.pose`, `z_next.mode`, `reward`, ...).
         field: &'static str,
     },
+    /// An experience's skill took a negative time.
+    #[error("experience {index}: `duration` is {duration} s; a skill's duration is >= 0")]
+    NegativeDuration {
+        /// Index of the experience in the slice that was passed in.
+        index: usize,
+        /// The duration given.
+        duration: f64,
+    },
     /// An experience's vectors do not have the dimensions of the first experience (or the model).
     #[error("experience {index}: `{field}` has {found} entries, expected {expected}")]
     DimensionMismatch {

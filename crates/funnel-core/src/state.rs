@@ -179,10 +179,16 @@ pub fn validate_experiences(
                 field: "reward",
             });
         }
-        if !e.duration.is_finite() || e.duration < 0.0 {
+        if !e.duration.is_finite() {
             return Err(FunnelError::NonFiniteExperience {
                 index,
                 field: "duration",
+            });
+        }
+        if e.duration < 0.0 {
+            return Err(FunnelError::NegativeDuration {
+                index,
+                duration: e.duration,
             });
         }
     }

@@ -423,6 +423,17 @@ fn bad_experiences_name_the_index_and_leave_the_model_unchanged() {
         }
     );
     let mut data = chain();
+    data[2].duration = -1.5;
+    let err = FunnelModel::fit(&data, &cfg).unwrap_err();
+    assert_eq!(
+        err,
+        FunnelError::NegativeDuration {
+            index: 2,
+            duration: -1.5
+        }
+    );
+    assert!(!err.to_string().contains("not finite"), "{err}");
+    let mut data = chain();
     data[4].z.pose.push(1.0);
     assert_eq!(
         FunnelModel::fit(&data, &cfg).unwrap_err(),
