@@ -1,0 +1,31 @@
+"""The typed interface (funnels.pyi) names exactly what the module has."""
+
+import ast
+import pathlib
+
+import funnels
+
+STUB = pathlib.Path(__file__).resolve().parents[1] / "funnels.pyi"
+PROTOCOLS = {"SkillEnvironment"}  # typing only: what Trainer.step accepts
+
+
+def stub_tree():
+    return ast.parse(STUB.read_text())
+
+
+def test_every_stub_name_exists_at_run_time():
+    for node in stub_tree().body:
+        if isinstance(node, ast.ClassDef) and node.name not in PROTOCOLS:
+            cls = getattr(funnels, node.name)
+            assert cls.__doc__, node.name
+            for item in node.body:
+                if isinstance(item, ast.FunctionDef) and not item.name.startswith("__"):
+                    assert hasattr(cls, item.name), f"{node.name}.{item.name}"
+        elif isinstance(node, ast.FunctionDef):
+            assert callable(getattr(funnels, node.name)), node.name
+
+
+def test_every_public_name_is_in_the_stub():
+    names = {n.name for n in stub_tree().body if isinstance(n, (ast.ClassDef, ast.FunctionDef))}
+    public = {n for n in dir(funnels) if not n.startswith("_") and n != "funnels"}
+    assert public <= names, public - names

@@ -1,0 +1,198 @@
+"""Trainer over a Python environment: a run, progress events, an environment that raises,
+save / load and resume with identical results."""
+
+import numpy as np
+import pytest
+
+import funnels
+from conftest import DEMONSTRATION, WallEnv, tiny_trainer_params
+
+
+def summary(t: funnels.Trainer):
+    model = t.model
+    return (
+        t.success_curve(),
+        t.demonstration_success,
+        t.checkpoints,
+        t.training,
+        t.exploration,
+        model.to_ron() if model else None,
+        [(s.id, list(s.goal)) for s in t.skills],
+    )
+
+
+@pytest.fixture(scope="module")
+def finished():
+    t = funnels.Trainer(tiny_trainer_params(), DEMONSTRATION)
+    events = []
+    t.run(WallEnv(), progress=events.append)
+    return t, events
+
+
+def test_a_run_completes_with_checkpoints(finished):
+    t, events = finished
+    assert t.done and t.next_step == "Done"
+    assert [c["training_episodes"] for c in t.checkpoints] == [0, 3, 6]
+    assert 0.0 <= t.demonstration_success <= 1.0
+    assert len(t.exploration) == 12 and len(t.training) == 6
+    kinds = {e["event"] for e in events}
+    assert {"step_started", "episode_finished", "model_updated", "checkpoint_evaluated",
+            "demonstration_evaluated"} <= kinds
+    ex = t.experiences()
+    assert ex["z"].shape[1] == 4 and ex["layout"] == funnels.StateLayout(2, 0, 2)
+    again = funnels.FunnelModel.fit(ex["z"], ex["a"], ex["r"], ex["z_next"], ex["done"], ex["layout"],
+                                    t.params.funnel, timeout=ex["timeout"], duration=ex["duration"])
+    assert again.experiences_seen == t.model.experiences_seen
+
+
+def test_resume_after_save_and_load_is_identical(finished, tmp_path):
+    full, _ = finished
+    t = funnels.Trainer(tiny_trainer_params(), DEMONSTRATION)
+    env = WallEnv()
+    path = tmp_path / "run.ron"
+    for _ in range(18):  # into the training episodes
+        t.step(env)
+    t.save(path)
+    resumed = funnels.Trainer.load(path)
+    assert summary(resumed) == summary(t)
+    resumed.run(WallEnv(), save_path=path)
+    assert summary(resumed) == summary(full)
+    assert summary(funnels.Trainer.load(path)) == summary(full)
+
+
+def test_an_exception_in_the_environment_reaches_the_caller_and_changes_nothing(finished):
+    full, _ = finished
+    t = funnels.Trainer(tiny_trainer_params(), DEMONSTRATION)
+    env = WallEnv()
+    for _ in range(16):
+        t.step(env)
+    before = summary(t)
+    step = t.next_step
+    broken = WallEnv(raise_at=2)
+    with pytest.raises(RuntimeError, match="lost its connection") as info:
+        t.step(broken)
+    assert any(entry.name == "execute" for entry in info.traceback)
+    assert summary(t) == before and t.next_step == step
+    t.run(WallEnv())
+    assert summary(t) == summary(full)
+
+
+def test_an_exception_in_the_progress_callback_propagates():
+    t = funnels.Trainer(tiny_trainer_params(), DEMONSTRATION)
+
+    def progress(event):
+        if event["event"] == "episode_finished":
+            raise KeyError("stop")
+
+    with pytest.raises(KeyError, match="stop"):
+        t.step(WallEnv(), progress)
+    assert t.next_step == {"Explore": {"episode": 0}}
+
+
+def test_skill_failure_is_a_recorded_failure():
+    t = funnels.Trainer(tiny_trainer_params(), DEMONSTRATION)
+    t.step(WallEnv(fail_at=1))
+    (record,) = t.exploration
+    assert "EnvironmentError" in record["end"] and "emergency stop" in str(record["end"])
+
+
+class WrongState(WallEnv):
+    def reset(self, seed):
+        return funnels.AugmentedState([0.0, 0.0, 0.0], None, [1.0, 1.0])
+
+
+class NotAState(WallEnv):
+    def reset(self, seed):
+        return (0.0, 0.0)
+
+
+class NoLayout:
+    def reset(self, seed):
+        return None
+
+
+@pytest.mark.parametrize("env, error", [(WrongState(), TypeError), (NotAState(), TypeError), (NoLayout(), TypeError)])
+def test_bad_environments_raise(env, error):
+    t = funnels.Trainer(tiny_trainer_params(), DEMONSTRATION)
+    with pytest.raises(error):
+        t.step(env)
+    assert t.exploration == []
+
+
+def test_bad_demonstrations_and_params_raise(tmp_path):
+    with pytest.raises(ValueError, match="no skills"):
+        funnels.Trainer(tiny_trainer_params(), [])
+    with pytest.raises(ValueError, match="demonstration"):
+        funnels.Trainer(tiny_trainer_params(), [[1.0, 2.0], [1.0]])
+    with pytest.raises(ValueError):
+        funnels.Trainer(tiny_trainer_params(), [[np.nan, 0.0]])
+    with pytest.raises(ValueError, match="`checkpoint_every`"):
+        funnels.Trainer({"checkpoint_every": 0}, DEMONSTRATION)
+    with pytest.raises(TypeError):
+        funnels.Trainer(tiny_trainer_params(), 5)
+    t = funnels.Trainer({"seed": 1}, [{"goal": [30.0, 0.0], "gripper": None}, [30.0, 10.0]])
+    assert [s.id for s in t.skills] == [0, 1] and t.skills[0].demonstrated
+    with pytest.raises(TypeError):  # pose of 3 against goals of 2
+        t.step(WrongState())
+    (tmp_path / "run.ron").write_text("(format_version: 1")
+    with pytest.raises(ValueError, match="run.ron"):
+        funnels.Trainer.load(tmp_path / "run.ron")
+
+
+class Recording(WallEnv):
+    def __init__(self):
+        super().__init__()
+        self.threads = set()
+
+    def execute(self, skill):
+        import threading
+
+        self.threads.add(threading.get_ident())
+        return super().execute(skill)
+
+
+def test_the_environment_runs_on_the_calling_thread():
+    import threading
+
+    t = funnels.Trainer(tiny_trainer_params(), DEMONSTRATION)
+    env = Recording()
+    for _ in range(15):  # exploration, the fit, both evaluations
+        t.step(env)
+    assert env.threads == {threading.get_ident()}
+    other = Recording()
+    worker = threading.Thread(target=lambda: t.step(other))
+    worker.start()
+    worker.join()
+    assert len(other.threads) == 1 and other.threads != env.threads
+    assert len(t.training) == 1
+
+
+def test_keyboard_interrupt_stops_a_step_cleanly():
+    class Interrupted(WallEnv):
+        def execute(self, skill):
+            raise KeyboardInterrupt
+
+    t = funnels.Trainer(tiny_trainer_params(), DEMONSTRATION)
+    with pytest.raises(KeyboardInterrupt):
+        t.step(Interrupted())
+    assert t.exploration == []
+
+
+def test_a_nan_state_is_a_recorded_failure_as_in_rust():
+    class Diverging(WallEnv):
+        def execute(self, skill):
+            t = super().execute(skill)
+            return funnels.Transition(funnels.AugmentedState([np.nan, 0.0], None, [1.0, 1.0]),
+                                      t.reward, t.duration, t.distance, t.terminal)
+
+    t = funnels.Trainer(tiny_trainer_params(), DEMONSTRATION)
+    t.step(Diverging())
+    (record,) = t.exploration
+    assert "EnvironmentError" in record["end"]
+
+
+def test_a_callback_that_calls_the_busy_trainer_undoes_the_step():
+    t = funnels.Trainer(tiny_trainer_params(), DEMONSTRATION)
+    with pytest.raises(RuntimeError, match="borrowed"):
+        t.step(WallEnv(), lambda event: t.done)
+    assert t.exploration == [] and not t.done
