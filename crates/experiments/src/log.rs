@@ -199,6 +199,8 @@ pub fn parse_csv(path: &Path, text: &str) -> Result<Vec<Experience>, LogError> {
             message: "file is empty".into(),
         });
     };
+    // A byte-order mark (spreadsheets write one) is not part of the first column's name.
+    let header = header.strip_prefix('\u{feff}').unwrap_or(header);
     let (cols, width) = parse_header(path, header)?;
     let header_names: Vec<&str> = header.split(',').map(str::trim).collect();
     let mut out = Vec::new();

@@ -240,9 +240,23 @@ impl Experiment {
         let path = dir.join("experiment.ron");
         let text = ron::ser::to_string_pretty(self, ron::ser::PrettyConfig::default())
             .map_err(|e| ProtocolError::File(format!("experiment: {e}")))?;
+        if dir.exists() && !dir.is_dir() {
+            return Err(ProtocolError::File(format!(
+                "{}: --out names a file, not a folder; give a folder (new or of this experiment)",
+                dir.display()
+            )));
+        }
         if path.exists() {
             let old = std::fs::read_to_string(&path)
                 .map_err(|e| ProtocolError::File(format!("{}: {e}", path.display())))?;
+            if ron::from_str::<Experiment>(&old).is_err() {
+                return Err(ProtocolError::File(format!(
+                    "{}: unreadable (truncated or edited?); it describes the results in {}: \
+                     restore it, or use another --out folder",
+                    path.display(),
+                    dir.display()
+                )));
+            }
             if old != text {
                 let difference = old
                     .lines()
@@ -350,7 +364,13 @@ pub fn run_cell(
     let state = cdir.join("state.ron");
     let mut trainer = if state.exists() {
         let text = std::fs::read_to_string(&state).map_err(io)?;
-        Trainer::load(&text).map_err(trainer_err)?
+        Trainer::load(&text).map_err(|e| {
+            ProtocolError::File(format!(
+                "{}: {e}; delete the folder {} to rerun this run from the start",
+                state.display(),
+                cdir.display()
+            ))
+        })?
     } else {
         let config = exp.cell_params(cell)?.check().map_err(trainer_err)?;
         Trainer::new(config, task.demonstration_for(exp.robot)).map_err(trainer_err)?

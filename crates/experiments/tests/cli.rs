@@ -505,3 +505,70 @@ fn bad_inputs_are_clear_errors_not_panics() {
         "maze, keyhole, drawer",
     );
 }
+
+/// Damaged or misdirected results folders and logs get messages that say what to do.
+#[test]
+fn damaged_folders_and_files_say_what_to_do() {
+    let d = tmp("damaged");
+    let _ = std::fs::remove_dir_all(d.join("out"));
+    let cfg = tiny_config(&d, 1);
+    let run = |out: &Path| {
+        bin()
+            .args([
+                "run",
+                "--task",
+                "maze",
+                "--runs",
+                "1",
+                "--training",
+                "1",
+                "--config",
+            ])
+            .arg(&cfg)
+            .arg("--out")
+            .arg(out)
+            .output()
+            .unwrap()
+    };
+    let err = |o: std::process::Output| {
+        assert!(!o.status.success());
+        String::from_utf8_lossy(&o.stderr).to_string()
+    };
+    // --out on a regular file.
+    let file = d.join("a-file");
+    std::fs::write(&file, "x").unwrap();
+    assert!(err(run(&file)).contains("names a file, not a folder"));
+    // A corrupt state.ron names itself and the fix.
+    let out = d.join("out");
+    succeeded(run(&out));
+    let cell = out.join("runs/maze-floating-contact_modes-run0");
+    std::fs::remove_file(cell.join("done")).unwrap();
+    std::fs::write(cell.join("state.ron"), "(broken").unwrap();
+    let e = err(run(&out));
+    assert!(
+        e.contains("state.ron") && e.contains("delete the folder"),
+        "{e}"
+    );
+    // A truncated experiment.ron is not "a different experiment".
+    let exp = out.join("experiment.ron");
+    let text = std::fs::read_to_string(&exp).unwrap();
+    std::fs::write(&exp, &text[..text.len() / 2]).unwrap();
+    let e = err(run(&out));
+    assert!(
+        e.contains("unreadable") && !e.contains("different experiment"),
+        "{e}"
+    );
+    // A byte-order mark before the CSV header is not part of the first column's name.
+    let log = d.join("bom.csv");
+    std::fs::write(&log, format!("\u{feff}{}", to_csv(&data(50)))).unwrap();
+    let m = d.join("bom.ron");
+    succeeded(
+        bin()
+            .args(["fit", "--experiences"])
+            .arg(&log)
+            .arg("--out")
+            .arg(&m)
+            .output()
+            .unwrap(),
+    );
+}
