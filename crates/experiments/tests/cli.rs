@@ -244,7 +244,11 @@ fn calibrate_prints_outcomes_and_the_success_rate() {
         .output()
         .unwrap();
     assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("nonexistent.ron"));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("unknown task `nonexistent`") && err.contains("maze"),
+        "{err}"
+    );
 }
 
 #[test]
