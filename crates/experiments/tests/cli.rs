@@ -143,6 +143,18 @@ fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_experiments"))
 }
 
+/// `experiments run` of the Maze with the tiny config, one training episode, two threads.
+fn tiny_run(cfg: &Path, runs: &str, out: &Path) -> std::process::Output {
+    bin()
+        .args(["run", "--task", "maze", "--runs", runs, "--training", "1"])
+        .args(["--threads", "2", "--config"])
+        .arg(cfg)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .unwrap()
+}
+
 #[test]
 fn fit_then_inspect_from_the_command_line() {
     let d = tmp("cli");
@@ -256,26 +268,7 @@ fn run_writes_a_summary_and_refuses_another_experiment_in_the_same_folder() {
     let d = tmp("run");
     let _ = std::fs::remove_dir_all(d.join("out"));
     let cfg = tiny_config(&d, 2);
-    let run = |runs: &str| {
-        bin()
-            .args([
-                "run",
-                "--task",
-                "maze",
-                "--runs",
-                runs,
-                "--training",
-                "1",
-                "--threads",
-                "2",
-                "--config",
-            ])
-            .arg(&cfg)
-            .arg("--out")
-            .arg(d.join("out"))
-            .output()
-            .unwrap()
-    };
+    let run = |runs: &str| tiny_run(&cfg, runs, &d.join("out"));
     succeeded(run("1"));
     let summary = std::fs::read_to_string(d.join("out/summary.csv")).unwrap();
     assert!(summary.starts_with(
@@ -516,24 +509,7 @@ fn damaged_folders_and_files_say_what_to_do() {
     let d = tmp("damaged");
     let _ = std::fs::remove_dir_all(d.join("out"));
     let cfg = tiny_config(&d, 1);
-    let run = |out: &Path| {
-        bin()
-            .args([
-                "run",
-                "--task",
-                "maze",
-                "--runs",
-                "1",
-                "--training",
-                "1",
-                "--config",
-            ])
-            .arg(&cfg)
-            .arg("--out")
-            .arg(out)
-            .output()
-            .unwrap()
-    };
+    let run = |out: &Path| tiny_run(&cfg, "1", out);
     let err = |o: std::process::Output| {
         assert!(!o.status.success());
         String::from_utf8_lossy(&o.stderr).to_string()
