@@ -270,84 +270,6 @@ fn typed_value(current: &Value, text: &str) -> Result<Value, String> {
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn one(arg: &str) -> Result<SweepParam, SweepError> {
-        let p = parse_set(arg)?;
-        validate(
-            std::slice::from_ref(&p),
-            &TrainerParams::default(),
-            &SkillParams::default(),
-        )?;
-        Ok(p)
-    }
-
-    #[test]
-    fn parses_paths_and_values() {
-        let p = one("funnel.mode_distance_weight=1,3,10").unwrap();
-        assert_eq!(p.values, ["1", "3", "10"]);
-        assert_eq!(
-            one("reuse_radius=None,Some(0.5),0.7").unwrap().values.len(),
-            3
-        );
-        assert!(one("funnel.q_update=BatchAverage,TargetAverage").is_ok());
-        assert!(one("skill.speed_cm_s=5,10").is_ok());
-        assert!(one("evaluation_episodes=30").is_ok());
-        let mut t = TrainerParams::default();
-        let mut s = SkillParams::default();
-        apply(&mut t, &mut s, "funnel.eps_s", "1.5").unwrap();
-        apply(&mut t, &mut s, "reuse_radius", "None").unwrap();
-        apply(&mut t, &mut s, "skill.press_when_settled_blocked", "false").unwrap();
-        assert_eq!((t.funnel.eps_s, t.reuse_radius), (1.5, None));
-        assert!(!s.press_when_settled_blocked);
-    }
-
-    #[test]
-    fn bad_sets_name_the_problem() {
-        let err = |arg: &str| one(arg).unwrap_err().to_string();
-        assert!(err("funnel.eps_s").contains("expected PATH=V1"));
-        assert!(err("funnel.eps_s=1,,2").contains("expected PATH=V1"));
-        let e = err("funnel.eps=1");
-        assert!(e.contains("no field `eps`") && e.contains("eps_s"), "{e}");
-        assert!(err("nope.x=1").contains("no field `nope`"));
-        assert!(err("funnel=1").contains("group of fields"));
-        assert!(err("funnel.eps_s=abc").contains("expected a number"));
-        assert!(
-            err("funnel.eps_s=-1").contains("eps_s"),
-            "checked by FunnelParams"
-        );
-        assert!(err("funnel.min_samples=2.5").contains("whole number"));
-        assert!(err("funnel.q_update=Fast").contains("unknown variant"));
-        assert!(err("funnel.novelty=yes").contains("true or false"));
-        assert!(err("seed=1,2").contains("the grid sets it"));
-        assert!(err("funnel.use_contact_modes=false").contains("--both-conditions"));
-        let twice = [
-            parse_set("funnel.eps_s=1").unwrap(),
-            parse_set("funnel.eps_s=2").unwrap(),
-        ];
-        let e = validate(&twice, &TrainerParams::default(), &SkillParams::default());
-        assert!(matches!(e, Err(SweepError::Repeated { .. })));
-    }
-
-    #[test]
-    fn settings_cross_every_value() {
-        let sweep = [parse_set("a=1,2").unwrap(), parse_set("b=x,y,z").unwrap()];
-        let s = settings(&sweep);
-        assert_eq!(s.len(), 6);
-        assert_eq!(
-            s[0],
-            vec![("a".into(), "1".into()), ("b".into(), "x".into())]
-        );
-        assert_eq!(
-            s[5],
-            vec![("a".into(), "2".into()), ("b".into(), "z".into())]
-        );
-        assert_eq!(settings(&[]), vec![Vec::new()]);
-    }
-}
-
 /// Final success per run, keyed by (task, setting index, condition), from `summary.csv` rows.
 pub type Finals =
     std::collections::BTreeMap<(String, usize, String), std::collections::BTreeMap<usize, f64>>;
@@ -511,4 +433,82 @@ pub fn report(exp: &crate::protocol::Experiment, summary: &str) -> Result<String
         s.push('\n');
     }
     Ok(s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn one(arg: &str) -> Result<SweepParam, SweepError> {
+        let p = parse_set(arg)?;
+        validate(
+            std::slice::from_ref(&p),
+            &TrainerParams::default(),
+            &SkillParams::default(),
+        )?;
+        Ok(p)
+    }
+
+    #[test]
+    fn parses_paths_and_values() {
+        let p = one("funnel.mode_distance_weight=1,3,10").unwrap();
+        assert_eq!(p.values, ["1", "3", "10"]);
+        assert_eq!(
+            one("reuse_radius=None,Some(0.5),0.7").unwrap().values.len(),
+            3
+        );
+        assert!(one("funnel.q_update=BatchAverage,TargetAverage").is_ok());
+        assert!(one("skill.speed_cm_s=5,10").is_ok());
+        assert!(one("evaluation_episodes=30").is_ok());
+        let mut t = TrainerParams::default();
+        let mut s = SkillParams::default();
+        apply(&mut t, &mut s, "funnel.eps_s", "1.5").unwrap();
+        apply(&mut t, &mut s, "reuse_radius", "None").unwrap();
+        apply(&mut t, &mut s, "skill.press_when_settled_blocked", "false").unwrap();
+        assert_eq!((t.funnel.eps_s, t.reuse_radius), (1.5, None));
+        assert!(!s.press_when_settled_blocked);
+    }
+
+    #[test]
+    fn bad_sets_name_the_problem() {
+        let err = |arg: &str| one(arg).unwrap_err().to_string();
+        assert!(err("funnel.eps_s").contains("expected PATH=V1"));
+        assert!(err("funnel.eps_s=1,,2").contains("expected PATH=V1"));
+        let e = err("funnel.eps=1");
+        assert!(e.contains("no field `eps`") && e.contains("eps_s"), "{e}");
+        assert!(err("nope.x=1").contains("no field `nope`"));
+        assert!(err("funnel=1").contains("group of fields"));
+        assert!(err("funnel.eps_s=abc").contains("expected a number"));
+        assert!(
+            err("funnel.eps_s=-1").contains("eps_s"),
+            "checked by FunnelParams"
+        );
+        assert!(err("funnel.min_samples=2.5").contains("whole number"));
+        assert!(err("funnel.q_update=Fast").contains("unknown variant"));
+        assert!(err("funnel.novelty=yes").contains("true or false"));
+        assert!(err("seed=1,2").contains("the grid sets it"));
+        assert!(err("funnel.use_contact_modes=false").contains("--both-conditions"));
+        let twice = [
+            parse_set("funnel.eps_s=1").unwrap(),
+            parse_set("funnel.eps_s=2").unwrap(),
+        ];
+        let e = validate(&twice, &TrainerParams::default(), &SkillParams::default());
+        assert!(matches!(e, Err(SweepError::Repeated { .. })));
+    }
+
+    #[test]
+    fn settings_cross_every_value() {
+        let sweep = [parse_set("a=1,2").unwrap(), parse_set("b=x,y,z").unwrap()];
+        let s = settings(&sweep);
+        assert_eq!(s.len(), 6);
+        assert_eq!(
+            s[0],
+            vec![("a".into(), "1".into()), ("b".into(), "x".into())]
+        );
+        assert_eq!(
+            s[5],
+            vec![("a".into(), "2".into()), ("b".into(), "z".into())]
+        );
+        assert_eq!(settings(&[]), vec![Vec::new()]);
+    }
 }
