@@ -467,9 +467,6 @@ fn run_protocol(args: RunArgs, sweep: Vec<SweepParam>) -> Result<Experiment, Box
             format!("{where_}: {e}")
         })?;
     }
-    for c in exp.cells() {
-        exp.cell_task(&c, &loaded[c.task])?;
-    }
     let cells = match &shard {
         Some(s) => {
             let (i, n) = protocol::parse_shard(s)?;

@@ -155,7 +155,7 @@ impl Experiment {
     /// Every cell of the grid, in a fixed order (task, setting, condition, run).
     pub fn cells(&self) -> Vec<Cell> {
         let mut v = Vec::new();
-        let settings = self.settings().len();
+        let settings = crate::sweep::setting_count(&self.sweep);
         for task in 0..self.tasks.len() {
             for setting in 0..settings {
                 for &condition in &self.conditions {
@@ -219,7 +219,7 @@ impl Experiment {
         task: Option<&Task>,
     ) -> Result<(TrainerParams, Option<Task>), ProtocolError> {
         let mut p = self.params.clone();
-        let setting = self.settings().swap_remove(c.setting);
+        let setting = crate::sweep::setting(&self.sweep, c.setting);
         let mut skill = task.map(Task::skill_params).unwrap_or_default();
         let touches_skill = setting.iter().any(|(path, _)| path.starts_with("skill."));
         for (path, value) in &setting {

@@ -138,23 +138,32 @@ pub fn validate(
     Ok(())
 }
 
-/// Every setting of a sweep, the last parameter varying fastest; one empty setting when
-/// nothing is swept.
-pub fn settings(sweep: &[SweepParam]) -> Vec<Setting> {
-    let mut out: Vec<Setting> = vec![Vec::new()];
-    for p in sweep {
-        out = out
-            .into_iter()
-            .flat_map(|s| {
-                p.values.iter().map(move |v| {
-                    let mut s = s.clone();
-                    s.push((p.path.clone(), v.clone()));
-                    s
-                })
-            })
-            .collect();
-    }
+/// Number of settings of a sweep: the product of its value counts (1 when nothing is swept).
+pub fn setting_count(sweep: &[SweepParam]) -> usize {
+    sweep.iter().map(|p| p.values.len()).product()
+}
+
+/// Setting `index` of a sweep, the last parameter varying fastest.
+pub fn setting(sweep: &[SweepParam], index: usize) -> Setting {
+    let mut rest = index;
+    let mut out: Setting = sweep
+        .iter()
+        .rev()
+        .map(|p| {
+            let v = &p.values[rest % p.values.len()];
+            rest /= p.values.len();
+            (p.path.clone(), v.clone())
+        })
+        .collect();
+    out.reverse();
     out
+}
+
+/// Every setting of a sweep, in index order; one empty setting when nothing is swept.
+pub fn settings(sweep: &[SweepParam]) -> Vec<Setting> {
+    (0..setting_count(sweep))
+        .map(|i| setting(sweep, i))
+        .collect()
 }
 
 /// Sets `path` to `value` in the trainer's parameters or, for `skill.*`, in `skill`.
@@ -287,9 +296,11 @@ pub fn finals(settings: &[Setting], text: &str) -> Result<Finals, String> {
             "summary.csv: parameter columns {params:?}, the experiment sweeps {want:?}"
         ));
     }
-    let mut last: std::collections::BTreeMap<(String, usize, String), usize> = Default::default();
-    let index = |r: &crate::report::Row| {
-        settings
+    // Per key, the highest checkpoint seen so far and its runs' success.
+    let mut last: std::collections::BTreeMap<_, (usize, std::collections::BTreeMap<usize, f64>)> =
+        Default::default();
+    for r in rows.iter().filter(|r| r.policy == "mdp_recovery") {
+        let setting = settings
             .iter()
             .position(|s| s.iter().map(|(_, v)| v).eq(r.setting.iter()))
             .ok_or_else(|| {
@@ -297,21 +308,19 @@ pub fn finals(settings: &[Setting], text: &str) -> Result<Finals, String> {
                     "summary.csv: a row with setting {:?} not in the sweep",
                     r.setting
                 )
-            })
-    };
-    for r in rows.iter().filter(|r| r.policy == "mdp_recovery") {
-        let k = (r.task.clone(), index(r)?, r.condition.clone());
-        let c = last.entry(k).or_default();
-        *c = (*c).max(r.checkpoint);
-    }
-    let mut out = Finals::new();
-    for r in rows.iter().filter(|r| r.policy == "mdp_recovery") {
-        let k = (r.task.clone(), index(r)?, r.condition.clone());
-        if last.get(&k) == Some(&r.checkpoint) {
-            out.entry(k).or_default().insert(r.run, r.success_rate);
+            })?;
+        let (checkpoint, runs) = last
+            .entry((r.task.clone(), setting, r.condition.clone()))
+            .or_default();
+        if r.checkpoint > *checkpoint {
+            *checkpoint = r.checkpoint;
+            runs.clear();
+        }
+        if r.checkpoint == *checkpoint {
+            runs.insert(r.run, r.success_rate);
         }
     }
-    Ok(out)
+    Ok(last.into_iter().map(|(k, (_, runs))| (k, runs)).collect())
 }
 
 /// Mean and standard error of `a - b` over the runs both have, and their number.

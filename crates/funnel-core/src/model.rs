@@ -22,7 +22,7 @@ pub enum RegionOrigin {
         samples: usize,
     },
     /// A novelty region centred on the input state of experience `experience`, which was an
-    /// outlier for every region before it (DESIGN, open decision 3).
+    /// outlier for every region before it (docs/DECISIONS.md, section 3).
     Novel {
         /// Index of the experience.
         experience: usize,

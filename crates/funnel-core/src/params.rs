@@ -5,7 +5,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::FunnelError;
 
-/// Form of the Q update swept over all experiences (DESIGN, open decision 4).
+/// Form of the Q update swept over all experiences (docs/DECISIONS.md, section 4).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum QUpdate {
     /// The paper's rule applied one experience at a time with constant `alpha`, in order.
@@ -29,7 +29,7 @@ pub enum QUpdate {
     TargetAverage,
 }
 
-/// Which skills are selectable in a state (DESIGN, open decision 2).
+/// Which skills are selectable in a state (docs/DECISIONS.md, section 2).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum SkillGate {
     /// The paper's literal weights: every skill with any funnel is selectable everywhere.
@@ -82,8 +82,8 @@ pub struct FunnelParams {
     pub bootstrap_timeouts: bool,
     /// Which skills are selectable in a state.
     pub gate: SkillGate,
-    /// Give an input state that is an outlier for every region a region of its own (DESIGN,
-    /// open decision 3). Our choice: true.
+    /// Give an input state that is an outlier for every region a region of its own
+    /// (docs/DECISIONS.md, section 3). Our choice: true.
     pub novelty: bool,
     /// Chi-square quantile of the squared Mahalanobis distance beyond which a state is an
     /// outlier for a region. Our choice: 0.999.

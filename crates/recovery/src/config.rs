@@ -40,7 +40,7 @@ pub struct TrainerParams {
     /// Seed of the run; every random stream is derived from it (per phase and episode).
     pub seed: u64,
     /// `N`: episodes executing the demonstrated sequence before the first model. Not given
-    /// by the paper; our choice 50 (the DESIGN prototype's figure).
+    /// by the paper; our choice 50 (docs/DECISIONS.md, section 11).
     pub exploration_episodes: usize,
     /// Training episodes with the softmax policy and skill generation. Paper: 40 / 100 / 100.
     pub training_episodes: usize,

@@ -6,7 +6,7 @@
 //! *predecessor* of `j`. Everything is computed in log space with an online log-sum-exp, so
 //! states far from every region (densities that underflow to 0 in `f64`) still count.
 //!
-//! The goal has no region: goal states are never skill inputs (DESIGN, open decision 7). An
+//! The goal has no region: goal states are never skill inputs (docs/DECISIONS.md, section 7). An
 //! experience that ended in the goal ([`Terminal::Goal`]) therefore sends its whole weight to
 //! a separate [`Node::Goal`] instead of to whichever region happens to be nearest to the goal
 //! state; the goal is a successor like any region, but never a recovery target.

@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::{Node, SkillLibrary, SuccessorGraph};
 
-/// The value filter applied to candidates (DESIGN, open decision 7).
+/// The value filter applied to candidates (docs/DECISIONS.md, section 6).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum CandidateFilter {
     /// The paper's rule, default: drop a candidate `c` when `q_current > gamma * q_c`. With

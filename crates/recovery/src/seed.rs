@@ -1,4 +1,4 @@
-//! Seeded random streams per (run, phase, episode) (DESIGN, open decision 10).
+//! Seeded random streams per (run, phase, episode) (docs/DECISIONS.md, section 10).
 //!
 //! Every random draw of a run comes from a stream whose seed is a hash of the run seed, the
 //! phase, the episode and the purpose of the stream. Nothing depends on the order in which

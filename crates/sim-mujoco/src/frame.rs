@@ -1,5 +1,5 @@
 //! The one place where units and frames change: MuJoCo works in SI units in the world frame,
-//! the crate's API in centimetres in the task frame (DESIGN, "Units").
+//! the crate's API in centimetres in the task frame (docs/SIMULATION.md, "Units and frames").
 
 /// Centimetres per metre.
 pub const CM_PER_M: f64 = 100.0;
