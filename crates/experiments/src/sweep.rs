@@ -115,7 +115,7 @@ fn split_values(s: &str) -> Vec<String> {
 
 /// Checks a whole sweep against the parameters it will modify: no path twice, every path a
 /// field, every value valid for it (each applied alone to `base` and `skill`, then checked
-/// by the caller's `check`).
+/// by `TrainerParams::check` and sim-mujoco's `SimParams::check`).
 pub fn validate(
     sweep: &[SweepParam],
     base: &TrainerParams,
@@ -131,6 +131,13 @@ pub fn validate(
             let (mut t, mut s) = (base.clone(), skill.clone());
             apply(&mut t, &mut s, &p.path, v)?;
             if let Err(e) = t.check() {
+                return Err(bad_value(&p.path, v, e.to_string()));
+            }
+            let sim = sim_mujoco::SimParams {
+                skill: s,
+                ..sim_mujoco::SimParams::default()
+            };
+            if let Err(e) = sim.check() {
                 return Err(bad_value(&p.path, v, e.to_string()));
             }
         }
@@ -491,6 +498,10 @@ mod tests {
         assert!(
             err("funnel.eps_s=-1").contains("eps_s"),
             "checked by FunnelParams"
+        );
+        assert!(
+            err("skill.speed_cm_s=-1").contains("speed_cm_s"),
+            "checked by SimParams"
         );
         assert!(err("funnel.min_samples=2.5").contains("whole number"));
         assert!(err("funnel.q_update=Fast").contains("unknown variant"));
