@@ -157,7 +157,7 @@ pub enum ConfigError {
         index: usize,
     },
     /// The perturbation set does not span three dimensions.
-    #[error("probe parameter `perturbations` is degenerate: {0}")]
+    #[error("probe parameter `perturbations` is degenerate")]
     Degenerate(#[source] FitError),
 }
 

@@ -3,12 +3,12 @@
 
 use std::collections::BTreeMap;
 
-use funnel_core::{AugmentedState, SkillEnvironment, Terminal};
+use funnel_core::{AugmentedState, Skill, Transition};
 use rayon::prelude::*;
-use recovery::{Phase, environment_seed};
+use recovery::{EpisodeEnd, EpisodeHook, HookError, Phase, environment_seed, run_demonstration};
 use sim_mujoco::Robot;
 
-use crate::task::{EnvError, Task, TaskEnv, TaskError};
+use crate::task::{OnRobot, RobotKind, Task, TaskEnv, TaskError};
 
 /// One executed skill of a calibration episode.
 #[derive(Clone, Debug, PartialEq)]
@@ -38,57 +38,56 @@ pub struct EpisodeOutcome {
     pub steps: Vec<StepRecord>,
 }
 
-fn run_episode<R: Robot>(env: &mut TaskEnv<R>, seed: u64) -> EpisodeOutcome {
-    let robot = if R::KIND == "sawyer" {
-        crate::task::RobotKind::Sawyer
-    } else {
-        crate::task::RobotKind::Floating
-    };
-    let demo = env.task().demonstration_for(robot);
-    let mut steps = Vec::with_capacity(demo.len());
-    let mut label: Option<String> = None;
-    match env.reset(seed) {
-        Ok(_) => {
-            for (i, skill) in demo.iter().enumerate() {
-                match env.execute(skill) {
-                    Ok(t) => {
-                        steps.push(StepRecord {
-                            skill: i,
-                            z: t.next,
-                            duration_s: t.duration,
-                        });
-                        match t.terminal {
-                            Some(Terminal::Goal) => {
-                                label = Some("goal".into());
-                                break;
-                            }
-                            Some(Terminal::Timeout) => {
-                                label = Some("timeout".into());
-                                break;
-                            }
-                            None => {}
-                        }
-                    }
-                    Err(_) => {
-                        label = Some("sim_error".into());
-                        break;
-                    }
-                }
-            }
-        }
-        Err(EnvError::Sim(_) | EnvError::Probe(_) | EnvError::Build(_)) => {
-            label = Some("sim_error".into())
-        }
+/// The calibration's hook: one [`StepRecord`] per executed skill.
+struct Steps(Vec<StepRecord>);
+
+impl<R: Robot> EpisodeHook<TaskEnv<R>> for Steps {
+    fn after_skill(
+        &mut self,
+        _: &mut TaskEnv<R>,
+        _: &Skill,
+        tr: &Transition,
+    ) -> Result<(), HookError> {
+        self.0.push(StepRecord {
+            skill: self.0.len(),
+            z: tr.next.clone(),
+            duration_s: tr.duration,
+        });
+        Ok(())
     }
+}
+
+fn run_episode<R: Robot>(env: &mut TaskEnv<R>, episode: usize, seed: u64) -> EpisodeOutcome {
+    let demo = env.task().demonstration_for(RobotKind::of::<R>());
+    let mut steps = Steps(Vec::with_capacity(demo.len()));
+    let mut experiences = Vec::with_capacity(demo.len());
+    let phase = Phase::DemoBaseline;
+    let record = run_demonstration(
+        env,
+        &demo,
+        phase,
+        episode,
+        seed,
+        &mut experiences,
+        &mut steps,
+    )
+    .expect("the calibration hook never fails");
     let final_s = env.state_vector().to_vec();
-    let label = label.unwrap_or_else(|| env.task().classify(&final_s, env.mode()).to_string());
+    let label = match record.end {
+        EpisodeEnd::Goal => "goal".to_string(),
+        EpisodeEnd::Timeout => "timeout".to_string(),
+        EpisodeEnd::EnvironmentError { .. } => "sim_error".to_string(),
+        EpisodeEnd::SequenceEnd | EpisodeEnd::StepLimit => {
+            env.task().classify(&final_s, env.mode()).to_string()
+        }
+    };
     EpisodeOutcome {
         seed,
         success: label == "goal",
         label,
         time_s: env.elapsed_s(),
         final_s,
-        steps,
+        steps: steps.0,
     }
 }
 
@@ -118,11 +117,38 @@ where
                 };
                 Ok(run_episode(
                     env,
+                    i,
                     environment_seed(seed, Phase::DemoBaseline, i),
                 ))
             },
         )
         .collect()
+}
+
+/// [`calibrate`] of `task` on `robot`.
+///
+/// # Errors
+/// The task's environment cannot be built.
+pub fn calibrate_task(
+    task: &Task,
+    robot: RobotKind,
+    episodes: usize,
+    seed: u64,
+) -> Result<Vec<EpisodeOutcome>, TaskError> {
+    struct Job {
+        episodes: usize,
+        seed: u64,
+    }
+    impl OnRobot for Job {
+        type Output = Result<Vec<EpisodeOutcome>, TaskError>;
+        fn run<R: Robot>(
+            self,
+            make: &(dyn Fn() -> Result<TaskEnv<R>, TaskError> + Sync),
+        ) -> Self::Output {
+            calibrate(make, self.episodes, self.seed)
+        }
+    }
+    task.on_robot(robot, Job { episodes, seed })
 }
 
 /// The table `calibrate` prints: outcome label, count, share; then the success rate.

@@ -237,7 +237,7 @@ where
 /// the demonstration, the initial model and the model with recovery skills at every
 /// checkpoint; mean over runs with a ±1 sd band.
 pub fn fig5(dir: &Path, out: &Path) -> Result<Vec<PathBuf>, FigureError> {
-    let path = dir.join("summary.csv");
+    let path = dir.join(crate::layout::SUMMARY);
     let text = std::fs::read_to_string(&path)
         .map_err(|e| FigureError::Input(format!("{}: {e}", path.display())))?;
     let rows = parse_summary(&text).map_err(FigureError::Input)?;
@@ -364,7 +364,7 @@ where
 /// (task, robot) with contact modes, pooled over runs: the demonstration, the initial model
 /// and the final model with recovery skills.
 pub fn fig6(dir: &Path, out: &Path) -> Result<Vec<PathBuf>, FigureError> {
-    let runs = dir.join("runs");
+    let runs = dir.join(crate::layout::RUNS);
     let mut groups: BTreeMap<String, Vec<Ep>> = BTreeMap::new();
     let entries = std::fs::read_dir(&runs)
         .map_err(|e| FigureError::Input(format!("{}: {e}", runs.display())))?;
@@ -378,11 +378,11 @@ pub fn fig6(dir: &Path, out: &Path) -> Result<Vec<PathBuf>, FigureError> {
         let parts: Vec<&str> = name.split('-').collect();
         if parts.len() != 4
             || parts[2] != "contact_modes"
-            || !runs.join(&name).join("done").exists()
+            || !runs.join(&name).join(crate::layout::DONE).exists()
         {
             continue;
         }
-        let eps = read_episodes(&runs.join(&name).join("episodes.csv"))?;
+        let eps = read_episodes(&runs.join(&name).join(crate::layout::EPISODES))?;
         groups
             .entry(format!("{}_{}", parts[0], parts[1]))
             .or_default()
@@ -878,9 +878,10 @@ fn load_experiences(path: &Path) -> Result<Vec<Experience>, FigureError> {
     let text = std::fs::read_to_string(path).map_err(|e| file(e.to_string()))?;
     let is_log = path.extension().is_some_and(|e| e == "csv") || text.trim_start().starts_with('[');
     if is_log {
-        return crate::log::read_experiences(path).map_err(|e| FigureError::Input(e.to_string()));
+        return crate::log::read_experiences(path)
+            .map_err(|e| FigureError::Input(crate::error_chain(&e)));
     }
-    let trainer = recovery::Trainer::load(&text).map_err(|e| file(e.to_string()))?;
+    let trainer = recovery::Trainer::load(&text).map_err(|e| file(crate::error_chain(&e)))?;
     Ok(trainer.experiences().to_vec())
 }
 
@@ -937,21 +938,7 @@ pub fn fig3(
 /// The size of Fig. 3 written by [`fig3_results`], pixels.
 pub const FIG3_SIZE: (u32, u32) = (1000, 860);
 
-/// The highest `C` of the `model-checkpoint-C.ron` files in a run folder.
-pub fn last_checkpoint(run: &Path) -> Option<usize> {
-    std::fs::read_dir(run)
-        .ok()?
-        .filter_map(|e| e.ok())
-        .filter_map(|e| {
-            e.file_name()
-                .to_str()?
-                .strip_prefix("model-checkpoint-")?
-                .strip_suffix(".ron")?
-                .parse::<usize>()
-                .ok()
-        })
-        .max()
-}
+pub use crate::layout::last_checkpoint;
 
 /// Fig. 3 for every robot with a Maze run with contact modes in `dir/runs`: the lowest-numbered
 /// such run (run0 normally) that has a `state.ron` and a model checkpoint, at its last
@@ -959,7 +946,7 @@ pub fn last_checkpoint(run: &Path) -> Option<usize> {
 /// shipped task's MJCF; they are left out if it cannot be read. Nothing is written without
 /// such a run.
 pub fn fig3_results(dir: &Path, out: &Path) -> Result<Vec<PathBuf>, FigureError> {
-    let runs = dir.join("runs");
+    let runs = dir.join(crate::layout::RUNS);
     let entries = std::fs::read_dir(&runs).map_err(|e| FigureError::File {
         path: runs.clone(),
         message: e.to_string(),
@@ -981,7 +968,7 @@ pub fn fig3_results(dir: &Path, out: &Path) -> Result<Vec<PathBuf>, FigureError>
         let path = e.path();
         if task != "maze"
             || condition != "contact_modes"
-            || !path.join("state.ron").exists()
+            || !path.join(crate::layout::STATE).exists()
             || last_checkpoint(&path).is_none()
         {
             continue;
@@ -1007,8 +994,8 @@ pub fn fig3_results(dir: &Path, out: &Path) -> Result<Vec<PathBuf>, FigureError>
                 mjcf_walls(&crate::task::tasks_dir().join(rel)).ok()
             })
             .unwrap_or_default();
-        let model_path = path.join(format!("model-checkpoint-{c}.ron"));
-        let state_path = path.join("state.ron");
+        let model_path = crate::layout::model_checkpoint(path, c);
+        let state_path = path.join(crate::layout::STATE);
         let model = read_model(&model_path)?;
         let text = std::fs::read_to_string(&state_path).map_err(|e| FigureError::File {
             path: state_path.clone(),

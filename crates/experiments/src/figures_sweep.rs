@@ -107,7 +107,7 @@ pub fn fig_sweep(dir: &Path, out: &Path) -> Result<Vec<PathBuf>, FigureError> {
     let read = |p: PathBuf| {
         std::fs::read_to_string(&p).map_err(|e| FigureError::Input(format!("{}: {e}", p.display())))
     };
-    let path = dir.join("experiment.ron");
+    let path = dir.join(crate::layout::EXPERIMENT);
     let exp: Experiment = ron::from_str(&read(path.clone())?).map_err(|e| FigureError::File {
         path: path.clone(),
         message: e.to_string(),
@@ -115,7 +115,7 @@ pub fn fig_sweep(dir: &Path, out: &Path) -> Result<Vec<PathBuf>, FigureError> {
     if exp.sweep.is_empty() || exp.conditions.len() < 2 {
         return Ok(Vec::new());
     }
-    let summary = read(dir.join("summary.csv"))?;
+    let summary = read(dir.join(crate::layout::SUMMARY))?;
     let mut written = Vec::new();
     for task in &exp.tasks {
         let points = effects(&exp, &summary, task).map_err(FigureError::Input)?;

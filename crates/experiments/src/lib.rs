@@ -4,10 +4,14 @@
 pub mod calibrate;
 pub mod figures;
 pub mod inspect;
+pub mod layout;
 pub mod log;
 #[cfg(feature = "renderer")]
 pub mod picture;
 pub mod protocol;
+pub mod replay;
 pub mod report;
 pub mod sweep;
 pub mod task;
+
+pub use funnel_core::error_chain;

@@ -28,7 +28,7 @@ pub const MAX_PART_WIDTH: usize = 256;
 #[derive(Debug, thiserror::Error)]
 pub enum LogError {
     /// The file could not be read or written.
-    #[error("{path}: {source}")]
+    #[error("{path}")]
     Io {
         /// The file.
         path: PathBuf,
@@ -71,7 +71,7 @@ pub enum LogError {
         message: String,
     },
     /// The experiences parsed but are not usable (NaN, inconsistent dimensions, empty).
-    #[error("{path}: {source}")]
+    #[error("{path}")]
     Invalid {
         /// The file.
         path: PathBuf,
@@ -356,8 +356,47 @@ pub fn read_experiences(path: &Path) -> Result<Vec<Experience>, LogError> {
 
 /// Writes `contents` to `path` atomically: a temporary file in the same folder, flushed to
 /// disk, then renamed over the target. A crash leaves either the old file or the new one.
+/// Writers in several processes (on several machines sharing the folder, even with equal
+/// process ids) or threads may replace the same file at once: each writes its own temporary
+/// file, and the file holds one writer's whole contents.
 pub fn write_atomic(path: &Path, contents: &str) -> Result<(), LogError> {
+    let tmp = write_temp(path, contents)?;
+    let result = std::fs::rename(&tmp, path);
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result.map_err(|source| LogError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+/// Creates `path` with `contents` unless it exists, atomically: readers see no file or the
+/// whole file, and of several writers at once exactly one creates it. Returns whether this
+/// call created it (`false`: the file was there, and is unchanged). On a filesystem without
+/// hard links it falls back to a rename, where writers at the same instant may both create it.
+pub fn write_new(path: &Path, contents: &str) -> Result<bool, LogError> {
+    let tmp = write_temp(path, contents)?;
+    // A hard link fails if the target exists, so it creates the file at most once.
+    let result = match std::fs::hard_link(&tmp, path) {
+        Ok(()) => Ok(true),
+        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => Ok(false),
+        Err(_) if !path.exists() => std::fs::rename(&tmp, path).map(|()| true),
+        Err(e) => Err(e),
+    };
+    let _ = std::fs::remove_file(&tmp);
+    result.map_err(|source| LogError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+/// Writes `contents` to a new temporary file beside `path`, flushed to disk, and returns its
+/// name: `.NAME.PID-K.tmp`, created exclusively (a name another writer holds is skipped).
+fn write_temp(path: &Path, contents: &str) -> Result<PathBuf, LogError> {
     use std::io::Write;
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static NEXT: AtomicU64 = AtomicU64::new(0);
     let io = |source| LogError::Io {
         path: path.to_path_buf(),
         source,
@@ -370,15 +409,21 @@ pub fn write_atomic(path: &Path, contents: &str) -> Result<(), LogError> {
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
-    let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
-    let result = (|| {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(contents.as_bytes())?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, path)
-    })();
-    if result.is_err() {
+    let (tmp, mut file) = loop {
+        let k = NEXT.fetch_add(1, Ordering::Relaxed);
+        let tmp = dir.join(format!(".{name}.{}-{k}.tmp", std::process::id()));
+        match std::fs::File::create_new(&tmp) {
+            Ok(f) => break (tmp, f),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
+            Err(e) => return Err(io(e)),
+        }
+    };
+    let written = file
+        .write_all(contents.as_bytes())
+        .and_then(|()| file.sync_all());
+    if let Err(e) = written {
         let _ = std::fs::remove_file(&tmp);
+        return Err(io(e));
     }
-    result.map_err(io)
+    Ok(tmp)
 }

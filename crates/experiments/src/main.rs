@@ -74,6 +74,13 @@ enum Command {
         #[arg(long, default_value_t = 0)]
         threads: usize,
     },
+    /// Rebuild `DIR/summary.csv` and `DIR/report.md` from the finished runs in DIR (all
+    /// shards), without running anything: the last step of a sharded grid (docs/CLUSTER.md).
+    /// Prints how many runs of the grid are finished and names the others.
+    Summarize {
+        /// The results folder (of `run`, `sweep` or `paper`).
+        dir: PathBuf,
+    },
     /// Execute a task's demonstration with action noise; print outcomes by failure mode and
     /// `success_rate: X.XXX`.
     Calibrate {
@@ -99,6 +106,41 @@ enum Command {
         /// mode lies to a nominal state in pose and in o_m.
         #[arg(long)]
         contacts: bool,
+    },
+    /// Evaluate the frozen models of runs again: a checkpoint's evaluation episodes as
+    /// recorded, fresh ones (`--first-episode` at or beyond the run's count), or under
+    /// another greedy repeat limit; writes every episode to OUT (CSV) and prints the mean
+    /// success per task, robot and condition.
+    Evaluate {
+        /// A run folder (`DIR/runs/TASK-ROBOT-CONDITION-runK`) or a results folder (every
+        /// run in `DIR/runs`).
+        dir: PathBuf,
+        /// The checkpoint (default: each run's last).
+        #[arg(long)]
+        checkpoint: Option<usize>,
+        /// The first evaluation episode; the run's recorded episodes are 0 to M-1.
+        #[arg(long, default_value_t = 0)]
+        first_episode: usize,
+        /// Episodes per run (default: the run's M).
+        #[arg(long)]
+        episodes: Option<usize>,
+        /// The greedy policy's repeat limit, a number or `none` (default: the run's own).
+        #[arg(long)]
+        greedy_repeat_limit: Option<String>,
+        /// Rank the mean values (the paper's greedy rule), not the pessimistic ones of
+        /// `funnel.greedy_prior_count`.
+        #[arg(long)]
+        paper_greedy: bool,
+        /// The CSV to write (one row per episode).
+        #[arg(long)]
+        out: PathBuf,
+        /// Also write every state of every episode (after the reset and after each skill)
+        /// to this CSV.
+        #[arg(long)]
+        states: Option<PathBuf>,
+        /// Worker threads (0: one per core). Results do not depend on it.
+        #[arg(long, default_value_t = 0)]
+        threads: usize,
     },
     /// (Re)draw the figures (Fig. 5 and Fig. 6, PNG and SVG; Fig. 3 when DIR has a Maze run
     /// with contact modes) from the results in DIR (all shards merged) into DIR/figures; for
@@ -205,8 +247,41 @@ fn load_config(path: Option<&PathBuf>, no_modes: bool) -> Result<FunnelConfig, B
     params.check().map_err(|e| format!("{where_}: {e}").into())
 }
 
+/// `--greedy-repeat-limit`: `none` or a count >= 1.
+fn parse_repeat_limit(s: &str) -> Result<Option<usize>, BoxError> {
+    if s == "none" {
+        return Ok(None);
+    }
+    match s.parse::<usize>() {
+        Ok(k) if k >= 1 => Ok(Some(k)),
+        _ => {
+            Err(format!("--greedy-repeat-limit {s}: expected `none` or a whole number >= 1").into())
+        }
+    }
+}
+
 /// The most worker threads `--threads` accepts.
 const MAX_THREADS: usize = 256;
+
+/// The worker threads `--threads N` gives (0: one per core).
+fn worker_threads(threads: usize) -> usize {
+    if threads == 0 {
+        std::thread::available_parallelism().map_or(1, |n| n.get())
+    } else {
+        threads
+    }
+}
+
+fn check_threads(threads: usize) -> Result<(), BoxError> {
+    if threads > MAX_THREADS {
+        return Err(format!(
+            "--threads {threads}: at most {MAX_THREADS} (0 = one per core; results do not \
+             depend on it)"
+        )
+        .into());
+    }
+    Ok(())
+}
 
 /// The shipped tasks, in the paper's order.
 const TASKS: [&str; 3] = ["maze", "keyhole", "drawer"];
@@ -410,13 +485,7 @@ fn run_protocol(args: RunArgs, sweep: Vec<SweepParam>) -> Result<Experiment, Box
     if runs == Some(0) {
         return Err("--runs 0: a grid needs at least one run".into());
     }
-    if threads > MAX_THREADS {
-        return Err(format!(
-            "--threads {threads}: at most {MAX_THREADS} (0 = one per core; results do not \
-             depend on it)"
-        )
-        .into());
-    }
+    check_threads(threads)?;
     let tasks: Vec<String> = if task == "all" {
         TASKS.iter().map(|s| s.to_string()).collect()
     } else {
@@ -454,6 +523,10 @@ fn run_protocol(args: RunArgs, sweep: Vec<SweepParam>) -> Result<Experiment, Box
         seed,
         params,
         sweep,
+        task_fingerprints: loaded
+            .iter()
+            .map(|t| t.fingerprint(robot))
+            .collect::<Result<_, _>>()?,
     };
     // Validate the sweep and every cell's parameters before anything runs.
     for t in &loaded {
@@ -464,7 +537,7 @@ fn run_protocol(args: RunArgs, sweep: Vec<SweepParam>) -> Result<Experiment, Box
             let where_ = config
                 .as_ref()
                 .map_or("parameters".to_string(), |p| p.display().to_string());
-            format!("{where_}: {e}")
+            format!("{where_}: {}", experiments::error_chain(&e))
         })?;
     }
     let cells = match &shard {
@@ -495,17 +568,13 @@ fn run_protocol(args: RunArgs, sweep: Vec<SweepParam>) -> Result<Experiment, Box
     );
     let mut total = 0;
     for c in &cells {
-        let p = exp.cell_params(c)?;
-        total += p.exploration_episodes
-            + p.training_episodes
-            + 2
-            + p.training_episodes.div_ceil(p.checkpoint_every)
-            + 1;
+        total += exp.cell_params(c)?.check()?.total_steps();
     }
     bar.set_length(total as u64);
     bar.set_message(format!("{} runs", cells.len()));
     let started = std::time::Instant::now();
-    let results: Vec<Result<(), protocol::ProtocolError>> = pool.install(|| {
+    let cpu0 = experiments::report::process_cpu_s();
+    let results: Vec<Result<protocol::CellOutcome, protocol::ProtocolError>> = pool.install(|| {
         use rayon::prelude::*;
         cells
             .par_iter()
@@ -516,21 +585,67 @@ fn run_protocol(args: RunArgs, sweep: Vec<SweepParam>) -> Result<Experiment, Box
             .collect()
     });
     bar.finish_and_clear();
-    for r in results {
-        r?;
+    let mut locked = Vec::new();
+    for (c, r) in cells.iter().zip(results) {
+        if r? == protocol::CellOutcome::Locked {
+            locked.push(exp.cell_name(c));
+        }
+    }
+    if !locked.is_empty() {
+        eprintln!(
+            "left alone, another process is writing them (runs/NAME/run.lock): {}",
+            locked.join(", ")
+        );
     }
     let finished = protocol::write_summary(&exp, &out)?;
+    let wall_s = started.elapsed().as_secs_f64();
+    let busy = cpu0
+        .zip(experiments::report::process_cpu_s())
+        .map_or(String::new(), |(a, b)| {
+            let t = experiments::report::CommandTime {
+                wall_s,
+                cpu_s: b - a,
+                threads: pool.current_num_threads(),
+            };
+            format!(
+                " (CPU {:.0} % of {} threads)",
+                100.0 * t.utilisation(),
+                t.threads
+            )
+        });
     println!(
-        "{} runs of this shard done in {:.0} s; {finished} finished runs in {}",
+        "{} runs of this shard done in {wall_s:.0} s{busy}; {finished} finished runs in {}",
         cells.len(),
-        started.elapsed().as_secs_f64(),
-        out.join("summary.csv").display()
+        out.join(experiments::layout::SUMMARY).display()
     );
     Ok(exp)
 }
 
+/// Writes `DIR/report.md` from `DIR/summary.csv` and returns it: a sweep's paired
+/// differences, or the report beside the paper's figures with where the time went
+/// (`time`: what the command cost, when it ran the grid).
+fn write_report(
+    exp: &Experiment,
+    dir: &std::path::Path,
+    time: Option<experiments::report::CommandTime>,
+) -> Result<String, BoxError> {
+    let summary = dir.join(experiments::layout::SUMMARY);
+    let text = read(&summary)?;
+    let report = if exp.sweep.is_empty() {
+        let rows = experiments::report::parse_summary(&text)
+            .map_err(|e| format!("{}: {e}", dir.display()))?;
+        let mut report = experiments::report::report(&rows, time);
+        report.push_str(&experiments::report::timing_report(dir)?);
+        report
+    } else {
+        sweep::report(exp, &text).map_err(|e| format!("{}: {e}", dir.display()))?
+    };
+    log::write_atomic(&dir.join(experiments::layout::REPORT), &report)?;
+    Ok(report)
+}
+
 fn figures(dir: &std::path::Path) -> Result<Vec<PathBuf>, BoxError> {
-    let out = dir.join("figures");
+    let out = dir.join(experiments::layout::FIGURES);
     std::fs::create_dir_all(&out).map_err(|e| format!("{}: {e}", out.display()))?;
     // A sweep's folder gets the sweep figure; Fig. 5 and 6 would mix its settings.
     let swept = experiments::figures::fig_sweep(dir, &out)?;
@@ -602,10 +717,8 @@ fn run(cli: Cli) -> Result<(), BoxError> {
             let pool = rayon::ThreadPoolBuilder::new()
                 .num_threads(threads)
                 .build()?;
-            let outcomes = pool.install(|| match robot {
-                RobotKind::Floating => calibrate::calibrate(|| task.floating_env(), episodes, seed),
-                RobotKind::Sawyer => calibrate::calibrate(|| task.sawyer_env(), episodes, seed),
-            })?;
+            let outcomes =
+                pool.install(|| calibrate::calibrate_task(&task, robot, episodes, seed))?;
             if let Some(path) = dump {
                 log::write_atomic(&path, &calibrate::steps_csv(&outcomes))?;
             }
@@ -613,6 +726,38 @@ fn run(cli: Cli) -> Result<(), BoxError> {
             if contacts {
                 print!("{}", calibrate::contact_analysis(&task, &outcomes));
             }
+        }
+        Command::Evaluate {
+            dir,
+            checkpoint,
+            first_episode,
+            episodes,
+            greedy_repeat_limit,
+            paper_greedy,
+            out,
+            states,
+            threads,
+        } => {
+            let opts = experiments::replay::EvaluateOptions {
+                checkpoint,
+                first_episode,
+                episodes,
+                greedy_repeat_limit: greedy_repeat_limit
+                    .as_deref()
+                    .map(parse_repeat_limit)
+                    .transpose()?,
+                paper_greedy,
+            };
+            check_threads(threads)?;
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()?;
+            let evals = pool.install(|| experiments::replay::evaluate_folder(&dir, &opts))?;
+            log::write_atomic(&out, &experiments::replay::evaluations_csv(&evals))?;
+            if let Some(path) = states {
+                log::write_atomic(&path, &experiments::replay::states_csv(&evals))?;
+            }
+            print!("{}", experiments::replay::evaluations_summary(&evals));
         }
         Command::Pictures { task, out } => pictures(&task, &out)?,
         Command::Filmstrip(args) => filmstrip(args)?,
@@ -622,6 +767,38 @@ fn run(cli: Cli) -> Result<(), BoxError> {
             }
         }
         Command::Run(args) => drop(run_protocol(args, Vec::new())?),
+        Command::Summarize { dir } => {
+            let exp = Experiment::read(&dir)?;
+            let cells = exp.cells();
+            let done = |c: &protocol::Cell| {
+                let run = dir.join(experiments::layout::RUNS).join(exp.cell_name(c));
+                run.join(experiments::layout::DONE).exists()
+            };
+            if !cells.iter().any(done) {
+                return Err(format!(
+                    "{}: none of the {} runs is finished yet (no runs/*/done)",
+                    dir.display(),
+                    cells.len()
+                )
+                .into());
+            }
+            let finished = protocol::write_summary(&exp, &dir)?;
+            write_report(&exp, &dir, None)?;
+            println!(
+                "{finished} of {} runs finished; wrote {} and {}",
+                cells.len(),
+                dir.join(experiments::layout::SUMMARY).display(),
+                dir.join(experiments::layout::REPORT).display()
+            );
+            let missing: Vec<String> = cells
+                .iter()
+                .filter(|c| !done(c))
+                .map(|c| exp.cell_name(c))
+                .collect();
+            if !missing.is_empty() {
+                println!("not finished (rerun their shards): {}", missing.join(" "));
+            }
+        }
         Command::Sweep { run, set } => {
             let out = run.out.clone();
             let sweep = set
@@ -629,10 +806,7 @@ fn run(cli: Cli) -> Result<(), BoxError> {
                 .map(|a| sweep::parse_set(a))
                 .collect::<Result<Vec<_>, _>>()?;
             let exp = run_protocol(run, sweep)?;
-            let text = read(&out.join("summary.csv"))?;
-            let report = sweep::report(&exp, &text)?;
-            log::write_atomic(&out.join("report.md"), &report)?;
-            print!("{report}");
+            print!("{}", write_report(&exp, &out, None)?);
         }
         Command::Paper {
             robot,
@@ -642,6 +816,7 @@ fn run(cli: Cli) -> Result<(), BoxError> {
             threads,
         } => {
             let started = std::time::Instant::now();
+            let cpu0 = experiments::report::process_cpu_s();
             let args = RunArgs {
                 task: "all".into(),
                 robot,
@@ -656,14 +831,15 @@ fn run(cli: Cli) -> Result<(), BoxError> {
                 shard: None,
                 threads,
             };
-            run_protocol(args, Vec::new())?;
-            let text = read(&out.join("summary.csv"))?;
-            let rows = experiments::report::parse_summary(&text)?;
-            let mut report =
-                experiments::report::report(&rows, Some(started.elapsed().as_secs_f64()));
-            report.push_str(&experiments::report::timing_report(&out)?);
-            log::write_atomic(&out.join("report.md"), &report)?;
-            print!("{report}");
+            let exp = run_protocol(args, Vec::new())?;
+            let time = cpu0
+                .zip(experiments::report::process_cpu_s())
+                .map(|(a, b)| experiments::report::CommandTime {
+                    wall_s: started.elapsed().as_secs_f64(),
+                    cpu_s: b - a,
+                    threads: worker_threads(threads),
+                });
+            print!("{}", write_report(&exp, &out, time)?);
             for path in figures(&out)? {
                 println!("wrote {}", path.display());
             }
@@ -694,12 +870,7 @@ fn main() -> ExitCode {
     match run(Cli::parse()) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e}");
-            let mut source = e.source();
-            while let Some(s) = source {
-                eprintln!("  caused by: {s}");
-                source = s.source();
-            }
+            eprintln!("error: {}", experiments::error_chain(&*e));
             ExitCode::FAILURE
         }
     }

@@ -3,13 +3,14 @@
 
 use std::path::{Path, PathBuf};
 
-use funnel_core::{FunnelModel, QueryScratch, SkillEnvironment, SkillId, SkillOrigin, Terminal};
+use funnel_core::{AugmentedState, Skill, SkillId, SkillOrigin, Transition};
 use plotters::prelude::*;
-use recovery::{EvaluationPolicy, Phase, SkillLibrary, Trainer};
+use recovery::{EpisodeHook, HookError, Phase};
 use sim_mujoco::Robot;
 use sim_mujoco::render::{Camera, Picture, RenderError, Snapshotter};
 
-use crate::task::{RobotKind, Task, TaskEnv, TaskError};
+use crate::replay::{ReplayError, RunFiles, load_run};
+use crate::task::{OnRobot, Task, TaskEnv, TaskError};
 
 /// What can go wrong drawing a task.
 #[derive(Debug, thiserror::Error)]
@@ -176,14 +177,6 @@ pub struct FilmstripEpisode {
 /// What can go wrong making a filmstrip.
 #[derive(Debug, thiserror::Error)]
 pub enum FilmstripError {
-    /// A file of the run is missing or malformed.
-    #[error("{path}: {message}")]
-    File {
-        /// The file.
-        path: PathBuf,
-        /// What is wrong.
-        message: String,
-    },
     /// The run cannot be replayed as asked.
     #[error("{run}: {message}")]
     Run {
@@ -222,113 +215,15 @@ pub enum FilmstripError {
         /// What differed.
         message: String,
     },
+    /// The run could not be loaded.
+    #[error(transparent)]
+    Load(#[from] ReplayError),
     /// The task could not be built.
     #[error(transparent)]
     Task(#[from] TaskError),
     /// Rendering or writing failed.
     #[error(transparent)]
     Render(#[from] RenderError),
-}
-
-/// The run's files, loaded.
-struct RunFiles {
-    dir: PathBuf,
-    trainer: Trainer,
-    library: SkillLibrary,
-    model: FunnelModel,
-    checkpoint: usize,
-    task: Task,
-    robot: RobotKind,
-}
-
-fn read_file(path: &Path) -> Result<String, FilmstripError> {
-    std::fs::read_to_string(path).map_err(|e| FilmstripError::File {
-        path: path.to_path_buf(),
-        message: e.to_string(),
-    })
-}
-
-fn load_run(dir: &Path, opts: &FilmstripOptions) -> Result<RunFiles, FilmstripError> {
-    let run_err = |message: String| FilmstripError::Run {
-        run: dir.to_path_buf(),
-        message,
-    };
-    // TASK-ROBOT-CONDITION-runK
-    let name = dir
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let mut parts = name.rsplitn(4, '-');
-    let (_run, _condition, robot, task) = (parts.next(), parts.next(), parts.next(), parts.next());
-    let robot = match robot {
-        Some("floating") => RobotKind::Floating,
-        Some("sawyer") => RobotKind::Sawyer,
-        _ => {
-            return Err(run_err(
-                "not a run folder: expected a name TASK-ROBOT-CONDITION-runK with ROBOT \
-                 `floating` or `sawyer`"
-                    .into(),
-            ));
-        }
-    };
-    let task = match (&opts.task, task) {
-        (Some(t), _) => t.clone(),
-        (None, Some(t)) => Task::named(t)?,
-        (None, None) => return Err(run_err("no task in the folder's name".into())),
-    };
-    let state_path = dir.join("state.ron");
-    let trainer = Trainer::load(&read_file(&state_path)?).map_err(|e| FilmstripError::File {
-        path: state_path.clone(),
-        message: e.to_string(),
-    })?;
-    let library_path = dir.join("library.ron");
-    let library = if library_path.exists() {
-        SkillLibrary::from_ron(&read_file(&library_path)?).map_err(|e| FilmstripError::File {
-            path: library_path.clone(),
-            message: e.to_string(),
-        })?
-    } else {
-        trainer.library().clone()
-    };
-    let checkpoint = match opts.checkpoint {
-        Some(c) => c,
-        None => crate::figures::last_checkpoint(dir)
-            .ok_or_else(|| run_err("no model-checkpoint-C.ron in the run folder".into()))?,
-    };
-    let model_path = dir.join(format!("model-checkpoint-{checkpoint}.ron"));
-    let model =
-        FunnelModel::from_ron(&read_file(&model_path)?).map_err(|e| FilmstripError::File {
-            path: model_path.clone(),
-            message: e.to_string(),
-        })?;
-    if let Some(s) = model.skills().find(|s| library.get(*s).is_none()) {
-        return Err(FilmstripError::File {
-            path: model_path,
-            message: format!("names skill {s}, which the run's library lacks"),
-        });
-    }
-    if trainer.config().evaluation_policy != EvaluationPolicy::Greedy {
-        return Err(run_err(format!(
-            "evaluation policy {:?}: only greedy evaluations can be replayed (the policy's \
-             random stream is private to the trainer)",
-            trainer.config().evaluation_policy
-        )));
-    }
-    if trainer.checkpoints().get(checkpoint).is_none() {
-        return Err(run_err(format!(
-            "checkpoint {checkpoint} has no recorded evaluation (the run has {})",
-            trainer.checkpoints().len()
-        )));
-    }
-    Ok(RunFiles {
-        dir: dir.to_path_buf(),
-        trainer,
-        library,
-        model,
-        checkpoint,
-        task,
-        robot,
-    })
 }
 
 /// A replayed episode.
@@ -339,82 +234,90 @@ struct Replayed {
     frames: Vec<Picture>,
 }
 
-/// Replays one greedy evaluation episode as the trainer runs it: reset with the episode's
-/// environment seed, then `argmax_a Q(z, a)` until a terminal transition or the step cap.
-/// With `shots`, a picture is taken after the reset and after every skill.
-fn replay<R: Robot>(
-    env: &mut TaskEnv<R>,
-    run: &RunFiles,
-    env_seed: u64,
-    mut shots: Option<(&mut Snapshotter, &Camera)>,
-) -> Result<Replayed, String> {
-    let mut scratch = QueryScratch::default();
-    let mut out = Replayed {
-        steps: Vec::new(),
-        skills: Vec::new(),
-        success: false,
-        frames: Vec::new(),
-    };
-    let mut z = env.reset(env_seed).map_err(|e| format!("reset: {e}"))?;
-    let mut shoot = |env: &mut TaskEnv<R>, out: &mut Replayed| -> Result<(), String> {
-        if let Some((snap, cam)) = shots.as_mut() {
-            let pic = snap
-                .capture(env.world_mut(), cam)
-                .map_err(|e| e.to_string())?;
-            out.frames.push(pic);
+/// The filmstrip's hook: a [`FilmStep`] per skill and, with a camera, a picture after the
+/// reset and after every skill.
+struct Recorder<'a> {
+    steps: Vec<FilmStep>,
+    frames: Vec<Picture>,
+    shots: Option<(&'a mut Snapshotter, &'a Camera)>,
+}
+
+impl Recorder<'_> {
+    fn shoot<R: Robot>(&mut self, env: &mut TaskEnv<R>) -> Result<(), HookError> {
+        if let Some((snap, cam)) = self.shots.as_mut() {
+            self.frames.push(snap.capture(env.world_mut(), cam)?);
         }
         Ok(())
-    };
-    shoot(env, &mut out)?;
-    for _ in 0..run.trainer.config().max_steps {
-        let id = run
-            .model
-            .greedy(&z, &mut scratch)
-            .map_err(|e| e.to_string())?
-            .ok_or("the model has no funnels")?;
-        let skill = run
-            .library
-            .get(id)
-            .ok_or_else(|| format!("the model chose skill {id}, which the library lacks"))?;
-        out.skills.push(id);
-        let tr = env.execute(skill).map_err(|e| format!("skill {id}: {e}"))?;
-        let miss_cm = tr
-            .next
-            .pose
-            .iter()
-            .zip(&skill.goal)
-            .take(3)
-            .map(|(p, g)| (p - g) * (p - g))
-            .sum::<f64>()
-            .sqrt();
+    }
+}
+
+impl<R: Robot> EpisodeHook<TaskEnv<R>> for Recorder<'_> {
+    fn after_reset(&mut self, env: &mut TaskEnv<R>, _: &AugmentedState) -> Result<(), HookError> {
+        self.shoot(env)
+    }
+
+    fn after_skill(
+        &mut self,
+        env: &mut TaskEnv<R>,
+        skill: &Skill,
+        tr: &Transition,
+    ) -> Result<(), HookError> {
+        let dist = |a: &[f64], b: &[f64]| {
+            a.iter()
+                .zip(b)
+                .take(3)
+                .map(|(p, g)| (p - g) * (p - g))
+                .sum::<f64>()
+                .sqrt()
+        };
         // The recorded state is measured before the contact probe; where the end effector is
         // once the probe is over (what the picture shows) can differ.
         let world_position_cm = env.world().state().position_cm;
-        let drift_cm = world_position_cm
-            .iter()
-            .zip(&tr.next.pose)
-            .map(|(w, p)| (w - p) * (w - p))
-            .sum::<f64>()
-            .sqrt();
-        out.steps.push(FilmStep {
-            skill: id,
+        self.steps.push(FilmStep {
+            skill: skill.id,
             origin: skill.origin.clone(),
             pose: tr.next.pose.clone(),
-            miss_cm,
+            miss_cm: dist(&tr.next.pose, &skill.goal),
             world_position_cm,
-            drift_cm,
+            drift_cm: dist(&world_position_cm, &tr.next.pose),
         });
-        shoot(env, &mut out)?;
-        match tr.terminal {
-            Some(Terminal::Goal) => {
-                out.success = true;
-                break;
-            }
-            Some(Terminal::Timeout) => break,
-            None => z = tr.next,
-        }
+        self.shoot(env)
     }
-    Ok(out)
+}
+
+/// Replays evaluation episode `episode` of the run's checkpoint as the trainer ran it
+/// ([`recovery::Trainer::replay_evaluation`]), with a picture after the reset and after every skill
+/// when `shots` is given.
+fn replay<R: Robot>(
+    env: &mut TaskEnv<R>,
+    run: &RunFiles,
+    episode: usize,
+    shots: Option<(&mut Snapshotter, &Camera)>,
+) -> Result<Replayed, String> {
+    let mut recorder = Recorder {
+        steps: Vec::new(),
+        frames: Vec::new(),
+        shots,
+    };
+    let mut library = run.library.clone();
+    let trainer = &run.trainer;
+    let record = trainer
+        .replay_evaluation(
+            env,
+            &run.model,
+            &mut library,
+            trainer.config(),
+            run.checkpoint,
+            episode,
+            &mut recorder,
+        )
+        .map_err(|e| crate::error_chain(&e))?;
+    Ok(Replayed {
+        steps: recorder.steps,
+        skills: record.skills.clone(),
+        success: record.success(),
+        frames: recorder.frames,
+    })
 }
 
 fn recovers_from_error(steps: &[FilmStep]) -> bool {
@@ -635,9 +538,8 @@ fn search_and_draw<R: Robot>(
             let mut count = 0;
             for r in candidates.into_iter().take(opts.max_search.max(1)) {
                 count += 1;
-                let env_seed = recovery::environment_seed(seed, phase, r.episode);
                 let got =
-                    replay(&mut env, run, env_seed, None).map_err(|m| replay_err(r.episode, m))?;
+                    replay(&mut env, run, r.episode, None).map_err(|m| replay_err(r.episode, m))?;
                 check(r, &got)?;
                 // Pictures that show the recorded states first.
                 let clean = !got.steps.iter().any(FilmStep::drifted);
@@ -663,7 +565,7 @@ fn search_and_draw<R: Robot>(
     let env_seed = recovery::environment_seed(seed, phase, chosen.episode);
     let camera = opts.camera.unwrap_or_else(|| default_camera(&run.task));
     let mut snap = Snapshotter::new(env.world(), opts.frame_size.0, opts.frame_size.1)?;
-    let got = replay(&mut env, run, env_seed, Some((&mut snap, &camera)))
+    let got = replay(&mut env, run, chosen.episode, Some((&mut snap, &camera)))
         .map_err(|m| replay_err(chosen.episode, m))?;
     check(chosen, &got)?;
     let frames = caption_frames(&got).map_err(|message| {
@@ -699,22 +601,26 @@ fn search_and_draw<R: Robot>(
 /// does; every replay is checked against the recorded skills and outcome.
 ///
 /// # Errors
-/// A missing or malformed run file ([`FilmstripError::File`] names it), a run that cannot be
+/// A run folder that cannot be loaded ([`FilmstripError::Load`] names the file), a run that cannot be
 /// replayed (softmax evaluations), no fitting episode, a replay that does not reproduce the
 /// record, or a rendering failure.
 pub fn filmstrip_from_run(
     run_dir: &Path,
     opts: &FilmstripOptions,
 ) -> Result<(Picture, FilmstripEpisode), FilmstripError> {
-    let run = load_run(run_dir, opts)?;
-    match run.robot {
-        RobotKind::Floating => {
-            let env = run.task.floating_env()?;
-            search_and_draw(&run, env, opts)
-        }
-        RobotKind::Sawyer => {
-            let env = run.task.sawyer_env()?;
-            search_and_draw(&run, env, opts)
+    let run = load_run(run_dir, opts.checkpoint, opts.task.clone())?;
+    struct Draw<'a> {
+        run: &'a RunFiles,
+        opts: &'a FilmstripOptions,
+    }
+    impl OnRobot for Draw<'_> {
+        type Output = Result<(Picture, FilmstripEpisode), FilmstripError>;
+        fn run<R: Robot>(
+            self,
+            make: &(dyn Fn() -> Result<TaskEnv<R>, TaskError> + Sync),
+        ) -> Self::Output {
+            search_and_draw(self.run, make()?, self.opts)
         }
     }
+    run.task.on_robot(run.robot, Draw { run: &run, opts })
 }

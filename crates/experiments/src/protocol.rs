@@ -1,21 +1,13 @@
 //! The paper's protocol (Sec. V-A) over a grid of (task, condition, run): training runs of
 //! the `recovery` trainer on the MuJoCo tasks, results on disk, resumable and shardable.
 //!
-//! Layout of a results folder:
+//! The results folder's layout is in [`crate::layout`].
 //!
-//! ```text
-//! DIR/experiment.ron                the resolved grid and parameters; a rerun must match it
-//! DIR/summary.csv                   one row per (task, robot, condition, policy, checkpoint, run)
-//! DIR/runs/TASK-ROBOT-CONDITION-runK/
-//!     state.ron                     the trainer's whole state, after every step (resume)
-//!     model-checkpoint-C.ron        the frozen model of checkpoint C
-//!     timing.ron                    wall time of the run and the part spent in the simulator
-//!     library.ron, episodes.csv     when the run is done
-//!     done                          marker: the run is complete
-//! ```
-//!
-//! Every file is written atomically (temporary file, then rename), so an interrupted run
-//! (Ctrl-C, a crash) leaves the last complete state and a rerun resumes from it.
+//! Shards of one grid may run at once into one folder, on one machine or several sharing it
+//! (a Slurm array, docs/CLUSTER.md): every writer has its own temporary files, the first shard
+//! creates `experiment.ron` and the others check it, and each run's files are written only by
+//! the shard that runs it. Each shard rewrites `summary.csv` with the runs finished when it
+//! ends; `experiments summarize DIR` rebuilds it from all of them once every shard is done.
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -25,10 +17,11 @@ use std::time::Instant;
 use funnel_core::{AugmentedState, Skill, SkillEnvironment, StateLayout, Transition};
 use recovery::{NoObserver, Step, Trainer, TrainerParams, environment_seed};
 use serde::{Deserialize, Serialize};
+use sim_mujoco::{Robot, StepTally};
 
-use crate::log::write_atomic;
+use crate::log::{write_atomic, write_new};
 use crate::sweep::{Setting, SweepParam};
-use crate::task::{EnvError, RobotKind, Task};
+use crate::task::{EnvError, OnRobot, RobotKind, Task, TaskEnv, TaskError};
 
 /// With or without the contact-mode observation in the model (the paper's ablation).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
@@ -80,6 +73,11 @@ pub struct Experiment {
     /// cross product) runs the whole grid with the same seeds, so settings are paired too.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub sweep: Vec<SweepParam>,
+    /// Each task's [`Task::fingerprint`] on `robot`, in the order of `tasks`: a results
+    /// folder refuses a different task under the same name (the mismatch names the line).
+    /// Empty when read from a folder written before fingerprints.
+    #[serde(default)]
+    pub task_fingerprints: Vec<String>,
 }
 
 /// One cell of the grid.
@@ -122,7 +120,7 @@ pub enum ProtocolError {
     #[error(transparent)]
     Sweep(#[from] crate::sweep::SweepError),
     /// The trainer failed.
-    #[error("{cell}: {source}")]
+    #[error("run {cell}")]
     Trainer {
         /// The run.
         cell: String,
@@ -235,9 +233,10 @@ impl Experiment {
         Ok((p, task))
     }
 
-    /// Writes `DIR/experiment.ron`, or checks that the one there is identical.
+    /// Writes `DIR/experiment.ron`, or checks that the one there is identical. Shards that
+    /// start at once may all claim the folder: one creates the file, the others check it.
     pub fn claim(&self, dir: &Path) -> Result<(), ProtocolError> {
-        let path = dir.join("experiment.ron");
+        let path = dir.join(crate::layout::EXPERIMENT);
         let text = ron::ser::to_string_pretty(self, ron::ser::PrettyConfig::default())
             .map_err(|e| ProtocolError::File(format!("experiment: {e}")))?;
         if dir.exists() && !dir.is_dir() {
@@ -246,31 +245,73 @@ impl Experiment {
                 dir.display()
             )));
         }
-        if path.exists() {
-            let old = std::fs::read_to_string(&path)
-                .map_err(|e| ProtocolError::File(format!("{}: {e}", path.display())))?;
-            if ron::from_str::<Experiment>(&old).is_err() {
-                return Err(ProtocolError::File(format!(
-                    "{}: unreadable (truncated or edited?); it describes the results in {}: \
-                     restore it, or use another --out folder",
-                    path.display(),
-                    dir.display()
-                )));
+        if !path.exists() {
+            std::fs::create_dir_all(dir)
+                .map_err(|e| ProtocolError::File(format!("{}: {e}", dir.display())))?;
+            if write_new(&path, &text).map_err(io)? {
+                return Ok(());
             }
-            if old != text {
-                let difference = old
-                    .lines()
+        }
+        let (old_exp, old) = read_experiment_file(&path)?;
+        if old != text {
+            let difference = self.changed_task(&old_exp).unwrap_or_else(|| {
+                old.lines()
                     .zip(text.lines())
                     .find(|(a, b)| a != b)
                     .map(|(a, b)| format!("`{}` here, `{}` asked", a.trim(), b.trim()))
-                    .unwrap_or_else(|| "length".into());
-                return Err(ProtocolError::Mismatch { path, difference });
-            }
-            return Ok(());
+                    .unwrap_or_else(|| "length".into())
+            });
+            return Err(ProtocolError::Mismatch { path, difference });
         }
-        std::fs::create_dir_all(dir)
-            .map_err(|e| ProtocolError::File(format!("{}: {e}", dir.display())))?;
-        write_atomic(&path, &text).map_err(|e| ProtocolError::File(e.to_string()))
+        Ok(())
+    }
+
+    /// The first task whose fingerprint differs from `old`'s under the same name, said so.
+    fn changed_task(&self, old: &Experiment) -> Option<String> {
+        if self.tasks != old.tasks {
+            return None;
+        }
+        self.tasks
+            .iter()
+            .zip(self.task_fingerprints.iter().zip(&old.task_fingerprints))
+            .find(|(_, (new, was))| new != was)
+            .map(|(name, (new, was))| {
+                format!(
+                    "task `{name}` is not the one this folder was run with: its task file or \
+                     MJCF changed (task_fingerprints: {was} here, {new} asked)"
+                )
+            })
+    }
+
+    /// Reads the experiment of a results folder, `DIR/experiment.ron`.
+    pub fn read(dir: &Path) -> Result<Experiment, ProtocolError> {
+        let path = dir.join(crate::layout::EXPERIMENT);
+        if !path.exists() {
+            return Err(ProtocolError::File(format!(
+                "{}: not found; is {} a results folder of `experiments run` or `sweep`?",
+                path.display(),
+                dir.display()
+            )));
+        }
+        Ok(read_experiment_file(&path)?.0)
+    }
+}
+
+/// `DIR/experiment.ron`, parsed and as text.
+fn read_experiment_file(path: &Path) -> Result<(Experiment, String), ProtocolError> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| ProtocolError::File(format!("{}: {e}", path.display())))?;
+    match ron::from_str::<Experiment>(&text) {
+        Ok(exp) => Ok((exp, text)),
+        Err(e) => Err(ProtocolError::File(format!(
+            "{}:{}:{}: unreadable ({}; truncated or edited?); it describes the results in {}: \
+             restore it, or use another --out folder",
+            path.display(),
+            e.span.start.line,
+            e.span.start.col,
+            e.code,
+            path.parent().unwrap_or(Path::new(".")).display()
+        ))),
     }
 }
 
@@ -287,12 +328,21 @@ pub struct Timing {
     /// Worker threads of the last session (with more than one, `physics_s` can exceed the
     /// wall time, since evaluation episodes run in parallel).
     pub threads: usize,
+    /// Physics steps along the skills' straight lines.
+    #[serde(default)]
+    pub motion_steps: u64,
+    /// Physics steps settling at the end of skills.
+    #[serde(default)]
+    pub settle_steps: u64,
+    /// Physics steps inside the contact probes.
+    #[serde(default)]
+    pub probe_steps: u64,
 }
 
 impl Timing {
     /// Reads `timing.ron` of a run folder; a missing file is a run without timing (zero).
     pub fn read(cell_dir: &Path) -> Result<Timing, ProtocolError> {
-        let path = cell_dir.join("timing.ron");
+        let path = cell_dir.join(crate::layout::TIMING);
         match std::fs::read_to_string(&path) {
             Ok(text) => ron::from_str(&text).map_err(|e| {
                 ProtocolError::File(format!(
@@ -309,65 +359,231 @@ impl Timing {
     }
 }
 
-/// An environment that adds the time spent in its calls to a shared clock (nanoseconds).
-struct Timed<E> {
-    inner: E,
-    clock: Arc<AtomicU64>,
+/// Counters shared by a run's environments: nanoseconds inside the simulator, and physics
+/// steps in motion, settling and probing.
+#[derive(Default)]
+struct Meters {
+    clock_ns: AtomicU64,
+    steps: [AtomicU64; 3],
 }
 
-impl<E> Timed<E> {
-    fn time<T>(&mut self, f: impl FnOnce(&mut E) -> T) -> T {
+impl Meters {
+    fn add(&self, ns: u64, steps: StepTally) {
+        self.clock_ns.fetch_add(ns, Ordering::Relaxed);
+        for (m, v) in self
+            .steps
+            .iter()
+            .zip([steps.motion, steps.settle, steps.probe])
+        {
+            m.fetch_add(v, Ordering::Relaxed);
+        }
+    }
+
+    /// `before` plus what was measured in this session.
+    fn timing(&self, before: &Timing, wall_s: f64) -> Timing {
+        let steps = |k: usize| self.steps[k].load(Ordering::Relaxed);
+        Timing {
+            wall_s: before.wall_s + wall_s,
+            physics_s: before.physics_s + self.clock_ns.load(Ordering::Relaxed) as f64 * 1e-9,
+            threads: rayon::current_num_threads(),
+            motion_steps: before.motion_steps + steps(0),
+            settle_steps: before.settle_steps + steps(1),
+            probe_steps: before.probe_steps + steps(2),
+        }
+    }
+}
+
+/// A task environment that adds the time and the physics steps of its calls to shared
+/// meters.
+struct Timed<R: Robot> {
+    inner: TaskEnv<R>,
+    meters: Arc<Meters>,
+}
+
+impl<R: Robot> Timed<R> {
+    fn time<T>(&mut self, f: impl FnOnce(&mut TaskEnv<R>) -> T) -> T {
         let t = Instant::now();
+        let steps0 = self.inner.step_tally();
         let out = f(&mut self.inner);
         let ns = u64::try_from(t.elapsed().as_nanos()).unwrap_or(u64::MAX);
-        self.clock.fetch_add(ns, Ordering::Relaxed);
+        self.meters.add(ns, self.inner.step_tally().since(&steps0));
         out
     }
 }
 
-impl<E: SkillEnvironment> SkillEnvironment for Timed<E> {
-    type Error = E::Error;
+impl<R: Robot> SkillEnvironment for Timed<R> {
+    type Error = EnvError;
     fn layout(&self) -> StateLayout {
         self.inner.layout()
     }
-    fn reset(&mut self, seed: u64) -> Result<AugmentedState, E::Error> {
+    fn reset(&mut self, seed: u64) -> Result<AugmentedState, EnvError> {
         self.time(|e| e.reset(seed))
     }
-    fn execute(&mut self, skill: &Skill) -> Result<Transition, E::Error> {
+    fn execute(&mut self, skill: &Skill) -> Result<Transition, EnvError> {
         self.time(|e| e.execute(skill))
     }
 }
 
-fn io(e: impl std::fmt::Display) -> ProtocolError {
-    ProtocolError::File(e.to_string())
+fn io(e: impl std::error::Error + 'static) -> ProtocolError {
+    ProtocolError::File(crate::error_chain(&e))
 }
 
-/// Runs (or resumes) one cell to completion, saving after every step. `tick` is called after
-/// every step with the cell's progress (steps done, steps in all).
+/// What [`run_cell`] did.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CellOutcome {
+    /// The run was run (or resumed) to its end.
+    Ran,
+    /// The run was already finished.
+    AlreadyDone,
+    /// Another process holds the run's lock (`runs/NAME/run.lock`) and is writing it: the run
+    /// was left alone.
+    Locked,
+}
+
+/// Holds the advisory lock of a run folder (`run.lock`, `flock`) until dropped; `None` when
+/// another process holds it. The kernel releases the lock of a process that dies, so a
+/// killed run never blocks the next.
+fn lock_run(cdir: &Path) -> Result<Option<std::fs::File>, ProtocolError> {
+    use std::os::fd::AsRawFd;
+    let path = cdir.join(crate::layout::LOCK);
+    let file = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(&path)
+        .map_err(|e| ProtocolError::File(format!("{}: {e}", path.display())))?;
+    // SAFETY: flock on a file descriptor this function owns (open until `file` drops).
+    let held = unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } == 0;
+    if held {
+        return Ok(Some(file));
+    }
+    let e = std::io::Error::last_os_error();
+    if e.raw_os_error() == Some(libc::EWOULDBLOCK) {
+        Ok(None)
+    } else {
+        Err(ProtocolError::File(format!(
+            "{}: lock: {e}",
+            path.display()
+        )))
+    }
+}
+
+/// Builds one environment of the task and drops it: a broken task fails once, clearly.
+struct BuildOnce;
+
+impl OnRobot for BuildOnce {
+    type Output = Result<(), TaskError>;
+    fn run<R: Robot>(
+        self,
+        make: &(dyn Fn() -> Result<TaskEnv<R>, TaskError> + Sync),
+    ) -> Self::Output {
+        make().map(drop)
+    }
+}
+
+/// A run being run: its trainer, its folder, and the meters of its time and steps.
+struct CellRun<'a> {
+    trainer: &'a mut Trainer,
+    cdir: &'a Path,
+    name: &'a str,
+    meters: Arc<Meters>,
+    before: Timing,
+    started: Instant,
+    tick: &'a (dyn Fn(usize, usize) + Sync),
+}
+
+impl CellRun<'_> {
+    fn trainer_error(&self, source: recovery::RecoveryError) -> ProtocolError {
+        ProtocolError::Trainer {
+            cell: self.name.to_string(),
+            source,
+        }
+    }
+
+    /// Saves what the last step changed: a new checkpoint's model, the state and the timing.
+    fn save(&self, checkpoints_before: usize) -> Result<(), ProtocolError> {
+        if self.trainer.checkpoints().len() > checkpoints_before
+            && let Some(m) = self.trainer.model()
+        {
+            let path = crate::layout::model_checkpoint(self.cdir, checkpoints_before);
+            write_atomic(&path, &m.to_ron().map_err(io)?).map_err(io)?;
+        }
+        let state = self.trainer.save().map_err(|e| self.trainer_error(e))?;
+        write_atomic(&self.cdir.join(crate::layout::STATE), &state).map_err(io)?;
+        let timing = self
+            .meters
+            .timing(&self.before, self.started.elapsed().as_secs_f64());
+        write_atomic(
+            &self.cdir.join(crate::layout::TIMING),
+            &ron::to_string(&timing).map_err(io)?,
+        )
+        .map_err(io)
+    }
+}
+
+impl OnRobot for CellRun<'_> {
+    type Output = Result<(), ProtocolError>;
+    fn run<R: Robot>(
+        self,
+        make: &(dyn Fn() -> Result<TaskEnv<R>, TaskError> + Sync),
+    ) -> Self::Output {
+        let meters = &self.meters;
+        let factory = || {
+            make()
+                .map(|inner| Timed {
+                    inner,
+                    meters: Arc::clone(meters),
+                })
+                .map_err(EnvError::from)
+        };
+        let mut env = factory().map_err(|e| ProtocolError::File(crate::error_chain(&e)))?;
+        let total = self.trainer.config().total_steps();
+        while self.trainer.next_step() != Step::Done {
+            let before = self.trainer.checkpoints().len();
+            let stepped = self.trainer.step(&mut env, &factory, &mut NoObserver);
+            stepped.map_err(|e| self.trainer_error(e))?;
+            self.save(before)?;
+            (self.tick)(self.trainer.steps_done(), total);
+        }
+        Ok(())
+    }
+}
+
+/// Runs (or resumes) one cell to completion, saving after every step, while holding the run
+/// folder's lock; a run another process is writing is left alone ([`CellOutcome::Locked`]).
+/// `tick` is called after every step with the cell's progress (steps done, steps in all).
 pub fn run_cell(
     exp: &Experiment,
     cell: &Cell,
     task: &Task,
     dir: &Path,
     tick: &(dyn Fn(usize, usize) + Sync),
-) -> Result<(), ProtocolError> {
+) -> Result<CellOutcome, ProtocolError> {
     let name = exp.cell_name(cell);
-    let cdir = dir.join("runs").join(&name);
-    if cdir.join("done").exists() {
-        return Ok(());
+    let cdir = crate::layout::run(dir, &name);
+    if cdir.join(crate::layout::DONE).exists() {
+        return Ok(CellOutcome::AlreadyDone);
     }
     std::fs::create_dir_all(&cdir).map_err(io)?;
+    let Some(_lock) = lock_run(&cdir)? else {
+        return Ok(CellOutcome::Locked);
+    };
+    // Finished by another process between the first look and the lock.
+    if cdir.join(crate::layout::DONE).exists() {
+        return Ok(CellOutcome::AlreadyDone);
+    }
     let trainer_err = |source| ProtocolError::Trainer {
         cell: name.clone(),
         source,
     };
-    let state = cdir.join("state.ron");
+    let state = cdir.join(crate::layout::STATE);
     let mut trainer = if state.exists() {
         let text = std::fs::read_to_string(&state).map_err(io)?;
         Trainer::load(&text).map_err(|e| {
             ProtocolError::File(format!(
-                "{}: {e}; delete the folder {} to rerun this run from the start",
+                "{}: {}; delete the folder {} to rerun this run from the start",
                 state.display(),
+                crate::error_chain(&e),
                 cdir.display()
             ))
         })?
@@ -375,75 +591,26 @@ pub fn run_cell(
         let config = exp.cell_params(cell)?.check().map_err(trainer_err)?;
         Trainer::new(config, task.demonstration_for(exp.robot)).map_err(trainer_err)?
     };
-    let before = Timing::read(&cdir)?;
-    let started = Instant::now();
-    let clock = Arc::new(AtomicU64::new(0));
-    let timing_path = cdir.join("timing.ron");
-    let timing_now = || {
-        let t = Timing {
-            wall_s: before.wall_s + started.elapsed().as_secs_f64(),
-            physics_s: before.physics_s + clock.load(Ordering::Relaxed) as f64 * 1e-9,
-            threads: rayon::current_num_threads(),
-        };
-        ron::to_string(&t).map_err(io)
-    };
-    let p = trainer.config().params().clone();
-    let total = p.exploration_episodes + 2 + trainer.config().checkpoints() + p.training_episodes;
-    let robot = exp.robot;
-    let factory_task = task.clone();
-    let run = |trainer: &mut Trainer| -> Result<(), ProtocolError> {
-        macro_rules! go {
-            ($make:expr) => {{
-                let factory = || {
-                    $make(&factory_task)
-                        .map(|inner| Timed {
-                            inner,
-                            clock: Arc::clone(&clock),
-                        })
-                        .map_err(EnvError::from)
-                };
-                let mut env = factory().map_err(|e| ProtocolError::File(e.to_string()))?;
-                while trainer.next_step() != Step::Done {
-                    let before = trainer.checkpoints().len();
-                    trainer
-                        .step(&mut env, &factory, &mut NoObserver)
-                        .map_err(trainer_err)?;
-                    if trainer.checkpoints().len() > before {
-                        if let Some(m) = trainer.model() {
-                            let path = cdir.join(format!("model-checkpoint-{before}.ron"));
-                            write_atomic(&path, &m.to_ron().map_err(io)?).map_err(io)?;
-                        }
-                    }
-                    write_atomic(&state, &trainer.save().map_err(trainer_err)?).map_err(io)?;
-                    write_atomic(&timing_path, &timing_now()?).map_err(io)?;
-                    let done = trainer.exploration().len()
-                        + trainer.training().len()
-                        + trainer.checkpoints().len()
-                        + usize::from(trainer.model().is_some())
-                        + usize::from(trainer.demonstration_baseline().is_some());
-                    tick(done, total);
-                }
-                Ok(())
-            }};
-        }
-        match robot {
-            RobotKind::Floating => go!(|t: &Task| t.floating_env()),
-            RobotKind::Sawyer => go!(|t: &Task| t.sawyer_env()),
-        }
-    };
     // Build one environment up front so that a broken task fails clearly, not in a worker.
-    match robot {
-        RobotKind::Floating => drop(task.floating_env()?),
-        RobotKind::Sawyer => drop(task.sawyer_env()?),
-    }
-    run(&mut trainer)?;
+    task.on_robot(exp.robot, BuildOnce)?;
+    let cell_run = CellRun {
+        trainer: &mut trainer,
+        cdir: &cdir,
+        name: &name,
+        meters: Arc::new(Meters::default()),
+        before: Timing::read(&cdir)?,
+        started: Instant::now(),
+        tick,
+    };
+    task.on_robot(exp.robot, cell_run)?;
     write_atomic(
-        &cdir.join("library.ron"),
+        &cdir.join(crate::layout::LIBRARY),
         &trainer.library().to_ron().map_err(io)?,
     )
     .map_err(io)?;
-    write_atomic(&cdir.join("episodes.csv"), &episodes_csv(&trainer)).map_err(io)?;
-    write_atomic(&cdir.join("done"), "").map_err(io)
+    write_atomic(&cdir.join(crate::layout::EPISODES), &episodes_csv(&trainer)).map_err(io)?;
+    write_atomic(&cdir.join(crate::layout::DONE), "").map_err(io)?;
+    Ok(CellOutcome::Ran)
 }
 
 /// Every episode of a run: phase, checkpoint, episode, environment seed, end, success,
@@ -454,16 +621,8 @@ pub fn episodes_csv(t: &Trainer) -> String {
         "phase,checkpoint,episode,env_seed,end,success,duration_s,return,skills,generated\n",
     );
     let mut row = |phase: &str, checkpoint: String, r: &recovery::EpisodeRecord| {
-        let ids = |v: &[funnel_core::SkillId]| {
-            v.iter()
-                .map(|k| k.0.to_string())
-                .collect::<Vec<_>>()
-                .join(" ")
-        };
-        let end = match &r.end {
-            recovery::EpisodeEnd::EnvironmentError { .. } => "environment_error".to_string(),
-            e => format!("{e:?}").to_lowercase(),
-        };
+        let ids = skill_ids;
+        let end = end_name(&r.end);
         s.push_str(&format!(
             "{phase},{checkpoint},{},{},{end},{},{:.3},{:.4},{},{}\n",
             r.episode,
@@ -512,11 +671,11 @@ pub fn write_summary(exp: &Experiment, dir: &Path) -> Result<usize, ProtocolErro
     let mut finished = 0;
     let settings = exp.settings();
     for cell in exp.cells() {
-        let cdir = dir.join("runs").join(exp.cell_name(&cell));
-        if !cdir.join("done").exists() {
+        let cdir = crate::layout::run(dir, &exp.cell_name(&cell));
+        if !cdir.join(crate::layout::DONE).exists() {
             continue;
         }
-        let text = std::fs::read_to_string(cdir.join("state.ron")).map_err(io)?;
+        let text = std::fs::read_to_string(cdir.join(crate::layout::STATE)).map_err(io)?;
         let t = Trainer::load(&text).map_err(|source| ProtocolError::Trainer {
             cell: exp.cell_name(&cell),
             source,
@@ -552,6 +711,22 @@ pub fn write_summary(exp: &Experiment, dir: &Path) -> Result<usize, ProtocolErro
     }
     let mut text = rows.join("\n");
     text.push('\n');
-    write_atomic(&dir.join("summary.csv"), &text).map_err(io)?;
+    write_atomic(&dir.join(crate::layout::SUMMARY), &text).map_err(io)?;
     Ok(finished)
+}
+
+/// How an episode ended, as episodes.csv spells it (`goal`, `timeout`, `environment_error`).
+pub(crate) fn end_name(end: &recovery::EpisodeEnd) -> String {
+    match end {
+        recovery::EpisodeEnd::EnvironmentError { .. } => "environment_error".to_string(),
+        e => format!("{e:?}").to_lowercase(),
+    }
+}
+
+/// Skill ids separated by spaces, as episodes.csv writes them.
+pub(crate) fn skill_ids(v: &[funnel_core::SkillId]) -> String {
+    v.iter()
+        .map(|k| k.0.to_string())
+        .collect::<Vec<_>>()
+        .join(" ")
 }

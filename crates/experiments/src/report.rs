@@ -92,10 +92,46 @@ pub fn mean_sd(v: &[f64]) -> (f64, f64) {
     (m, var.sqrt())
 }
 
+/// What the command that wrote a report cost: wall time, and the CPU time of the process
+/// (all threads, user and system).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CommandTime {
+    /// Wall time, s.
+    pub wall_s: f64,
+    /// CPU time, s.
+    pub cpu_s: f64,
+    /// Worker threads.
+    pub threads: usize,
+}
+
+impl CommandTime {
+    /// CPU time / (wall time x threads): 1 when every worker thread was busy throughout.
+    pub fn utilisation(&self) -> f64 {
+        self.cpu_s / (self.wall_s * self.threads.max(1) as f64).max(1e-9)
+    }
+}
+
+/// The CPU time of this process so far (every thread, user and system), s; `None` where the
+/// operating system does not say.
+pub fn process_cpu_s() -> Option<f64> {
+    let mut usage = std::mem::MaybeUninit::<libc::rusage>::zeroed();
+    // SAFETY: getrusage writes a whole `rusage` into the pointer it is given, which points to
+    // memory of that type and size; it is read only when the call reports success.
+    let usage = unsafe {
+        if libc::getrusage(libc::RUSAGE_SELF, usage.as_mut_ptr()) != 0 {
+            return None;
+        }
+        usage.assume_init()
+    };
+    let secs = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+    Some(secs(usage.ru_utime) + secs(usage.ru_stime))
+}
+
 /// The report: per task and condition, the demonstration, the initial model and the final
 /// model with recovery skills (mean ± sd over runs, in %), the paper's figures beside them,
-/// the paired effect of contact modes, and the mean failure rates.
-pub fn report(rows: &[Row], wall_time_s: Option<f64>) -> String {
+/// the paired effect of contact modes, and the mean failure rates; with `time`, what
+/// the command cost.
+pub fn report(rows: &[Row], time: Option<CommandTime>) -> String {
     let mut s = String::from("# Results: ours beside the paper's\n\n");
     s.push_str("Success rates in %, mean ± sd over runs; each evaluation has the number of episodes shown.\n\n");
     s.push_str("| task | robot | condition | runs | eval episodes | demo | initial MDP | MDP + recovery (final) | paper demo | paper MDP + recovery |\n|---|---|---|---|---|---|---|---|---|---|\n");
@@ -192,9 +228,14 @@ pub fn report(rows: &[Row], wall_time_s: Option<f64>) -> String {
     s.push_str(&format!(
         "\nEvaluation episodes in this summary: {episodes}.\n"
     ));
-    if let Some(t) = wall_time_s {
+    if let Some(t) = time {
         s.push_str(&format!(
-            "Wall time of the command that wrote this report: {t:.0} s.\n"
+            "Wall time of the command that wrote this report: {:.0} s; CPU time {:.0} s on {} \
+             worker threads, {:.0} % of wall time x threads.\n",
+            t.wall_s,
+            t.cpu_s,
+            t.threads,
+            100.0 * t.utilisation()
         ));
     }
     s
@@ -206,10 +247,10 @@ pub fn report(rows: &[Row], wall_time_s: Option<f64>) -> String {
 /// episodes run in parallel), so the share is exact only for runs made with `--threads 1`.
 pub fn timing_report(dir: &std::path::Path) -> Result<String, crate::protocol::ProtocolError> {
     use crate::protocol::{ProtocolError, Timing};
-    let runs = dir.join("runs");
+    let runs = dir.join(crate::layout::RUNS);
     let entries = std::fs::read_dir(&runs)
         .map_err(|e| ProtocolError::File(format!("{}: {e}", runs.display())))?;
-    let mut groups: BTreeMap<String, (usize, f64, f64, usize)> = BTreeMap::new();
+    let mut groups: BTreeMap<String, (usize, Timing)> = BTreeMap::new();
     for entry in entries {
         let entry = entry.map_err(|e| ProtocolError::File(format!("{}: {e}", runs.display())))?;
         let name = entry.file_name().to_string_lossy().into_owned();
@@ -221,23 +262,40 @@ pub fn timing_report(dir: &std::path::Path) -> Result<String, crate::protocol::P
             .rsplit_once("-run")
             .map_or(name.as_str(), |(g, _)| g)
             .to_string();
-        let g = groups.entry(group).or_default();
-        g.0 += 1;
-        g.1 += t.wall_s;
-        g.2 += t.physics_s;
-        g.3 = g.3.max(t.threads);
+        let (n, g) = groups.entry(group).or_default();
+        *n += 1;
+        g.wall_s += t.wall_s;
+        g.physics_s += t.physics_s;
+        g.threads = g.threads.max(t.threads);
+        g.motion_steps += t.motion_steps;
+        g.settle_steps += t.settle_steps;
+        g.probe_steps += t.probe_steps;
     }
     let mut s = String::from(
-        "\n## Where the time went\n\nSummed over runs (`runs/*/timing.ron`): wall time, time inside MuJoCo (resets, skills, probes; summed over worker threads), and the rest (model fits, value iteration, the heuristic, files).\n\n| runs | count | wall (s) | simulator (s) | simulator / wall | threads |\n|---|---|---|---|---|---|\n",
+        "\n## Where the time went\n\nSummed over runs (`runs/*/timing.ron`): wall time, time inside MuJoCo (resets, skills, probes; summed over worker threads), and the rest (model fits, value iteration, the heuristic, files); then the physics steps by purpose: moving along the skills' lines, settling at their ends, and probing.\n\n| runs | count | wall (s) | simulator (s) | simulator / wall | threads | steps | motion | settle | probe |\n|---|---|---|---|---|---|---|---|---|---|\n",
     );
-    for (g, (n, wall, phys, threads)) in &groups {
+    for (g, (n, t)) in &groups {
+        let steps = t.motion_steps + t.settle_steps + t.probe_steps;
+        let share = |k: u64| {
+            if steps == 0 {
+                "-".to_string()
+            } else {
+                format!("{:.0} %", 100.0 * k as f64 / steps as f64)
+            }
+        };
         s.push_str(&format!(
-            "| {g} | {n} | {wall:.0} | {phys:.0} | {:.0} % | {threads} |\n",
-            100.0 * phys / wall.max(1e-9)
+            "| {g} | {n} | {:.0} | {:.0} | {:.0} % | {} | {steps} | {} | {} | {} |\n",
+            t.wall_s,
+            t.physics_s,
+            100.0 * t.physics_s / t.wall_s.max(1e-9),
+            t.threads,
+            share(t.motion_steps),
+            share(t.settle_steps),
+            share(t.probe_steps),
         ));
     }
     if groups.is_empty() {
-        s.push_str("| (no timing.ron) | 0 | - | - | - | - |\n");
+        s.push_str("| (no timing.ron) | 0 | - | - | - | - | - | - | - | - |\n");
     }
     Ok(s)
 }

@@ -131,14 +131,14 @@ pub fn validate(
             let (mut t, mut s) = (base.clone(), skill.clone());
             apply(&mut t, &mut s, &p.path, v)?;
             if let Err(e) = t.check() {
-                return Err(bad_value(&p.path, v, e.to_string()));
+                return Err(bad_value(&p.path, v, crate::error_chain(&e)));
             }
             let sim = sim_mujoco::SimParams {
                 skill: s,
                 ..sim_mujoco::SimParams::default()
             };
             if let Err(e) = sim.check() {
-                return Err(bad_value(&p.path, v, e.to_string()));
+                return Err(bad_value(&p.path, v, crate::error_chain(&e)));
             }
         }
     }

@@ -32,6 +32,15 @@ impl RobotKind {
             RobotKind::Sawyer => "sawyer",
         }
     }
+
+    /// The kind of sim-mujoco's robot type `R` (by its [`Robot::KIND`]).
+    pub fn of<R: Robot>() -> Self {
+        if R::KIND == RobotKind::Sawyer.name() {
+            RobotKind::Sawyer
+        } else {
+            RobotKind::Floating
+        }
+    }
 }
 
 /// A bound on one coordinate of the state vector `s` (position, then yaw if the task has one,
@@ -117,9 +126,14 @@ pub struct TaskFile {
     pub object_scale: Vec<f64>,
     /// Skill execution (speed, action noise, settle and stall rules) if not sim-mujoco's
     /// defaults, any subset of fields, e.g. `skill: Some((press_when_settled_blocked: false))`
-    /// for the behaviour before docs/DECISIONS.md section 15.
+    /// to hold a skill that settled while blocked at its goal, at full force
+    /// (docs/DECISIONS.md, section 15).
     #[serde(default)]
     pub skill: Option<SkillParams>,
+    /// Physics timestep, s, if not sim-mujoco's default (0.002); for measuring how coarse a
+    /// step the task's contacts allow (docs/SIMULATION.md).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub timestep_s: Option<f64>,
     /// Gripper, for tasks that have one.
     #[serde(default)]
     pub gripper: Option<GripperParams>,
@@ -201,7 +215,7 @@ impl Default for PictureView {
 #[derive(Debug, thiserror::Error)]
 pub enum TaskError {
     /// The task file could not be read.
-    #[error("{path}: {source}")]
+    #[error("{path}")]
     Io {
         /// The file.
         path: PathBuf,
@@ -439,7 +453,15 @@ impl Task {
             ..SimParams::default()
         }
         .check()
-        .map_err(|e| invalid("skill".into(), e.to_string()))?;
+        .map_err(|e| invalid("skill".into(), crate::error_chain(&e)))?;
+        if let Some(dt) = file.timestep_s {
+            SimParams {
+                timestep_s: dt,
+                ..SimParams::default()
+            }
+            .check()
+            .map_err(|e| invalid("timestep_s".into(), crate::error_chain(&e)))?;
+        }
         let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
         Ok(Self {
             file,
@@ -558,7 +580,36 @@ impl Task {
             ..SimParams::default()
         };
         p.skill.noise_sigma_cm = self.noise_sigma_cm;
+        if let Some(dt) = self.file.timestep_s {
+            p.timestep_s = dt;
+        }
         p
+    }
+
+    /// A fingerprint of what this task is on `robot`: a 64-bit FNV-1a hash, in hex, of the
+    /// task as parsed (written back as RON, so comments and layout do not count) and of the
+    /// robot's MJCF file's bytes (not of files it includes). Two task files with the same
+    /// name and different content have different fingerprints.
+    ///
+    /// # Errors
+    /// The task has no model for `robot`, or its MJCF cannot be read.
+    pub fn fingerprint(&self, robot: RobotKind) -> Result<String, TaskError> {
+        let path = self.mjcf(robot)?;
+        let mjcf = std::fs::read(&path).map_err(|source| TaskError::Io {
+            path: path.clone(),
+            source,
+        })?;
+        let text = ron::to_string(&self.file).map_err(|e| TaskError::Invalid {
+            path: self.path.clone(),
+            field: "name".into(),
+            reason: format!("cannot be written back as RON: {e}"),
+        })?;
+        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+        for b in text.as_bytes().iter().chain([0u8].iter()).chain(&mjcf) {
+            h ^= u64::from(*b);
+            h = h.wrapping_mul(0x0000_0100_0000_01b3);
+        }
+        Ok(format!("{h:016x}"))
     }
 
     fn mjcf(&self, robot: RobotKind) -> Result<PathBuf, TaskError> {
@@ -578,6 +629,15 @@ impl Task {
             })
     }
 
+    /// Runs `job` with a factory of this task's environments on `robot`: the one place where
+    /// a [`RobotKind`] becomes a robot type.
+    pub fn on_robot<J: OnRobot>(&self, robot: RobotKind, job: J) -> J::Output {
+        match robot {
+            RobotKind::Floating => job.run(&|| self.floating_env()),
+            RobotKind::Sawyer => job.run(&|| self.sawyer_env()),
+        }
+    }
+
     /// A floating-end-effector environment for this task.
     pub fn floating_env(&self) -> Result<TaskEnv<FloatingEe>, TaskError> {
         self.env(RobotKind::Floating, &self.file.floating)
@@ -594,9 +654,12 @@ impl Task {
             path: path.clone(),
             message,
         };
-        let config = self.sim_params().check().map_err(|e| sim(e.to_string()))?;
-        let world =
-            World::<R>::from_xml_path(&path, params, config).map_err(|e| sim(e.to_string()))?;
+        let config = self
+            .sim_params()
+            .check()
+            .map_err(|e| sim(crate::error_chain(&e)))?;
+        let world = World::<R>::from_xml_path(&path, params, config)
+            .map_err(|e| sim(crate::error_chain(&e)))?;
         Ok(TaskEnv {
             world,
             task: self.clone(),
@@ -625,8 +688,19 @@ pub enum EnvError {
 
 impl From<TaskError> for EnvError {
     fn from(e: TaskError) -> Self {
-        EnvError::Build(e.to_string())
+        EnvError::Build(crate::error_chain(&e))
     }
+}
+
+/// Work on a task's environments that is generic over the robot ([`Task::on_robot`]).
+pub trait OnRobot {
+    /// What the work returns.
+    type Output;
+    /// Does the work; `make` builds an environment of the task on robot `R`.
+    fn run<R: Robot>(
+        self,
+        make: &(dyn Fn() -> Result<TaskEnv<R>, TaskError> + Sync),
+    ) -> Self::Output;
 }
 
 /// A task running in MuJoCo: the [`SkillEnvironment`] the trainer and the calibration use.
@@ -663,6 +737,12 @@ impl<R: Robot> TaskEnv<R> {
         self.elapsed_s
     }
 
+    /// Physics steps by purpose (motion, settling, probing) since this environment was
+    /// built.
+    pub fn step_tally(&self) -> sim_mujoco::StepTally {
+        self.world.step_tally()
+    }
+
     /// The MuJoCo world (for pictures and inspection).
     pub fn world(&self) -> &World<R> {
         &self.world
@@ -683,7 +763,7 @@ impl<R: Robot> TaskEnv<R> {
         let o = self
             .world
             .observe()
-            .map_err(|e| EnvError::Probe(e.to_string()))?;
+            .map_err(|e| EnvError::Probe(crate::error_chain(&e)))?;
         let mut pose = o.state.position_cm.to_vec();
         if self.task.has_yaw() {
             pose.extend(o.state.yaw_rad);

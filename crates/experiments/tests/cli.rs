@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use experiments::log::{LogError, parse_csv, read_experiences, to_csv, write_atomic};
+use experiments::log::{LogError, parse_csv, read_experiences, to_csv, write_atomic, write_new};
 use funnel_core::synthetic::ChainSpec;
 use funnel_core::{FunnelModel, Terminal};
 use rand::SeedableRng;
@@ -117,6 +117,48 @@ fn atomic_write_replaces_whole_or_not_at_all() {
     assert!(leftovers.is_empty());
 }
 
+#[test]
+fn concurrent_writers_of_one_file_never_mix_or_fail() {
+    // Threads of one process have one process id, like processes on several machines
+    // sharing a folder: each writer still gets its own temporary file.
+    let d = tmp("concurrent");
+    let f = d.join("summary.csv");
+    let texts: Vec<String> = (0..8).map(|k| format!("{k}\n").repeat(20_000)).collect();
+    std::thread::scope(|s| {
+        for t in &texts {
+            let f = &f;
+            s.spawn(move || {
+                for _ in 0..20 {
+                    write_atomic(f, t).unwrap();
+                }
+            });
+        }
+    });
+    assert!(texts.contains(&std::fs::read_to_string(&f).unwrap()));
+    // Of several creators of one new file exactly one creates it, and it holds its text.
+    let g = d.join("experiment.ron");
+    let _ = std::fs::remove_file(&g);
+    let created: Vec<bool> = std::thread::scope(|s| {
+        let g = &g;
+        let handles: Vec<_> = texts
+            .iter()
+            .map(|t| s.spawn(move || write_new(g, t).unwrap()))
+            .collect();
+        handles.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    assert_eq!(created.iter().filter(|&&c| c).count(), 1);
+    let winner = created.iter().position(|&c| c).unwrap();
+    assert_eq!(std::fs::read_to_string(&g).unwrap(), texts[winner]);
+    assert!(!write_new(&g, "other").unwrap());
+    assert_eq!(std::fs::read_to_string(&g).unwrap(), texts[winner]);
+    let leftovers: Vec<_> = std::fs::read_dir(&d)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().ends_with(".tmp"))
+        .collect();
+    assert!(leftovers.is_empty());
+}
+
 /// A trainer config with 2 exploration episodes, `eval` evaluation episodes and a checkpoint
 /// every training episode, written as `DIR/tiny.ron`.
 fn tiny_config(dir: &Path, eval: usize) -> PathBuf {
@@ -137,6 +179,16 @@ fn succeeded(out: std::process::Output) -> std::process::Output {
         String::from_utf8_lossy(&out.stderr)
     );
     out
+}
+
+/// `out` of a command that must have failed with one error line containing each of `says`.
+fn failed(out: std::process::Output, says: &[&str]) {
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "succeeded: {err}");
+    for s in says {
+        assert!(err.contains(s), "`{s}` not in: {err}");
+    }
+    said_once(&err);
 }
 
 fn bin() -> Command {
@@ -212,17 +264,14 @@ fn fit_then_inspect_from_the_command_line() {
         .arg(&cfg)
         .output()
         .unwrap();
-    assert!(!out.status.success());
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("bad.ron") && err.contains("gamma"), "{err}");
+    failed(out, &["bad.ron", "gamma"]);
     assert_eq!(std::fs::read_to_string(&model_path).unwrap(), before);
 
     // A corrupt model file gives its position.
     let broken = d.join("broken.ron");
     std::fs::write(&broken, &before[..before.len() / 3]).unwrap();
     let out = bin().arg("inspect").arg(&broken).output().unwrap();
-    assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("line"));
+    failed(out, &["line"]);
 }
 
 #[test]
@@ -255,12 +304,7 @@ fn calibrate_prints_outcomes_and_the_success_rate() {
         .args(["calibrate", "--task", "nonexistent", "--episodes", "1"])
         .output()
         .unwrap();
-    assert!(!out.status.success());
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        err.contains("unknown task `nonexistent`") && err.contains("maze"),
-        "{err}"
-    );
+    failed(out, &["unknown task `nonexistent`", "maze"]);
 }
 
 #[test]
@@ -276,8 +320,7 @@ fn run_writes_a_summary_and_refuses_another_experiment_in_the_same_folder() {
     ));
     assert_eq!(summary.lines().count(), 1 + 3, "{summary}");
     let out = run("2");
-    assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("different experiment"));
+    failed(out, &["different experiment"]);
     // A bad parameter names the file and the field before anything runs.
     std::fs::write(&cfg, "(funnel: (gamma: 2.0))").unwrap();
     let out = bin()
@@ -287,9 +330,7 @@ fn run_writes_a_summary_and_refuses_another_experiment_in_the_same_folder() {
         .arg(d.join("never"))
         .output()
         .unwrap();
-    assert!(!out.status.success());
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("tiny.ron") && err.contains("gamma"), "{err}");
+    failed(out, &["tiny.ron", "gamma"]);
     assert!(!d.join("never").exists());
 }
 
@@ -384,8 +425,98 @@ fn sweep_checks_every_set_before_anything_runs_and_writes_a_report() {
     assert!(!d.join("out/figures/fig5_maze_floating.png").exists());
 }
 
+/// Shards of one grid started at once into one folder, as a Slurm array does, then
+/// `summarize`: the same summary as one process running the whole grid, and nothing run.
+#[test]
+fn concurrent_shards_then_summarize_match_one_process() {
+    let d = tmp("shards");
+    let (one, sharded) = (d.join("one"), d.join("sharded"));
+    for f in [&one, &sharded] {
+        let _ = std::fs::remove_dir_all(f);
+    }
+    let cfg = tiny_config(&d, 2);
+    let grid = |out: &Path, shard: Option<String>| {
+        let mut c = bin();
+        c.args(["run", "--task", "maze", "--runs", "2", "--training", "1"])
+            .args(["--both-conditions", "--threads", "1", "--config"])
+            .arg(&cfg)
+            .arg("--out")
+            .arg(out)
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped());
+        c.args(
+            shard
+                .map(|s| vec!["--shard".to_string(), s])
+                .unwrap_or_default(),
+        );
+        c
+    };
+    let shards: Vec<_> = (1..=3)
+        .map(|i| grid(&sharded, Some(format!("{i}/3"))).spawn().unwrap())
+        .collect();
+    succeeded(grid(&one, None).output().unwrap());
+    for s in shards {
+        succeeded(s.wait_with_output().unwrap());
+    }
+    let summarize = |dir: &Path| bin().arg("summarize").arg(dir).output().unwrap();
+    std::fs::remove_file(sharded.join("summary.csv")).unwrap();
+    let out = succeeded(summarize(&sharded));
+    let said = String::from_utf8_lossy(&out.stdout);
+    assert!(said.contains("4 of 4 runs finished"), "{said}");
+    let read = |p: PathBuf| std::fs::read_to_string(p).unwrap();
+    assert_eq!(
+        read(sharded.join("summary.csv")),
+        read(one.join("summary.csv"))
+    );
+    succeeded(summarize(&one));
+    // The reports differ only in where the time went (wall times).
+    let results = |dir: &Path| {
+        let r = read(dir.join("report.md"));
+        r[..r.find("## Where the time went").unwrap()].to_string()
+    };
+    assert_eq!(results(&sharded), results(&one));
+    // An unfinished run is named, and summarize runs nothing.
+    let cell = sharded.join("runs/maze-floating-no_contact_modes-run1");
+    std::fs::remove_file(cell.join("done")).unwrap();
+    let out = succeeded(summarize(&sharded));
+    let said = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        said.contains("3 of 4 runs finished") && said.contains("no_contact_modes-run1"),
+        "{said}"
+    );
+    assert!(!cell.join("done").exists());
+    assert_eq!(read(sharded.join("summary.csv")).lines().count(), 1 + 3 * 3);
+    // A grid with no finished run, and a folder that is not a results folder.
+    for run in std::fs::read_dir(sharded.join("runs")).unwrap() {
+        let _ = std::fs::remove_file(run.unwrap().path().join("done"));
+    }
+    let out = summarize(&sharded);
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("none of the 4 runs is finished"), "{err}");
+    let out = summarize(&d);
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("experiment.ron: not found"), "{err}");
+}
+
 /// Bad input found by trying the binary as a skeptical user would: each is one clear error
 /// (exit 1, no panic, nothing written outside `--out`), never a crash or a silent success.
+/// A command's error output is one line, `error: ` and the cause chain, in which no part is
+/// said twice.
+fn said_once(stderr: &str) {
+    let lines: Vec<&str> = stderr.lines().filter(|l| !l.trim().is_empty()).collect();
+    assert_eq!(lines.len(), 1, "{stderr}");
+    let line = lines[0].strip_prefix("error: ").expect(stderr);
+    let parts: Vec<&str> = line.split(": ").map(str::trim).collect();
+    for (i, p) in parts.iter().enumerate() {
+        assert!(
+            p.len() < 12 || !parts[i + 1..].iter().any(|q| q.contains(p)),
+            "`{p}` said twice: {stderr}"
+        );
+    }
+}
+
 #[test]
 fn bad_inputs_are_clear_errors_not_panics() {
     let d = tmp("bad-inputs");
@@ -395,8 +526,27 @@ fn bad_inputs_are_clear_errors_not_panics() {
         assert_eq!(out.status.code(), Some(1), "{args:?}: {err}");
         assert!(!err.contains("panicked"), "{args:?}: {err}");
         assert!(err.contains(says), "{args:?}: {err}");
+        said_once(&err);
     };
-    // A header index that would overflow (it used to panic in the log reader).
+    // Missing and malformed logs: the first line names the file and the problem.
+    let missing = d.join("missing.csv").display().to_string();
+    let m0 = d.join("m0.ron").display().to_string();
+    fails(
+        &["fit", "--experiences", &missing, "--out", &m0],
+        "missing.csv: No such file",
+    );
+    let negative = d.join("negative.csv");
+    std::fs::write(
+        &negative,
+        "skill,reward,duration,terminal,z.pose.0,z_next.pose.0\n0,-1,-2,,1,2\n",
+    )
+    .unwrap();
+    let negative = negative.display().to_string();
+    fails(
+        &["fit", "--experiences", &negative, "--out", &m0],
+        "negative.csv: experience 0: `duration` is -2 s",
+    );
+    // A header index that would overflow: an error, not a panic in the log reader.
     let huge = d.join("huge.csv");
     std::fs::write(
         &huge,
@@ -415,7 +565,7 @@ fn bad_inputs_are_clear_errors_not_panics() {
         ],
         "beyond the limit of 256",
     );
-    // `inspect --dot` with a log of another layout (it used to panic on an assertion).
+    // `inspect --dot` with a log of another layout: an error, not a failed assertion.
     let log = d.join("log.csv");
     std::fs::write(&log, to_csv(&data(200))).unwrap();
     let log = log.display().to_string();
@@ -551,4 +701,215 @@ fn damaged_folders_and_files_say_what_to_do() {
             .output()
             .unwrap(),
     );
+}
+
+/// The recorded evaluation episodes of a run's checkpoint, as `(episode, skills)` from its
+/// episodes.csv (checkpoint column = training episodes done).
+fn recorded_evaluations(run: &Path, trained: &str) -> Vec<(String, String)> {
+    let text = std::fs::read_to_string(run.join("episodes.csv")).unwrap();
+    text.lines()
+        .skip(1)
+        .map(|l| l.split(',').collect::<Vec<_>>())
+        .filter(|f| f[0] == "evaluation" && f[1] == trained)
+        .map(|f| (f[2].to_string(), f[8].to_string()))
+        .collect()
+}
+
+#[test]
+fn evaluate_replays_the_recorded_episodes_and_runs_fresh_ones() {
+    let d = tmp("evaluate");
+    let _ = std::fs::remove_dir_all(d.join("out"));
+    let cfg = tiny_config(&d, 3);
+    succeeded(tiny_run(&cfg, "1", &d.join("out")));
+    let csv = d.join("eval.csv");
+    let evaluate = |extra: &[&str]| {
+        bin()
+            .arg("evaluate")
+            .arg(d.join("out"))
+            .args(extra)
+            .arg("--out")
+            .arg(&csv)
+            .output()
+            .unwrap()
+    };
+    let out = succeeded(evaluate(&["--checkpoint", "1"]));
+    let table = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        table.contains("| maze-floating-contact_modes | 1 |"),
+        "{table}"
+    );
+    let rows = |text: &str| -> Vec<(String, String)> {
+        text.lines()
+            .skip(1)
+            .map(|l| l.split(',').collect::<Vec<_>>())
+            .map(|f| (f[2].to_string(), f[5].to_string()))
+            .collect()
+    };
+    let run = d.join("out/runs/maze-floating-contact_modes-run0");
+    let replayed = rows(&std::fs::read_to_string(&csv).unwrap());
+    assert_eq!(replayed, recorded_evaluations(&run, "1"));
+    // Fresh episodes 3 and 4, under a repeat limit, from the run folder itself.
+    let out = bin()
+        .arg("evaluate")
+        .arg(&run)
+        .args([
+            "--first-episode",
+            "3",
+            "--episodes",
+            "2",
+            "--greedy-repeat-limit",
+            "2",
+        ])
+        .arg("--out")
+        .arg(&csv)
+        .output()
+        .unwrap();
+    succeeded(out);
+    let fresh = rows(&std::fs::read_to_string(&csv).unwrap());
+    assert_eq!(
+        fresh.iter().map(|r| r.0.as_str()).collect::<Vec<_>>(),
+        ["3", "4"]
+    );
+    // The paper's greedy rule, with every state written: one row per reset and skill.
+    let states = d.join("states.csv");
+    let out = bin()
+        .arg("evaluate")
+        .arg(&run)
+        .args(["--paper-greedy", "--states"])
+        .arg(&states)
+        .arg("--out")
+        .arg(&csv)
+        .output()
+        .unwrap();
+    succeeded(out);
+    let text = std::fs::read_to_string(&states).unwrap();
+    assert!(
+        text.starts_with("run,episode,step,skill,pose.0,pose.1,pose.2,"),
+        "{text}"
+    );
+    let skills: usize = rows(&std::fs::read_to_string(&csv).unwrap())
+        .iter()
+        .map(|r| 1 + r.1.split(' ').filter(|s| !s.is_empty()).count())
+        .sum();
+    assert_eq!(text.lines().count(), 1 + skills, "{text}");
+    // Bad input: a limit of 0, a checkpoint the run does not have, not a results folder.
+    for (args, says) in [
+        (
+            vec!["--greedy-repeat-limit", "0"],
+            "--greedy-repeat-limit 0",
+        ),
+        (vec!["--checkpoint", "9"], "model-checkpoint-9.ron"),
+    ] {
+        let out = evaluate(&args);
+        failed(out, &[says]);
+    }
+    let out = bin()
+        .arg("evaluate")
+        .arg(&d)
+        .arg("--out")
+        .arg(&csv)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("runs"), "{err}");
+}
+
+#[test]
+fn a_changed_task_under_the_same_name_is_refused_in_a_results_folder() {
+    let d = tmp("fingerprint");
+    let _ = std::fs::remove_dir_all(d.join("out"));
+    let cfg = tiny_config(&d, 1);
+    let assets = experiments::task::tasks_dir();
+    let text = std::fs::read_to_string(assets.join("maze.ron"))
+        .unwrap()
+        .replace(
+            "floating_mjcf: \"maze_floating.xml\"",
+            &format!(
+                "floating_mjcf: \"{}\"",
+                assets.join("maze_floating.xml").display()
+            ),
+        );
+    let task = d.join("maze.ron");
+    let run = |text: &str| {
+        std::fs::write(&task, text).unwrap();
+        bin()
+            .args(["run", "--runs", "1", "--training", "1", "--task"])
+            .arg(&task)
+            .arg("--config")
+            .arg(&cfg)
+            .arg("--out")
+            .arg(d.join("out"))
+            .output()
+            .unwrap()
+    };
+    succeeded(run(&text));
+    // The same task again (a comment added) resumes; a changed one is refused.
+    succeeded(run(&format!("// the same task\n{text}")));
+    let out = run(&text.replace("time_limit_s: 60.0", "time_limit_s: 59.0"));
+    failed(out, &["different experiment", "task_fingerprints"]);
+}
+
+/// The binary finds MuJoCo from anywhere (an absolute rpath to the repository's
+/// vendor/mujoco), as a binary built in a target folder outside the repository must.
+#[test]
+fn the_binary_starts_outside_the_repository() {
+    let d = tmp("moved");
+    let moved = d.join("experiments");
+    std::fs::copy(env!("CARGO_BIN_EXE_experiments"), &moved).unwrap();
+    let out = Command::new(&moved)
+        .arg("--version")
+        .env_remove("LD_LIBRARY_PATH")
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// A run killed at any moment (SIGKILL, so nothing is cleaned up) resumes to the same files as
+/// a run that was never interrupted.
+#[test]
+fn a_killed_run_resumes_to_identical_results() {
+    let d = tmp("killed");
+    for f in ["whole", "killed"] {
+        let _ = std::fs::remove_dir_all(d.join(f));
+    }
+    let cfg = tiny_config(&d, 2);
+    succeeded(tiny_run(&cfg, "1", &d.join("whole")));
+    let state = d.join("killed/runs/maze-floating-contact_modes-run0/state.ron");
+    let mut child = bin()
+        .args(["run", "--task", "maze", "--runs", "1", "--training", "1"])
+        .args(["--threads", "2", "--config"])
+        .arg(&cfg)
+        .arg("--out")
+        .arg(d.join("killed"))
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    // Kill it once it has saved a few steps (or let it end, if it is faster than the poll).
+    let started = std::time::Instant::now();
+    while started.elapsed() < std::time::Duration::from_secs(60) {
+        let saved =
+            std::fs::read_to_string(&state).is_ok_and(|t| t.matches("episode:").count() > 3);
+        if saved || child.try_wait().unwrap().is_some() {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    let _ = child.kill();
+    child.wait().unwrap();
+    succeeded(tiny_run(&cfg, "1", &d.join("killed")));
+    for f in [
+        "summary.csv",
+        "runs/maze-floating-contact_modes-run0/episodes.csv",
+    ] {
+        assert_eq!(
+            std::fs::read_to_string(d.join("whole").join(f)).unwrap(),
+            std::fs::read_to_string(d.join("killed").join(f)).unwrap(),
+            "{f}"
+        );
+    }
 }

@@ -45,6 +45,7 @@ fn tiny_run(dir: &std::path::Path) -> std::path::PathBuf {
         },
         training_episodes: vec![1],
         sweep: vec![],
+        task_fingerprints: vec![],
     };
     let cell = Cell {
         task: 0,

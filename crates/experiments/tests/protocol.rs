@@ -36,6 +36,7 @@ fn tiny() -> Experiment {
         params,
         training_episodes: vec![2],
         sweep: vec![],
+        task_fingerprints: vec![],
     }
 }
 
@@ -174,8 +175,9 @@ fn report_reads_the_summary_and_pairs_conditions() {
     );
 }
 
-/// Every finished run has a `timing.ron` with the simulator's share of its wall time, the
-/// report sums them per group, and a malformed file is an error naming it.
+/// Every finished run has a `timing.ron` with the simulator's share of its wall time and its
+/// physics steps by purpose, the report sums them per group, and a malformed file is an
+/// error naming it.
 fn timing_is_written_and_checked(exp: &Experiment, dir: &Path) {
     use experiments::protocol::Timing;
     for c in exp.cells() {
@@ -183,6 +185,11 @@ fn timing_is_written_and_checked(exp: &Experiment, dir: &Path) {
         let t = Timing::read(&cdir).unwrap();
         assert!(t.wall_s > 0.0 && t.physics_s > 0.0, "{t:?}");
         assert!(t.physics_s <= t.wall_s * t.threads as f64 + 1e-9, "{t:?}");
+        // Every skill moves and every state is probed; free-space skills also settle.
+        assert!(
+            t.motion_steps > 0 && t.settle_steps > 0 && t.probe_steps > t.motion_steps / 10,
+            "{t:?}"
+        );
     }
     let report = experiments::report::timing_report(dir).unwrap();
     assert!(
@@ -275,4 +282,93 @@ fn sweep_settings_are_paired_and_resume() {
         other.claim(&d),
         Err(ProtocolError::Mismatch { .. })
     ));
+}
+
+#[test]
+fn shards_claiming_a_new_folder_at_once_agree_on_one_experiment() {
+    let exp = tiny();
+    let mut other = tiny();
+    other.runs = 3;
+    let d = tmp("claims");
+    let results: Vec<(usize, Result<(), ProtocolError>)> = std::thread::scope(|s| {
+        let handles: Vec<_> = (0..8)
+            .map(|k| {
+                let (exp, other, d) = (&exp, &other, &d);
+                s.spawn(move || (k, if k % 4 == 3 { other } else { exp }.claim(d)))
+            })
+            .collect();
+        handles.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    let on_disk: Experiment = Experiment::read(&d).unwrap();
+    for (k, r) in results {
+        let asked = if k % 4 == 3 { &other } else { &exp };
+        if *asked == on_disk {
+            r.unwrap();
+        } else {
+            assert!(
+                matches!(r, Err(ProtocolError::Mismatch { .. })),
+                "{k}: {r:?}"
+            );
+        }
+    }
+}
+
+/// The process's CPU time counts the work of every thread, and the report says how busy the
+/// threads were.
+#[test]
+fn cpu_time_counts_every_thread() {
+    use experiments::report::{CommandTime, process_cpu_s};
+    let spin = || {
+        let t = std::time::Instant::now();
+        let mut x = 0u64;
+        while t.elapsed() < std::time::Duration::from_millis(150) {
+            x = x.wrapping_mul(6364136223846793005).wrapping_add(1);
+        }
+        std::hint::black_box(x);
+    };
+    let before = process_cpu_s().expect("getrusage works on Linux");
+    std::thread::scope(|s| {
+        s.spawn(spin);
+        s.spawn(spin);
+    });
+    let used = process_cpu_s().unwrap() - before;
+    // Two threads spun 0.15 s each; on a loaded machine they may get less of a core.
+    assert!(used > 0.05, "{used}");
+    let t = CommandTime {
+        wall_s: 10.0,
+        cpu_s: 18.0,
+        threads: 2,
+    };
+    assert!((t.utilisation() - 0.9).abs() < 1e-12);
+}
+
+/// A run another process is writing (its `run.lock` held) is left alone and nothing of it is
+/// written; the lock file left behind by a process that ended does not block the run.
+#[test]
+fn a_locked_run_is_left_alone_and_a_stale_lock_file_is_not() {
+    use experiments::protocol::CellOutcome;
+    use std::os::fd::AsRawFd;
+    let exp = tiny();
+    let dir = tmp("lock");
+    exp.claim(&dir).unwrap();
+    let cell = exp.cells().remove(0);
+    let cdir = dir.join("runs").join(exp.cell_name(&cell));
+    std::fs::create_dir_all(&cdir).unwrap();
+    let task = Task::named("maze").unwrap();
+    {
+        // Another process's lock: an open file description of its own holds it.
+        let other = std::fs::File::create(cdir.join("run.lock")).unwrap();
+        // SAFETY: flock on a descriptor this block owns.
+        let rc = unsafe { libc::flock(other.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) };
+        assert_eq!(rc, 0);
+        let got = run_cell(&exp, &cell, &task, &dir, &|_, _| {}).unwrap();
+        assert_eq!(got, CellOutcome::Locked);
+        assert!(!cdir.join("state.ron").exists());
+    }
+    assert!(cdir.join("run.lock").exists());
+    let got = run_cell(&exp, &cell, &task, &dir, &|_, _| {}).unwrap();
+    assert_eq!(got, CellOutcome::Ran);
+    assert!(cdir.join("done").exists());
+    let got = run_cell(&exp, &cell, &task, &dir, &|_, _| {}).unwrap();
+    assert_eq!(got, CellOutcome::AlreadyDone);
 }

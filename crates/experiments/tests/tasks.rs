@@ -189,8 +189,8 @@ fn the_sawyer_uses_its_own_demonstration_where_the_task_gives_one() {
 }
 
 /// The Drawer's gripper reports its opening and effort; the opening in `s` tells a grasped
-/// bar from fingers closed on nothing by more than the clustering radius (before the gripper
-/// was in `s`, the two states differed only by the palm's noise).
+/// bar from fingers closed on nothing by more than the clustering radius (without the
+/// gripper in `s`, the two states differ only by the palm's noise).
 #[test]
 fn the_drawer_state_tells_holding_the_bar_from_closing_on_nothing() {
     use sim_mujoco::GripperReading;
@@ -274,4 +274,37 @@ fn gripper_sense_is_validated() {
     .unwrap();
     let env = both.floating_env().unwrap();
     assert_eq!(env.layout().object, 4);
+}
+
+/// A task can set its physics timestep; a bad one names the field, and the default task's
+/// fingerprint does not depend on the field it does not set.
+#[test]
+fn a_task_sets_its_timestep_and_a_bad_one_is_refused() {
+    let p = experiments::task::tasks_dir().join("maze.ron");
+    let maze = std::fs::read_to_string(&p).unwrap();
+    let with = |dt: &str| {
+        maze.replacen(
+            "time_limit_s:",
+            &format!("timestep_s: {dt},\n    time_limit_s:"),
+            1,
+        )
+    };
+    for bad in ["Some(-0.002)", "Some(NaN)", "Some(0.0)"] {
+        let err = Task::parse(&p, &with(bad)).unwrap_err().to_string();
+        assert!(err.contains("timestep_s"), "{bad}: {err}");
+    }
+    let coarse = Task::parse(&p, &with("Some(0.004)")).unwrap();
+    let env = coarse.floating_env().unwrap();
+    assert_eq!(env.world().config().timestep_s(), 0.004);
+    let plain = Task::parse(&p, &maze).unwrap();
+    assert_eq!(
+        plain.floating_env().unwrap().world().config().timestep_s(),
+        0.002
+    );
+    let fp = |t: &Task| {
+        t.fingerprint(experiments::task::RobotKind::Floating)
+            .unwrap()
+    };
+    assert_eq!(fp(&plain), fp(&Task::parse(&p, &with("None")).unwrap()));
+    assert_ne!(fp(&plain), fp(&coarse));
 }

@@ -3,7 +3,7 @@
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use funnel_core::algorithm1::algorithm1;
-use funnel_core::dbscan::{GridIndex, dbscan};
+use funnel_core::dbscan::dbscan_points;
 use funnel_core::features::{FeatureRows, StateDistance};
 use funnel_core::synthetic::ChainSpec;
 use funnel_core::{FunnelModel, FunnelParams, validate_experiences};
@@ -24,13 +24,16 @@ fn benches(c: &mut Criterion) {
 
         // DBSCAN over the next states of one skill (n / 10 points), as line 5 does.
         let rows = FeatureRows::of_experiences(&data, true, true);
-        let idx: Vec<usize> = (0..n).filter(|t| t % 10 == 3).collect();
+        let points: Vec<f64> = (0..n)
+            .filter(|t| t % 10 == 3)
+            .flat_map(|t| rows.row(t).iter().copied())
+            .collect();
         let dist = StateDistance::new(layout, 1.0);
+        let axes = dist.grid_axes(rows.dim());
         group.bench_with_input(BenchmarkId::new("dbscan_one_skill", n), &n, |b, _| {
             b.iter(|| {
-                let d = |i: usize, j: usize| dist.eval(rows.row(idx[i]), rows.row(idx[j]));
-                let index = GridIndex::new(idx.len(), 2.0, |i| rows.row(idx[i]), d);
-                black_box(dbscan(&index, 3))
+                let d = |a: &[f64], b: &[f64]| dist.eval(a, b);
+                black_box(dbscan_points(&points, rows.dim(), &axes, 2.0, 3, d).unwrap())
             })
         });
         group.bench_with_input(BenchmarkId::new("algorithm1", n), &n, |b, _| {

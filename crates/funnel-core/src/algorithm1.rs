@@ -3,7 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::dbscan::{BruteForce, GridIndex, dbscan};
+use crate::dbscan::{BruteForce, Clustering, dbscan, dbscan_points};
 use crate::features::{FeatureRows, StateDistance, regulariser};
 use crate::{Experience, FunnelConfig, FunnelError, Gaussian, SkillId, StateLayout};
 
@@ -42,22 +42,23 @@ pub struct Algorithm1 {
     pub report: ClusterReport,
 }
 
-/// Uses a grid index when there are enough points to pay for it; both give identical
-/// neighbour lists.
+/// DBSCAN over `D_z` of the rows `idx` (line 5 or line 8), on a grid over the axes where
+/// `D_z` bounds a coordinate's difference.
 fn cluster_rows(
     rows: &FeatureRows,
     idx: &[usize],
     dist: StateDistance,
     eps: f64,
     min_samples: usize,
-) -> crate::dbscan::Clustering {
-    let d = |i: usize, j: usize| dist.eval(rows.row(idx[i]), rows.row(idx[j]));
-    if idx.len() > 256 {
-        let index = GridIndex::new(idx.len(), eps, |i| rows.row(idx[i]), d);
-        dbscan(&index, min_samples)
-    } else {
-        dbscan(&BruteForce::new(idx.len(), eps, d), min_samples)
+) -> Result<Clustering, FunnelError> {
+    let mut points = Vec::with_capacity(idx.len() * rows.dim());
+    for &t in idx {
+        points.extend_from_slice(rows.row(t));
     }
+    let axes = dist.grid_axes(rows.dim());
+    dbscan_points(&points, rows.dim(), &axes, eps, min_samples, |a, b| {
+        dist.eval(a, b)
+    })
 }
 
 /// Single-linkage groups of Gaussians under `D_phi < eps_phi` (DBSCAN with
@@ -113,12 +114,12 @@ pub fn algorithm1(
         let idx: Vec<usize> = (0..experiences.len())
             .filter(|&t| experiences[t].skill == a)
             .collect();
-        let out = cluster_rows(&zn, &idx, dist, config.eps_s, config.min_samples);
+        let out = cluster_rows(&zn, &idx, dist, config.eps_s, config.min_samples)?;
         report.noise_next += out.noise().len();
         let mut skill_clusters: Vec<Vec<usize>> = Vec::new();
         for members in out.members() {
             let psi: Vec<usize> = members.iter().map(|&i| idx[i]).collect();
-            let inp = cluster_rows(&z, &psi, dist, config.eps_s, config.min_samples);
+            let inp = cluster_rows(&z, &psi, dist, config.eps_s, config.min_samples)?;
             report.noise_input += inp.noise().len();
             for m in inp.members() {
                 skill_clusters.push(m.iter().map(|&i| psi[i]).collect());

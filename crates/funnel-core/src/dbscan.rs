@@ -1,12 +1,17 @@
-//! DBSCAN (Ester et al. 1996) over any pairwise distance, with an optional grid index.
+//! DBSCAN (Ester et al. 1996) over any pairwise distance, with an optional grid index
+//! ([`dbscan`]), and a faster grid DBSCAN over points stored as rows ([`dbscan_points`],
+//! what Algorithm 1 uses). Both give the same result.
 //!
 //! Neighbourhoods are strict, `D(x_i, x_j) < eps`, as in the paper, and include the point
 //! itself; a point with at least `min_samples` neighbours is a core point. Clusters are
-//! numbered in order of their first core point, neighbours are visited in ascending index
-//! order, so the result depends only on the input order (and the core-point partition not
-//! even on that). Noise points are reported as `None`.
+//! numbered in order of their first core point; a border point (not core, within `eps` of a
+//! core point) joins the lowest-numbered cluster with a core point within `eps`. The result
+//! depends only on the input order (and the core-point partition not even on that). Noise
+//! points are reported as `None`.
 
 use std::collections::HashMap;
+
+use crate::FunnelError;
 
 /// Answers "which points lie within `eps` of point `i`".
 pub trait Neighbours {
@@ -255,4 +260,403 @@ pub fn dbscan<N: Neighbours>(points: &N, min_samples: usize) -> Clustering {
         core,
         n_clusters,
     }
+}
+
+/// One indexed axis of [`dbscan_points`]: coordinate `coord`, for which the distance obeys
+/// `dist(a, b) >= factor * |a[coord] - b[coord]|` for all points (for `D_z`: factor 1 on
+/// every coordinate of `s`, the mode weight `w` on every mode coordinate).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GridAxis {
+    /// Index of the coordinate within a point's row.
+    pub coord: usize,
+    /// Lower bound of the distance per unit of this coordinate, finite and `> 0`.
+    pub factor: f64,
+}
+
+/// Relative widening of the grid cells beyond `eps / factor`: covers the rounding of the
+/// cell keys, so that every pair whose computed distance is below `eps` lies in adjacent
+/// cells.
+const CELL_MARGIN: f64 = 1e-6;
+
+/// An axis is indexed only while every key stays within this many cells of the origin (the
+/// keys' rounding error stays far below [`CELL_MARGIN`]); beyond, it is left out, which
+/// costs speed, never exactness.
+const KEY_LIMIT: f64 = 1e8;
+
+/// Points sorted by the cell of a uniform grid over up to three axes, and each cell's
+/// neighbouring cells (itself first).
+struct Grid {
+    dim: usize,
+    /// Rows in cell order; position `p` is input point `orig[p]`.
+    pts: Vec<f64>,
+    orig: Vec<usize>,
+    cell_of: Vec<usize>,
+    /// Positions of cell `c`: `cell_start[c]..cell_start[c + 1]`.
+    cell_start: Vec<usize>,
+    nbr_start: Vec<usize>,
+    nbrs: Vec<usize>,
+}
+
+/// Per axis the key scale (`factor / cell side`), 0 for an axis left out.
+fn key_scales(points: &[f64], dim: usize, axes: &[GridAxis], eps: f64) -> [(usize, f64); 3] {
+    let mut scales = [(0, 0.0); 3];
+    for (slot, a) in scales.iter_mut().zip(axes) {
+        let scale = a.factor / (eps * (1.0 + CELL_MARGIN));
+        let fits = points
+            .chunks_exact(dim)
+            .all(|x| (x[a.coord] * scale).abs() < KEY_LIMIT);
+        *slot = (a.coord, if fits { scale } else { 0.0 });
+    }
+    scales
+}
+
+fn cell_key(x: &[f64], scales: &[(usize, f64); 3]) -> [i64; 3] {
+    let mut key = [0; 3];
+    for (k, &(coord, scale)) in key.iter_mut().zip(scales) {
+        if scale > 0.0 {
+            *k = (x[coord] * scale).floor() as i64;
+        }
+    }
+    key
+}
+
+impl Grid {
+    fn new(points: &[f64], dim: usize, axes: &[GridAxis], eps: f64) -> Self {
+        let scales = key_scales(points, dim, axes, eps);
+        let mut keyed: Vec<([i64; 3], usize)> = points
+            .chunks_exact(dim)
+            .enumerate()
+            .map(|(i, x)| (cell_key(x, &scales), i))
+            .collect();
+        keyed.sort_unstable();
+        let n = keyed.len();
+        let mut grid = Grid {
+            dim,
+            pts: Vec::with_capacity(points.len()),
+            orig: Vec::with_capacity(n),
+            cell_of: Vec::with_capacity(n),
+            cell_start: Vec::new(),
+            nbr_start: vec![0],
+            nbrs: Vec::new(),
+        };
+        let mut keys: Vec<[i64; 3]> = Vec::new();
+        for (p, &(key, i)) in keyed.iter().enumerate() {
+            if keys.last() != Some(&key) {
+                keys.push(key);
+                grid.cell_start.push(p);
+            }
+            grid.cell_of.push(keys.len() - 1);
+            grid.orig.push(i);
+            grid.pts.extend_from_slice(&points[i * dim..(i + 1) * dim]);
+        }
+        grid.cell_start.push(n);
+        grid.link_cells(&keys, &scales);
+        grid
+    }
+
+    /// Fills the neighbour lists: the cells whose keys differ by at most 1 on every indexed
+    /// axis, the cell itself first.
+    fn link_cells(&mut self, keys: &[[i64; 3]], scales: &[(usize, f64); 3]) {
+        let span = |k: usize| if scales[k].1 > 0.0 { -1..=1 } else { 0..=0 };
+        let mut offsets = vec![[0i64; 3]];
+        for dx in span(0) {
+            for dy in span(1) {
+                for dz in span(2) {
+                    if [dx, dy, dz] != [0, 0, 0] {
+                        offsets.push([dx, dy, dz]);
+                    }
+                }
+            }
+        }
+        for key in keys {
+            for o in &offsets {
+                let k = [key[0] + o[0], key[1] + o[1], key[2] + o[2]];
+                if let Ok(c) = keys.binary_search(&k) {
+                    self.nbrs.push(c);
+                }
+            }
+            self.nbr_start.push(self.nbrs.len());
+        }
+    }
+
+    fn len(&self) -> usize {
+        self.orig.len()
+    }
+
+    #[inline]
+    fn row(&self, p: usize) -> &[f64] {
+        &self.pts[p * self.dim..(p + 1) * self.dim]
+    }
+
+    #[inline]
+    fn neighbour_cells(&self, p: usize) -> &[usize] {
+        let c = self.cell_of[p];
+        &self.nbrs[self.nbr_start[c]..self.nbr_start[c + 1]]
+    }
+
+    /// Whether position `p` has at least `k` neighbours (itself included), counting up to `k`.
+    fn has_at_least(
+        &self,
+        p: usize,
+        k: usize,
+        eps: f64,
+        dist: &impl Fn(&[f64], &[f64]) -> f64,
+    ) -> bool {
+        let x = self.row(p);
+        let mut count = 0;
+        for &c in self.neighbour_cells(p) {
+            for q in self.cell_start[c]..self.cell_start[c + 1] {
+                if q == p || dist(x, self.row(q)) < eps {
+                    count += 1;
+                    if count >= k {
+                        return true;
+                    }
+                }
+            }
+        }
+        false
+    }
+}
+
+/// Disjoint sets over positions (union by size, path halving).
+struct UnionFind {
+    parent: Vec<usize>,
+    size: Vec<usize>,
+}
+
+impl UnionFind {
+    fn new(n: usize) -> Self {
+        Self {
+            parent: (0..n).collect(),
+            size: vec![1; n],
+        }
+    }
+
+    #[inline]
+    fn find(&mut self, mut x: usize) -> usize {
+        while self.parent[x] != x {
+            self.parent[x] = self.parent[self.parent[x]];
+            x = self.parent[x];
+        }
+        x
+    }
+
+    /// Joins the sets of the roots `a` and `b`; returns the new root.
+    fn union_roots(&mut self, a: usize, b: usize) -> usize {
+        let (big, small) = if self.size[a] >= self.size[b] {
+            (a, b)
+        } else {
+            (b, a)
+        };
+        self.parent[small] = big;
+        self.size[big] += self.size[small];
+        big
+    }
+}
+
+/// The connected components of the core points (an edge wherever `D < eps`), found with
+/// union-find. Per cell, the core points are kept so that a leading run of them is known to
+/// be in one component: a core point whose component holds that run skips it without a
+/// single distance, so once a dense region is connected, each core point costs one check per
+/// neighbouring cell.
+struct CoreComponents {
+    /// Core positions grouped by cell: cell `c`'s are `members[start[c]..start[c + 1]]`.
+    members: Vec<usize>,
+    start: Vec<usize>,
+    /// `members[start[c]..start[c] + known[c]]` share the component of `members[start[c]]`.
+    known: Vec<usize>,
+    sets: UnionFind,
+}
+
+impl CoreComponents {
+    fn new(grid: &Grid, core: &[bool]) -> Self {
+        let mut members = Vec::new();
+        let mut start = vec![0];
+        for c in 0..grid.cell_start.len() - 1 {
+            members.extend((grid.cell_start[c]..grid.cell_start[c + 1]).filter(|&p| core[p]));
+            start.push(members.len());
+        }
+        Self {
+            known: vec![0; start.len() - 1],
+            members,
+            start,
+            sets: UnionFind::new(grid.len()),
+        }
+    }
+
+    /// Joins core point `p` with every core point within `eps` in its neighbouring cells.
+    fn link<F: Fn(&[f64], &[f64]) -> f64>(&mut self, grid: &Grid, p: usize, eps: f64, dist: &F) {
+        let x = grid.row(p);
+        let mut root = self.sets.find(p);
+        for &c in grid.neighbour_cells(p) {
+            root = self.link_cell(grid, x, root, c, eps, dist);
+        }
+    }
+
+    /// [`CoreComponents::link`] for one cell `c`; `root` is the root of `p` (at `x`), and the
+    /// root after the joins is returned.
+    fn link_cell<F: Fn(&[f64], &[f64]) -> f64>(
+        &mut self,
+        grid: &Grid,
+        x: &[f64],
+        mut root: usize,
+        c: usize,
+        eps: f64,
+        dist: &F,
+    ) -> usize {
+        let (from, to) = (self.start[c], self.start[c + 1]);
+        if from == to {
+            return root;
+        }
+        let mut joined = self.sets.find(self.members[from]) == root;
+        let mut k = if joined { from + self.known[c] } else { from };
+        while k < to {
+            let q = self.members[k];
+            let rq = self.sets.find(q);
+            if rq != root {
+                let near = dist(x, grid.row(q)) < eps;
+                if !near {
+                    k += 1;
+                    continue;
+                }
+                root = self.sets.union_roots(root, rq);
+            }
+            // q is in p's component now.
+            if k < from + self.known[c] {
+                // ... and with it the whole leading run.
+                joined = true;
+                k = from + self.known[c];
+                continue;
+            }
+            if joined {
+                self.members.swap(k, from + self.known[c]);
+                self.known[c] += 1;
+            }
+            k += 1;
+        }
+        root
+    }
+}
+
+/// The lowest cluster with a core point within `eps` of the non-core position `p`.
+fn border_label<F: Fn(&[f64], &[f64]) -> f64>(
+    grid: &Grid,
+    comps: &CoreComponents,
+    labels: &[Option<usize>],
+    p: usize,
+    eps: f64,
+    dist: &F,
+) -> Option<usize> {
+    let x = grid.row(p);
+    let mut best: Option<usize> = None;
+    for &c in grid.neighbour_cells(p) {
+        for &q in &comps.members[comps.start[c]..comps.start[c + 1]] {
+            // Core points all have a label.
+            let Some(l) = labels[q] else { continue };
+            if best.is_none_or(|b| l < b) && dist(x, grid.row(q)) < eps {
+                best = Some(l);
+            }
+        }
+    }
+    best
+}
+
+fn check_points_args(
+    points: &[f64],
+    dim: usize,
+    axes: &[GridAxis],
+    eps: f64,
+    min_samples: usize,
+) -> Result<(), FunnelError> {
+    let invalid = |field, value: String, reason| FunnelError::InvalidParam {
+        field,
+        value,
+        reason,
+    };
+    if dim == 0 || !points.len().is_multiple_of(dim) {
+        return Err(invalid(
+            "dim",
+            dim.to_string(),
+            "must be >= 1 and divide the number of values",
+        ));
+    }
+    if !(eps.is_finite() && eps > 0.0) {
+        return Err(invalid("eps", eps.to_string(), "must be finite and > 0"));
+    }
+    if min_samples == 0 {
+        return Err(invalid("min_samples", "0".into(), "must be >= 1"));
+    }
+    let bad_axis = |a: &GridAxis| a.coord >= dim || !(a.factor.is_finite() && a.factor > 0.0);
+    if axes.len() > 3 || axes.iter().any(bad_axis) {
+        return Err(invalid(
+            "axes",
+            format!("{axes:?}"),
+            "at most 3, each with coord < dim and a finite factor > 0",
+        ));
+    }
+    Ok(())
+}
+
+/// DBSCAN over the rows of `points` (row-major, `dim` values a point) under `dist`, with a
+/// uniform grid over `axes` (at most three; none is brute force). Returns exactly what
+/// [`dbscan`] returns over [`BruteForce`] with the same distance, provided `dist` is
+/// symmetric and every axis obeys its bound (see [`GridAxis`]).
+///
+/// The result is computed from its definition rather than by expanding clusters point by
+/// point: core points first (each counts its neighbours only up to `min_samples`), then the
+/// connected components of the core points (union-find; per cell, a leading run of core
+/// points known to be in one component, which a core point of that component skips without
+/// a distance), numbered in order of their first core point, then each border point joins
+/// the lowest-numbered component with a core point within `eps`. Inside a dense cluster this
+/// costs a few distances per point instead of one per pair of neighbours; points of
+/// different clusters that share grid cells still cost a distance per pair.
+///
+/// # Errors
+/// [`FunnelError::InvalidParam`] if `dim` is 0 or does not divide `points.len()`, `eps` is
+/// not finite and positive, `min_samples` is 0, or an axis is invalid.
+pub fn dbscan_points<F>(
+    points: &[f64],
+    dim: usize,
+    axes: &[GridAxis],
+    eps: f64,
+    min_samples: usize,
+    dist: F,
+) -> Result<Clustering, FunnelError>
+where
+    F: Fn(&[f64], &[f64]) -> f64,
+{
+    check_points_args(points, dim, axes, eps, min_samples)?;
+    let grid = Grid::new(points, dim, axes, eps);
+    let n = grid.len();
+    let core: Vec<bool> = (0..n)
+        .map(|p| grid.has_at_least(p, min_samples, eps, &dist))
+        .collect();
+    let mut pos_of = vec![0; n];
+    for (p, &i) in grid.orig.iter().enumerate() {
+        pos_of[i] = p;
+    }
+    let mut comps = CoreComponents::new(&grid, &core);
+    for &p in pos_of.iter().filter(|&&p| core[p]) {
+        comps.link(&grid, p, eps, &dist);
+    }
+    // Components numbered in order of their first core point (input order).
+    let mut number = vec![usize::MAX; n];
+    let mut labels = vec![None; n];
+    let mut n_clusters = 0;
+    for &p in pos_of.iter().filter(|&&p| core[p]) {
+        let r = comps.sets.find(p);
+        if number[r] == usize::MAX {
+            number[r] = n_clusters;
+            n_clusters += 1;
+        }
+        labels[p] = Some(number[r]);
+    }
+    for p in (0..n).filter(|&p| !core[p]) {
+        labels[p] = border_label(&grid, &comps, &labels, p, eps, &dist);
+    }
+    Ok(Clustering {
+        labels: pos_of.iter().map(|&p| labels[p]).collect(),
+        core: pos_of.iter().map(|&p| core[p]).collect(),
+        n_clusters,
+    })
 }

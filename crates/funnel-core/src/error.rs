@@ -106,3 +106,20 @@ pub enum FunnelError {
         message: String,
     },
 }
+
+/// `e` and its sources on one line, each joined by `: ` (a source whose text the message
+/// before it already ends with is left out, so nothing is said twice): how the command line
+/// and the Python package report an error.
+pub fn error_chain(e: &(dyn std::error::Error + 'static)) -> String {
+    let mut text = e.to_string();
+    let mut source = e.source();
+    while let Some(s) = source {
+        let part = s.to_string();
+        if !text.ends_with(&part) {
+            text.push_str(": ");
+            text.push_str(&part);
+        }
+        source = s.source();
+    }
+    text
+}

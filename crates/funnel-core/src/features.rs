@@ -1,5 +1,6 @@
 //! Dense feature rows of experiences and the state distance `D_z`.
 
+use crate::dbscan::GridAxis;
 use crate::{Experience, StateLayout};
 
 /// Feature rows `[s, o_m]` (or `[s]` without modes), stored contiguously.
@@ -60,6 +61,25 @@ impl StateDistance {
             s_dim: layout.s_dim(),
             mode_weight,
         }
+    }
+
+    /// Up to three coordinates of rows of dimension `dim` along which `D_z` is bounded below
+    /// by the coordinate's difference, for a grid index: those of `s` with factor 1
+    /// (`||ds|| >= |ds_k|`), then those of `o_m` with factor `w` (`w ||dm|| >= w |dm_k|`;
+    /// none if `w = 0`).
+    pub fn grid_axes(&self, dim: usize) -> Vec<GridAxis> {
+        (0..dim)
+            .map(|coord| GridAxis {
+                coord,
+                factor: if coord < self.s_dim {
+                    1.0
+                } else {
+                    self.mode_weight
+                },
+            })
+            .filter(|a| a.factor > 0.0)
+            .take(3)
+            .collect()
     }
 
     /// `D_z(a, b)`. Rows without a mode part reduce to `||s_a - s_b||`.

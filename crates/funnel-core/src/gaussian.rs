@@ -208,12 +208,41 @@ impl Gaussian {
             "Gaussian: state has {} entries, Gaussian {d}",
             x.len()
         );
+        // The same sums in the same order either way; with the difference `x - mu` in a
+        // stack array of known length, the compiler unrolls the rows.
+        match d {
+            0..=8 => self.mahalanobis_sq_small::<8>(x),
+            9..=16 => self.mahalanobis_sq_small::<16>(x),
+            _ => {
+                let mut acc = 0.0;
+                for i in 0..d {
+                    let row = &self.l_inv[i * d..i * d + i + 1];
+                    let mut y = 0.0;
+                    for ((l, xv), m) in row.iter().zip(x).zip(&self.mean) {
+                        y += l * (xv - m);
+                    }
+                    acc += y * y;
+                }
+                acc
+            }
+        }
+    }
+
+    /// [`Gaussian::mahalanobis_sq`] for `d <= N`: `(x - mu)` computed once into a stack
+    /// array, then row `i` of `L^{-1} (x - mu)` summed over columns `0..=i` in order.
+    #[inline(always)]
+    fn mahalanobis_sq_small<const N: usize>(&self, x: &[f64]) -> f64 {
+        let d = self.mean.len();
+        let mut diff = [0.0; N];
+        for ((v, xv), m) in diff.iter_mut().zip(x).zip(&self.mean) {
+            *v = xv - m;
+        }
         let mut acc = 0.0;
         for i in 0..d {
             let row = &self.l_inv[i * d..i * d + i + 1];
             let mut y = 0.0;
-            for ((l, xv), m) in row.iter().zip(x).zip(&self.mean) {
-                y += l * (xv - m);
+            for (l, v) in row.iter().zip(&diff) {
+                y += l * v;
             }
             acc += y * y;
         }

@@ -15,7 +15,7 @@ mod state;
 pub mod synthetic;
 
 pub use env::{SkillEnvironment, Transition};
-pub use error::FunnelError;
+pub use error::{FunnelError, error_chain};
 pub use gaussian::{Gaussian, GaussianData};
 pub use model::{
     FitReport, Funnel, FunnelModel, MODEL_FORMAT_VERSION, QueryScratch, Region, RegionOrigin,

@@ -386,6 +386,20 @@ impl FunnelModel {
         })
     }
 
+    /// The same model under the paper's greedy rule: `greedy_prior_count` 0 and no
+    /// pessimistic values, so [`FunnelModel::greedy`] ranks the mean values `q`. This is the
+    /// model a run with count 0 would have had: the prior never changes `q`.
+    pub fn without_greedy_prior(mut self) -> Self {
+        let mut params = self.config.params().clone();
+        params.greedy_prior_count = 0.0;
+        // A count of 0 is valid whenever the model's other parameters were.
+        if let Ok(config) = params.check() {
+            self.config = config;
+            self.funnels.iter_mut().for_each(|f| f.q_greedy = None);
+        }
+        self
+    }
+
     /// The pessimistic values of `FunnelParams::greedy_prior_count`, warm-started from `q`.
     fn fit_greedy_values(&mut self, w: &WeightMatrix, mut q: Vec<f64>) -> Result<(), FunnelError> {
         let cfg = &self.config;

@@ -9,7 +9,7 @@ use crate::FunnelError;
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum QUpdate {
     /// The paper's rule applied one experience at a time with constant `alpha`, in order.
-    /// Does not settle when rewards within a funnel differ (kept for the record).
+    /// Does not settle when rewards within a funnel differ; available for comparison.
     PerSample,
     /// Batch gradient: every `q_i` moved by `alpha` times the weighted sum of TD errors.
     /// Stable only for `alpha` below about 1 / (the largest total weight of a funnel), which
@@ -33,7 +33,8 @@ pub enum QUpdate {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum SkillGate {
     /// The paper's literal weights: every skill with any funnel is selectable everywhere.
-    /// Collapsed a prototype's policy to 0% success (kept for the record).
+    /// With it the toy task's initial policy collapsed to 0% success in 4 of 20 seeds
+    /// (docs/DECISIONS.md, section 2); available for comparison.
     Literal,
     /// Default: in the current region (argmax of the region densities) only skills that have
     /// a funnel in that region are selectable; where the region has none, all skills are.
@@ -53,7 +54,9 @@ pub struct FunnelParams {
     /// Bhattacharyya distance under which two input Gaussians merge. Paper: 0.05.
     pub eps_phi: f64,
     /// DBSCAN `min_samples` (points within `eps_s`, itself included, that make a core point).
-    /// Our choice, 3: the prototype found 1 gave 13-19 regions, 3-5 gave 7-10.
+    /// Our choice, 3: with 1 every point is a core point, so no state is noise and stray
+    /// states form clusters of their own; 3 still keeps rare error modes of 4-5 samples
+    /// (docs/MODEL.md).
     pub min_samples: usize,
     /// Use the contact-mode observation in clustering and densities. `false` is the paper's
     /// "without contact modes" ablation.

@@ -1,25 +1,47 @@
 //! Fitting the funnel values `q_i` (Sec. IV-A) over precomputed sparse weights.
 
+use std::collections::HashMap;
+
 use crate::{FunnelError, QUpdate};
 
 /// Sparse experience x funnel weights, precomputed once per model update.
 ///
 /// For experience `t`: the normalised weights `phi_i(z_t) / sum_j phi_j(z_t)` over the funnels
 /// of its skill (`input`), and for its next state one group per selectable skill `a'` with the
-/// weights over that skill's funnels (`next`), so that
-/// `Q_t = r_t + gamma max_{a'} sum_i w_i q_i` costs a few multiply-adds.
+/// weights over that skill's funnels, so that `Q_t = r_t + gamma max_{a'} sum_i w_i q_i` costs
+/// a few multiply-adds.
+///
+/// The target side is stored once per *target class*: experiences with the same reward,
+/// the same bootstrap flag and the same next-state groups (each group stored once per
+/// distinct list of (funnel, weight)) have the same target. Many experiences share one (a
+/// next state deep inside a region has weight 1 on its funnel), and a sweep computes each
+/// class's target once instead of once per experience, with the same arithmetic.
 #[derive(Clone, Debug, Default)]
 pub struct WeightMatrix {
     pub(crate) in_start: Vec<usize>,
     pub(crate) in_idx: Vec<u32>,
     pub(crate) in_w: Vec<f64>,
-    /// Per experience, range into `grp_start` (groups of the next state).
-    pub(crate) next_start: Vec<usize>,
-    pub(crate) grp_start: Vec<usize>,
-    pub(crate) nx_idx: Vec<u32>,
-    pub(crate) nx_w: Vec<f64>,
+    /// Per experience its reward, and its target class.
     pub(crate) reward: Vec<f64>,
-    pub(crate) bootstrap: Vec<bool>,
+    class: Vec<u32>,
+    /// Distinct groups: group `g` is `grp_idx`/`grp_w[grp_start[g]..grp_start[g + 1]]`.
+    grp_start: Vec<usize>,
+    grp_idx: Vec<u32>,
+    grp_w: Vec<f64>,
+    /// Target classes: reward, bootstrap flag, and the groups
+    /// `cls_groups[cls_start[c]..cls_start[c + 1]]`.
+    cls_reward: Vec<f64>,
+    cls_bootstrap: Vec<bool>,
+    cls_start: Vec<usize>,
+    cls_groups: Vec<u32>,
+    /// Next-state weights pushed, repeats included.
+    next_weights: usize,
+    /// While building: ids of the distinct groups and classes by content, the key being
+    /// looked up, and the groups of the experience being pushed.
+    group_ids: HashMap<Vec<u64>, u32>,
+    class_ids: HashMap<Vec<u64>, u32>,
+    key: Vec<u64>,
+    groups: Vec<u32>,
 }
 
 impl WeightMatrix {
@@ -27,8 +49,8 @@ impl WeightMatrix {
     pub(crate) fn new() -> Self {
         Self {
             in_start: vec![0],
-            next_start: vec![0],
             grp_start: vec![0],
+            cls_start: vec![0],
             ..Self::default()
         }
     }
@@ -42,17 +64,46 @@ impl WeightMatrix {
     }
 
     pub(crate) fn push_next_group(&mut self, weights: &[(u32, f64)]) {
+        self.key.clear();
         for &(i, w) in weights {
-            self.nx_idx.push(i);
-            self.nx_w.push(w);
+            self.key.extend([u64::from(i), w.to_bits()]);
         }
-        self.grp_start.push(self.nx_idx.len());
+        let id = match self.group_ids.get(self.key.as_slice()) {
+            Some(&id) => id,
+            None => {
+                let id = (self.grp_start.len() - 1) as u32;
+                for &(i, w) in weights {
+                    self.grp_idx.push(i);
+                    self.grp_w.push(w);
+                }
+                self.grp_start.push(self.grp_idx.len());
+                self.group_ids.insert(self.key.clone(), id);
+                id
+            }
+        };
+        self.groups.push(id);
+        self.next_weights += weights.len();
     }
 
     pub(crate) fn finish_experience(&mut self, reward: f64, bootstrap: bool) {
-        self.next_start.push(self.grp_start.len() - 1);
+        self.key.clear();
+        self.key.extend([reward.to_bits(), u64::from(bootstrap)]);
+        self.key.extend(self.groups.iter().map(|&g| u64::from(g)));
+        let id = match self.class_ids.get(self.key.as_slice()) {
+            Some(&id) => id,
+            None => {
+                let id = self.cls_reward.len() as u32;
+                self.cls_reward.push(reward);
+                self.cls_bootstrap.push(bootstrap);
+                self.cls_groups.extend_from_slice(&self.groups);
+                self.cls_start.push(self.cls_groups.len());
+                self.class_ids.insert(self.key.clone(), id);
+                id
+            }
+        };
+        self.groups.clear();
+        self.class.push(id);
         self.reward.push(reward);
-        self.bootstrap.push(bootstrap);
     }
 
     /// Number of experiences.
@@ -65,9 +116,19 @@ impl WeightMatrix {
         self.reward.is_empty()
     }
 
-    /// Number of stored non-zero weights (input and next-state).
+    /// Number of stored non-zero weights (input and next-state, the latter counted once per
+    /// experience).
     pub fn nnz(&self) -> usize {
-        self.in_w.len() + self.nx_w.len()
+        self.in_w.len() + self.next_weights
+    }
+
+    #[inline]
+    fn inputs(&self, t: usize) -> impl Iterator<Item = (usize, f64)> + '_ {
+        let r = self.in_start[t]..self.in_start[t + 1];
+        self.in_idx[r.clone()]
+            .iter()
+            .zip(&self.in_w[r])
+            .map(|(&i, &w)| (i as usize, w))
     }
 
     #[inline]
@@ -80,15 +141,14 @@ impl WeightMatrix {
             .sum()
     }
 
-    /// `max_{a'} Q(z'_t, a')` over the selectable skills, or 0 if there are none.
-    #[inline]
-    fn v_next(&self, t: usize, q: &[f64]) -> f64 {
+    /// `max_{a'} Q(z', a')` over the groups of class `c`, or 0 if there are none.
+    fn v_next(&self, c: usize, q: &[f64]) -> f64 {
         let mut best = f64::NEG_INFINITY;
-        for g in self.next_start[t]..self.next_start[t + 1] {
-            let r = self.grp_start[g]..self.grp_start[g + 1];
-            let v: f64 = self.nx_idx[r.clone()]
+        for &g in &self.cls_groups[self.cls_start[c]..self.cls_start[c + 1]] {
+            let r = self.grp_start[g as usize]..self.grp_start[g as usize + 1];
+            let v: f64 = self.grp_idx[r.clone()]
                 .iter()
-                .zip(&self.nx_w[r])
+                .zip(&self.grp_w[r])
                 .map(|(&i, w)| w * q[i as usize])
                 .sum();
             best = best.max(v);
@@ -96,19 +156,14 @@ impl WeightMatrix {
         if best.is_finite() { best } else { 0.0 }
     }
 
-    #[inline]
-    fn target(&self, t: usize, q: &[f64], gamma: f64) -> f64 {
-        self.reward[t]
-            + if self.bootstrap[t] {
-                gamma * self.v_next(t, q)
+    /// The target `r + gamma max_{a'} Q(z', a')` of class `c` (`r` alone without bootstrap).
+    fn class_target(&self, c: usize, q: &[f64], gamma: f64) -> f64 {
+        self.cls_reward[c]
+            + if self.cls_bootstrap[c] {
+                gamma * self.v_next(c, q)
             } else {
                 0.0
             }
-    }
-
-    #[inline]
-    fn td_error(&self, t: usize, q: &[f64], gamma: f64) -> f64 {
-        self.target(t, q, gamma) - self.q_input(t, q)
     }
 }
 
@@ -133,6 +188,77 @@ pub struct QFitReport {
     pub max_change: f64,
 }
 
+/// The paper's rule, one experience at a time in order (`q` changes as it goes).
+fn per_sample_sweep(w: &WeightMatrix, q: &mut [f64], gamma: f64, alpha: f64) {
+    for t in 0..w.len() {
+        let target = w.class_target(w.class[t] as usize, q, gamma);
+        let delta = alpha * (target - w.q_input(t, q));
+        let r = w.in_start[t]..w.in_start[t + 1];
+        for (&i, wt) in w.in_idx[r.clone()].iter().zip(&w.in_w[r]) {
+            q[i as usize] += delta * wt;
+        }
+    }
+}
+
+/// Per funnel, the prior's count plus the total input weight of the experiences (the same
+/// in every sweep).
+fn total_weights(w: &WeightMatrix, nf: usize, prior: Option<Prior>) -> Vec<f64> {
+    let mut den = vec![prior.map_or(0.0, |p| p.count); nf];
+    for t in 0..w.len() {
+        for (i, wt) in w.inputs(t) {
+            den[i] += wt;
+        }
+    }
+    den
+}
+
+/// Scratch of the batch sweeps: per funnel the total weight (fixed) and the weighted sum of
+/// targets or TD errors, per target class its target.
+struct BatchScratch {
+    den: Vec<f64>,
+    num: Vec<f64>,
+    targets: Vec<f64>,
+}
+
+/// One batch sweep: every class's target computed once, then one pass accumulates per funnel
+/// the weighted sum of the targets (averager) or of the TD errors (regression forms), all
+/// under the `q` of the sweep's start, then every `q_i` moves.
+fn batch_sweep(
+    w: &WeightMatrix,
+    q: &mut [f64],
+    rule: QUpdate,
+    (gamma, alpha): (f64, f64),
+    prior: Option<Prior>,
+    s: &mut BatchScratch,
+) {
+    for (c, target) in s.targets.iter_mut().enumerate() {
+        *target = w.class_target(c, q, gamma);
+    }
+    s.num.fill(prior.map_or(0.0, |p| p.count * p.value));
+    for (t, &c) in w.class.iter().enumerate() {
+        let target = s.targets[c as usize];
+        let x = if rule == QUpdate::TargetAverage {
+            target
+        } else {
+            target - w.q_input(t, q)
+        };
+        for (i, wt) in w.inputs(t) {
+            s.num[i] += wt * x;
+        }
+    }
+    for (i, qi) in q.iter_mut().enumerate() {
+        let (num, den) = (s.num[i], s.den[i]);
+        if den > 0.0 {
+            *qi += alpha
+                * match rule {
+                    QUpdate::TargetAverage => num / den - *qi,
+                    QUpdate::BatchAverage => num / den,
+                    _ => num,
+                };
+        }
+    }
+}
+
 /// Sweeps the chosen update rule over all experiences until the largest change of any `q_i`
 /// is below `tolerance` or `max_sweeps` is reached. `q` holds the initial values and receives
 /// the result. A non-finite value is an error (the previous values are left in `q`).
@@ -149,9 +275,6 @@ pub fn fit_q(
     prior: Option<Prior>,
 ) -> Result<QFitReport, FunnelError> {
     let nf = q.len();
-    let mut num = vec![0.0; nf];
-    let mut den = vec![0.0; nf];
-    let mut prev = q.to_vec();
     let mut report = QFitReport {
         sweeps: 0,
         converged: false,
@@ -170,54 +293,18 @@ pub fn fit_q(
         .fold(prior.map_or(0.0, |p| p.value.abs()), |m, r| m.max(r.abs()));
     let bound =
         1e3 * (r_max / (1.0 - gamma)).max(1.0) + q.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let prior = prior.filter(|_| rule == QUpdate::TargetAverage);
+    let mut scratch = BatchScratch {
+        den: total_weights(w, nf, prior),
+        num: vec![0.0; nf],
+        targets: vec![0.0; w.cls_reward.len()],
+    };
+    let mut prev = q.to_vec();
     for sweep in 1..=max_sweeps {
         prev.copy_from_slice(q);
         match rule {
-            QUpdate::PerSample => {
-                for t in 0..w.len() {
-                    let delta = alpha * w.td_error(t, q, gamma);
-                    let r = w.in_start[t]..w.in_start[t + 1];
-                    for (&i, wt) in w.in_idx[r.clone()].iter().zip(&w.in_w[r]) {
-                        q[i as usize] += delta * wt;
-                    }
-                }
-            }
-            QUpdate::TargetAverage | QUpdate::BatchGradient | QUpdate::BatchAverage => {
-                // One pass accumulates, per funnel, the weighted sum of the targets (averager)
-                // or of the TD errors (regression forms), with the total weight.
-                match prior {
-                    Some(p) if rule == QUpdate::TargetAverage => {
-                        num.fill(p.count * p.value);
-                        den.fill(p.count);
-                    }
-                    _ => {
-                        num.fill(0.0);
-                        den.fill(0.0);
-                    }
-                }
-                for t in 0..w.len() {
-                    let x = if rule == QUpdate::TargetAverage {
-                        w.target(t, q, gamma)
-                    } else {
-                        w.td_error(t, q, gamma)
-                    };
-                    let r = w.in_start[t]..w.in_start[t + 1];
-                    for (&i, wt) in w.in_idx[r.clone()].iter().zip(&w.in_w[r]) {
-                        num[i as usize] += wt * x;
-                        den[i as usize] += wt;
-                    }
-                }
-                for i in 0..nf {
-                    if den[i] > 0.0 {
-                        q[i] += alpha
-                            * match rule {
-                                QUpdate::TargetAverage => num[i] / den[i] - q[i],
-                                QUpdate::BatchAverage => num[i] / den[i],
-                                _ => num[i],
-                            };
-                    }
-                }
-            }
+            QUpdate::PerSample => per_sample_sweep(w, q, gamma, alpha),
+            _ => batch_sweep(w, q, rule, (gamma, alpha), prior, &mut scratch),
         }
         let mut max_change: f64 = 0.0;
         for (a, b) in q.iter().zip(&prev) {

@@ -1,6 +1,8 @@
 //! DBSCAN on small crafted sets (expected clusters worked out by hand) and properties.
 
-use funnel_core::dbscan::{BruteForce, GridIndex, Neighbours, dbscan};
+use funnel_core::dbscan::{
+    BruteForce, Clustering, GridAxis, GridIndex, Neighbours, dbscan, dbscan_points,
+};
 use proptest::prelude::*;
 
 fn one_d(points: &[f64], eps: f64, min_samples: usize) -> funnel_core::dbscan::Clustering {
@@ -172,4 +174,147 @@ proptest! {
         let coords: Vec<[f64; 2]> = pts.iter().map(|p| [p.0, p.1]).collect();
         prop_assert_eq!(&dbscan(&GridIndex::new(n, eps, |i| &coords[i][..], d), min_samples).labels, &want);
     }
+}
+
+/// `D_z` over 5-dimensional rows: `s` = the first three, `o_m` = the last two, weight `w`.
+fn d_z(a: &[f64], b: &[f64], w: f64) -> f64 {
+    let s: f64 = (0..3).map(|k| (a[k] - b[k]).powi(2)).sum::<f64>().sqrt();
+    let m: f64 = (3..5).map(|k| (a[k] - b[k]).powi(2)).sum::<f64>().sqrt();
+    s + w * m
+}
+
+/// The axes `D_z` allows, of which the first `count`.
+fn axes_of(w: f64, count: usize) -> Vec<GridAxis> {
+    (0..5)
+        .map(|coord| GridAxis {
+            coord,
+            factor: if coord < 3 { 1.0 } else { w },
+        })
+        .filter(|a| a.factor > 0.0)
+        .take(count)
+        .collect()
+}
+
+fn brute_points(flat: &[f64], eps: f64, min_samples: usize, w: f64) -> Clustering {
+    let row = |i: usize| &flat[i * 5..(i + 1) * 5];
+    dbscan(
+        &BruteForce::new(flat.len() / 5, eps, |i, j| d_z(row(i), row(j), w)),
+        min_samples,
+    )
+}
+
+/// Points around a few centres (so that clusters are dense, touch, and share grid cells),
+/// some of them repeated exactly.
+fn clustered_points() -> impl Strategy<Value = Vec<f64>> {
+    let centre = prop::collection::vec(-3.0f64..3.0, 5);
+    let centres = prop::collection::vec(centre, 1..4);
+    let offsets = prop::collection::vec(
+        (0usize..4, prop::collection::vec(-1.5f64..1.5, 5), 1usize..3),
+        1..120,
+    );
+    (centres, offsets).prop_map(|(centres, offsets)| {
+        let mut flat = Vec::new();
+        for (c, off, copies) in offsets {
+            let c = &centres[c % centres.len()];
+            for _ in 0..copies {
+                flat.extend(c.iter().zip(&off).map(|(a, b)| a + b));
+            }
+        }
+        flat
+    })
+}
+
+proptest! {
+    #[test]
+    fn points_equal_brute_force_on_uniform_points(
+        flat in prop::collection::vec(-5.0f64..5.0, 0..600),
+        eps in 0.3f64..3.0,
+        min_samples in 1usize..7,
+        w in prop::sample::select(vec![0.0, 0.5, 1.0, 3.0]),
+        count in 0usize..4,
+    ) {
+        let flat = &flat[..flat.len() / 5 * 5];
+        let got = dbscan_points(flat, 5, &axes_of(w, count), eps, min_samples, |a, b| d_z(a, b, w)).unwrap();
+        prop_assert_eq!(got, brute_points(flat, eps, min_samples, w));
+    }
+
+    #[test]
+    fn points_equal_brute_force_on_clustered_points(
+        flat in clustered_points(),
+        eps in 0.2f64..2.5,
+        min_samples in 1usize..9,
+        w in prop::sample::select(vec![0.0, 1.0, 3.0]),
+        count in 1usize..4,
+    ) {
+        let got = dbscan_points(&flat, 5, &axes_of(w, count), eps, min_samples, |a, b| d_z(a, b, w)).unwrap();
+        prop_assert_eq!(got, brute_points(&flat, eps, min_samples, w));
+    }
+}
+
+#[test]
+fn points_far_from_the_origin_or_not_finite_are_still_exact() {
+    // Keys beyond the grid's range drop the axis (brute force along it), never a neighbour;
+    // a distance that is NaN or infinite is not below eps.
+    let mut flat = Vec::new();
+    for (k, x) in [
+        1e300,
+        1e300,
+        -1e300,
+        1e12,
+        1e12 + 0.5,
+        0.0,
+        0.3,
+        0.6,
+        f64::NAN,
+        f64::INFINITY,
+        0.2,
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        flat.extend([x, 0.1 * k as f64, 0.0, 1.0, 1.0]);
+    }
+    for min_samples in 1..4 {
+        let got = dbscan_points(&flat, 5, &axes_of(1.0, 3), 1.0, min_samples, |a, b| {
+            d_z(a, b, 1.0)
+        })
+        .unwrap();
+        assert_eq!(got, brute_points(&flat, 1.0, min_samples, 1.0));
+    }
+}
+
+#[test]
+fn points_reject_bad_arguments() {
+    let flat = [0.0; 10];
+    let d = |a: &[f64], b: &[f64]| d_z(a, b, 1.0);
+    let ok = axes_of(1.0, 3);
+    assert!(dbscan_points(&flat, 0, &ok, 1.0, 3, d).is_err());
+    assert!(dbscan_points(&flat, 3, &[], 1.0, 3, d).is_err());
+    for eps in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+        assert!(dbscan_points(&flat, 5, &ok, eps, 3, d).is_err());
+    }
+    assert!(dbscan_points(&flat, 5, &ok, 1.0, 0, d).is_err());
+    let bad = [
+        vec![GridAxis {
+            coord: 5,
+            factor: 1.0,
+        }],
+        vec![GridAxis {
+            coord: 0,
+            factor: 0.0,
+        }],
+        vec![GridAxis {
+            coord: 0,
+            factor: f64::NAN,
+        }],
+        axes_of(1.0, 5).into_iter().chain(axes_of(1.0, 1)).collect(),
+    ];
+    for axes in bad {
+        assert!(
+            dbscan_points(&flat, 5, &axes, 1.0, 3, d).is_err(),
+            "{axes:?}"
+        );
+    }
+    let empty = dbscan_points(&[], 5, &ok, 1.0, 3, d).unwrap();
+    assert_eq!((empty.n_clusters, empty.labels.len()), (0, 0));
 }

@@ -133,10 +133,15 @@ proptest! {
     }
 
     #[test]
-    fn log_pdf_matches_explicit_formula(g in gaussian_strategy(3), x in prop::collection::vec(-5.0f64..5.0, 3)) {
+    fn log_pdf_matches_explicit_formula(
+        (g, x) in prop::sample::select(vec![1usize, 3, 8, 12, 20]).prop_flat_map(|d| {
+            (gaussian_strategy(d), prop::collection::vec(-5.0f64..5.0, d))
+        })
+    ) {
         // Residual check: solve Sigma y = (x - mu) by Gaussian elimination and compare
-        // (x - mu)^T y with the factor-based Mahalanobis distance.
-        let d = 3;
+        // (x - mu)^T y with the factor-based Mahalanobis distance (dimensions on either side
+        // of the unrolled paths for d <= 8 and d <= 16).
+        let d = g.dim();
         let mut m: Vec<Vec<f64>> = (0..d).map(|i| {
             let mut row: Vec<f64> = g.cov()[i * d..(i + 1) * d].to_vec();
             row.push(x[i] - g.mean()[i]);

@@ -586,4 +586,16 @@ fn greedy_values_do_not_follow_a_few_lucky_samples() {
     assert_eq!(values, greedy(0.0, 2).1);
     // With as much evidence as the other skill, the better skill wins again.
     assert_eq!(greedy(1.0, 20).0, Some(SkillId(1)));
+    // A model fitted with the prior, stripped of it, is the model fitted without it.
+    let fit = |count: f64| {
+        let cfg = FunnelParams::default()
+            .greedy_prior_count(count)
+            .check()
+            .unwrap();
+        FunnelModel::fit(&reliable_and_lucky(2), &cfg).unwrap().0
+    };
+    let stripped = fit(1.0).without_greedy_prior();
+    assert_eq!(stripped.to_ron().unwrap(), fit(0.0).to_ron().unwrap());
+    let mut scratch = QueryScratch::default();
+    assert_eq!(stripped.greedy(&z, &mut scratch).unwrap(), Some(SkillId(1)));
 }

@@ -1,6 +1,6 @@
 //! Rust errors as Python exceptions.
 
-use funnel_core::FunnelError;
+use funnel_core::{FunnelError, error_chain};
 use pyo3::PyErr;
 use pyo3::create_exception;
 use pyo3::exceptions::{PyException, PyFileNotFoundError, PyOSError, PyRuntimeError, PyValueError};
@@ -18,8 +18,8 @@ create_exception!(
 /// A model error: bad data, parameters or files are `ValueError`s.
 pub fn funnel(e: FunnelError) -> PyErr {
     match e {
-        FunnelError::Serialise { .. } => PyRuntimeError::new_err(e.to_string()),
-        e => PyValueError::new_err(e.to_string()),
+        FunnelError::Serialise { .. } => PyRuntimeError::new_err(error_chain(&e)),
+        e => PyValueError::new_err(error_chain(&e)),
     }
 }
 
@@ -30,8 +30,8 @@ pub fn recovery(e: RecoveryError) -> PyErr {
         e @ (RecoveryError::InvalidParam { .. }
         | RecoveryError::InvalidDemonstration { .. }
         | RecoveryError::Parse { .. }
-        | RecoveryError::Invalid { .. }) => PyValueError::new_err(e.to_string()),
-        e => PyRuntimeError::new_err(e.to_string()),
+        | RecoveryError::Invalid { .. }) => PyValueError::new_err(error_chain(&e)),
+        e => PyRuntimeError::new_err(error_chain(&e)),
     }
 }
 

@@ -282,9 +282,10 @@ impl PyFunnelModel {
     #[staticmethod]
     fn load(path: PathBuf) -> PyResult<Self> {
         let text = errors::read_text(&path)?;
-        FunnelModel::from_ron(&text)
-            .map(Self::new)
-            .map_err(|e| errors::value(format!("{}: {e}", path.display())))
+        FunnelModel::from_ron(&text).map(Self::new).map_err(|e| {
+            let cause = funnel_core::error_chain(&e);
+            errors::value(format!("{}: {cause}", path.display()))
+        })
     }
 
     fn __eq__(&self, other: &Bound<'_, PyAny>) -> bool {

@@ -25,7 +25,7 @@ fn fitted(
             dx: [x[3 * i], x[3 * i + 1], x[3 * i + 2]],
         })
         .collect();
-    contact_probe::fit(&samples, rank_tolerance).map_err(|e| value(e.to_string()))
+    contact_probe::fit(&samples, rank_tolerance).map_err(|e| value(funnel_core::error_chain(&e)))
 }
 
 /// The contact-mode observation `o_m = diag(A)` of the least-squares fit of
@@ -67,7 +67,7 @@ pub fn probe_perturbations(py: Python<'_>, size_cm: f64) -> PyResult<Bound<'_, P
     let config = ProbeParams::default()
         .size_cm(size_cm)
         .check()
-        .map_err(|e| value(e.to_string()))?;
+        .map_err(|e| value(funnel_core::error_chain(&e)))?;
     let p = config.perturbations();
     let flat: Vec<f64> = p.iter().flatten().copied().collect();
     to_numpy_shaped(py, &flat, (p.len(), 3))

@@ -253,9 +253,10 @@ impl PyTrainer {
     #[staticmethod]
     fn load(path: PathBuf) -> PyResult<Self> {
         let text = errors::read_text(&path)?;
-        Trainer::load(&text)
-            .map(Self)
-            .map_err(|e| value(format!("{}: {e}", path.display())))
+        Trainer::load(&text).map(Self).map_err(|e| {
+            let cause = funnel_core::error_chain(&e);
+            value(format!("{}: {cause}", path.display()))
+        })
     }
 
     fn __repr__(&self) -> String {

@@ -114,6 +114,7 @@ fn conditions() -> Vec<Condition> {
         ("greedy_prior_count=0 (paper: greedy on q)", |p| {
             funnel(p, |f| f.greedy_prior_count(0.0))
         }),
+        ("greedy_repeat_limit=3", |p| p.greedy_repeat_limit(Some(3))),
         ("greedy_prior_count=3", |p| {
             funnel(p, |f| f.greedy_prior_count(3.0))
         }),

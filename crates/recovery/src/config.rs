@@ -69,6 +69,12 @@ pub struct TrainerParams {
     /// new skill. Default 0.5 cm, half the 1 cm action noise (docs/DECISIONS.md: literal
     /// libraries held up to 7 copies of one goal, each with a few noisy samples).
     pub reuse_radius: Option<f64>,
+    /// With `Some(k)`, the greedy evaluation policy executes a skill at most `k` times from
+    /// the same region within an episode; after that it takes the next best skill the gate
+    /// allows there (or the best, if every allowed skill has had its `k`). Retries stay
+    /// possible, an endless loop on one state does not. `None` is the paper's plain
+    /// `argmax_a Q(z, a)`. Training episodes are not affected.
+    pub greedy_repeat_limit: Option<usize>,
 }
 
 impl Default for TrainerParams {
@@ -87,6 +93,7 @@ impl Default for TrainerParams {
             candidate_filter: CandidateFilter::Discounted,
             successor_weighting: SuccessorWeighting::Responsibility,
             reuse_radius: Some(0.5),
+            greedy_repeat_limit: None,
         }
     }
 }
@@ -118,6 +125,8 @@ funnel_core::builder_setters! { TrainerParams {
     successor_weighting: SuccessorWeighting,
     /// Sets `reuse_radius`.
     reuse_radius: Option<f64>,
+    /// Sets `greedy_repeat_limit`.
+    greedy_repeat_limit: Option<usize>,
 }}
 
 fn at_least_one(field: &'static str, v: usize) -> Result<(), RecoveryError> {
@@ -148,6 +157,13 @@ impl TrainerParams {
                 field: "reuse_radius",
                 value: r.to_string(),
                 reason: "must be finite and >= 0 (or None)",
+            });
+        }
+        if self.greedy_repeat_limit == Some(0) {
+            return Err(RecoveryError::InvalidParam {
+                field: "greedy_repeat_limit",
+                value: "0".into(),
+                reason: "must be >= 1 (or None)",
             });
         }
         Ok(TrainerConfig {
@@ -193,6 +209,19 @@ impl TrainerConfig {
     /// Number of checkpoints a complete run evaluates.
     pub fn checkpoints(&self) -> usize {
         self.checkpoints_after(self.params.training_episodes)
+    }
+
+    /// Units of work a complete run takes (every [`crate::Step`] but `Done`): the exploration
+    /// episodes, the initial fit, the demonstration's evaluation (with
+    /// `evaluate_demonstration`), the checkpoints' evaluations and the training episodes.
+    /// [`crate::Trainer::steps_done`] counts the same units.
+    pub fn total_steps(&self) -> usize {
+        let p = &self.params;
+        p.exploration_episodes
+            + 1
+            + usize::from(p.evaluate_demonstration)
+            + self.checkpoints()
+            + p.training_episodes
     }
 
     /// Checkpoints due once `trained` training episodes are done: one after the initial

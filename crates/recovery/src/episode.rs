@@ -2,8 +2,8 @@
 //! generation.
 
 use funnel_core::{
-    AugmentedState, Experience, FunnelModel, QueryScratch, Skill, SkillEnvironment, SkillGate,
-    SkillId, StateLayout, Terminal,
+    AugmentedState, Experience, FunnelError, FunnelModel, QueryScratch, Skill, SkillEnvironment,
+    SkillGate, SkillId, StateLayout, Terminal, Transition,
 };
 use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
@@ -70,15 +70,36 @@ impl EpisodeRecord {
     }
 }
 
-fn error_message(e: &dyn std::error::Error) -> String {
-    let mut s = e.to_string();
-    let mut src = e.source();
-    while let Some(c) = src {
-        s.push_str(": ");
-        s.push_str(&c.to_string());
-        src = c.source();
+/// The error a hook returns: anything, kept as the source of [`RecoveryError::Hook`].
+pub type HookError = Box<dyn std::error::Error + Send + Sync>;
+
+/// Sees an episode step by step, with the environment in hand: after the reset and after
+/// every skill (e.g. to take a picture, or to read what the state vector does not hold).
+/// Both methods default to doing nothing; `()` is the hook that does nothing.
+pub trait EpisodeHook<E> {
+    /// Called after the reset, with the initial state.
+    fn after_reset(&mut self, env: &mut E, z: &AugmentedState) -> Result<(), HookError> {
+        let _ = (env, z);
+        Ok(())
     }
-    s
+
+    /// Called after every skill that the environment executed and whose transition is
+    /// valid, before the episode's record and experiences take it in.
+    fn after_skill(
+        &mut self,
+        env: &mut E,
+        skill: &Skill,
+        transition: &Transition,
+    ) -> Result<(), HookError> {
+        let _ = (env, skill, transition);
+        Ok(())
+    }
+}
+
+impl<E> EpisodeHook<E> for () {}
+
+fn hook_error(step: usize, e: HookError) -> RecoveryError {
+    RecoveryError::Hook { step, source: e }
 }
 
 fn bad_state(z: &AugmentedState, layout: StateLayout) -> Option<String> {
@@ -98,41 +119,49 @@ enum StepOutcome {
     Ended,
 }
 
-/// Executes `skill` from `z`, records the experience and updates the record; ends the
-/// record on a terminal transition or an environment error.
-fn execute<E: SkillEnvironment>(
+/// Why a transition cannot be used, if it cannot.
+fn bad_transition(tr: &Transition, layout: StateLayout) -> Option<String> {
+    if let Some(msg) = bad_state(&tr.next, layout) {
+        return Some(msg);
+    }
+    if !tr.reward.is_finite() || !tr.duration.is_finite() || tr.duration < 0.0 {
+        return Some(format!(
+            "reward {} / duration {} not finite and non-negative",
+            tr.reward, tr.duration
+        ));
+    }
+    None
+}
+
+/// Executes `skill` from `z`, shows the transition to `hook`, records the experience and
+/// updates the record; ends the record on a terminal transition or an environment error.
+fn execute<E: SkillEnvironment, H: EpisodeHook<E> + ?Sized>(
     env: &mut E,
     layout: StateLayout,
     z: AugmentedState,
     skill: &Skill,
     record: &mut EpisodeRecord,
     experiences: &mut Vec<Experience>,
-) -> StepOutcome {
+    hook: &mut H,
+) -> Result<StepOutcome, RecoveryError> {
     record.skills.push(skill.id);
     let tr = match env.execute(skill) {
         Ok(tr) => tr,
         Err(e) => {
             record.end = EpisodeEnd::EnvironmentError {
-                message: format!("skill {}: {}", skill.id, error_message(&e)),
+                message: format!("skill {}: {}", skill.id, funnel_core::error_chain(&e)),
             };
-            return StepOutcome::Ended;
+            return Ok(StepOutcome::Ended);
         }
     };
-    if let Some(msg) = bad_state(&tr.next, layout) {
+    if let Some(msg) = bad_transition(&tr, layout) {
         record.end = EpisodeEnd::EnvironmentError {
             message: format!("skill {}: {msg}", skill.id),
         };
-        return StepOutcome::Ended;
+        return Ok(StepOutcome::Ended);
     }
-    if !tr.reward.is_finite() || !tr.duration.is_finite() || tr.duration < 0.0 {
-        record.end = EpisodeEnd::EnvironmentError {
-            message: format!(
-                "skill {}: reward {} / duration {} not finite and non-negative",
-                skill.id, tr.reward, tr.duration
-            ),
-        };
-        return StepOutcome::Ended;
-    }
+    hook.after_skill(env, skill, &tr)
+        .map_err(|e| hook_error(record.skills.len(), e))?;
     record.total_reward += tr.reward;
     record.duration += tr.duration;
     experiences.push(Experience {
@@ -143,7 +172,7 @@ fn execute<E: SkillEnvironment>(
         duration: tr.duration,
         terminal: tr.terminal,
     });
-    match tr.terminal {
+    Ok(match tr.terminal {
         Some(Terminal::Goal) => {
             record.end = EpisodeEnd::Goal;
             StepOutcome::Ended
@@ -153,57 +182,65 @@ fn execute<E: SkillEnvironment>(
             StepOutcome::Ended
         }
         None => StepOutcome::Continue(tr.next),
-    }
+    })
 }
 
-fn reset<E: SkillEnvironment>(
+/// Resets the environment and shows the initial state to `hook`; `None` (with the record
+/// ended) when the reset failed or its state is unusable.
+fn reset<E: SkillEnvironment, H: EpisodeHook<E> + ?Sized>(
     env: &mut E,
     layout: StateLayout,
     seed: u64,
     record: &mut EpisodeRecord,
-) -> Option<AugmentedState> {
-    match env.reset(seed) {
-        Ok(z) => match bad_state(&z, layout) {
-            None => Some(z),
-            Some(msg) => {
-                record.end = EpisodeEnd::EnvironmentError {
-                    message: format!("reset: {msg}"),
-                };
-                None
-            }
-        },
+    hook: &mut H,
+) -> Result<Option<AugmentedState>, RecoveryError> {
+    let z = match env.reset(seed) {
+        Ok(z) => z,
         Err(e) => {
             record.end = EpisodeEnd::EnvironmentError {
-                message: format!("reset: {}", error_message(&e)),
+                message: format!("reset: {}", funnel_core::error_chain(&e)),
             };
-            None
+            return Ok(None);
         }
+    };
+    if let Some(msg) = bad_state(&z, layout) {
+        record.end = EpisodeEnd::EnvironmentError {
+            message: format!("reset: {msg}"),
+        };
+        return Ok(None);
     }
+    hook.after_reset(env, &z).map_err(|e| hook_error(0, e))?;
+    Ok(Some(z))
 }
 
 /// Executes the demonstrated sequence once; it continues after errors and ends at the goal,
-/// at the time limit, or after its last skill.
-pub(crate) fn run_demonstration<E: SkillEnvironment>(
+/// at the time limit, or after its last skill. Fails only when `hook` does.
+pub fn run_demonstration<E, H>(
     env: &mut E,
     demonstration: &[Skill],
     phase: Phase,
     episode: usize,
     env_seed: u64,
     experiences: &mut Vec<Experience>,
-) -> EpisodeRecord {
+    hook: &mut H,
+) -> Result<EpisodeRecord, RecoveryError>
+where
+    E: SkillEnvironment,
+    H: EpisodeHook<E> + ?Sized,
+{
     let layout = env.layout();
     let mut record = EpisodeRecord::new(phase, episode);
-    let Some(mut z) = reset(env, layout, env_seed, &mut record) else {
-        return record;
+    let Some(mut z) = reset(env, layout, env_seed, &mut record, hook)? else {
+        return Ok(record);
     };
     for skill in demonstration {
-        match execute(env, layout, z, skill, &mut record, experiences) {
+        match execute(env, layout, z, skill, &mut record, experiences, hook)? {
             StepOutcome::Continue(next) => z = next,
-            StepOutcome::Ended => return record,
+            StepOutcome::Ended => return Ok(record),
         }
     }
     record.end = EpisodeEnd::SequenceEnd;
-    record
+    Ok(record)
 }
 
 /// Skill generation inside a training episode.
@@ -220,8 +257,13 @@ pub(crate) struct Generation<'a> {
 /// How a policy episode selects skills.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(crate) enum Selection {
-    /// `argmax_a Q(z, a)` over the skills the model's gate allows.
-    Greedy,
+    /// `argmax_a Q(z, a)` over the skills the model's gate allows; with a repeat limit `k`,
+    /// a skill already executed `k` times from the current region in this episode is passed
+    /// over for the next best, unless every allowed skill has been.
+    Greedy {
+        /// `TrainerParams::greedy_repeat_limit`.
+        repeat_limit: Option<usize>,
+    },
     /// The model's softmax over the skills its gate allows.
     Softmax,
     /// Softmax over every skill with a funnel, each valued with the paper's normalised
@@ -229,11 +271,67 @@ pub(crate) enum Selection {
     SoftmaxAll,
 }
 
+/// How often each skill was executed from each region in the current episode.
+#[derive(Default)]
+struct RepeatCounts {
+    counts: Vec<(usize, SkillId, usize)>,
+}
+
+impl RepeatCounts {
+    fn get(&self, region: usize, skill: SkillId) -> usize {
+        self.counts
+            .iter()
+            .find(|(r, s, _)| *r == region && *s == skill)
+            .map_or(0, |c| c.2)
+    }
+
+    fn bump(&mut self, region: usize, skill: SkillId) {
+        match self
+            .counts
+            .iter_mut()
+            .find(|(r, s, _)| *r == region && *s == skill)
+        {
+            Some(c) => c.2 += 1,
+            None => self.counts.push((region, skill, 1)),
+        }
+    }
+}
+
+/// The greedy choice under a repeat limit: the best allowed skill that was executed fewer
+/// than `limit` times from the current region in this episode, or the best allowed skill if
+/// every one was. Ties go to the first skill, as in [`FunnelModel::greedy`].
+fn greedy_with_limit(
+    model: &FunnelModel,
+    z: &AugmentedState,
+    limit: usize,
+    counts: &mut RepeatCounts,
+    scratch: &mut QueryScratch,
+) -> Result<Option<SkillId>, FunnelError> {
+    let region = model.current_region(z, scratch)?;
+    let values = model.greedy_values(z, scratch)?;
+    let better = |best: Option<(SkillId, f64)>, v: f64| best.is_none_or(|(_, b)| v > b);
+    let (mut fresh, mut any) = (None, None);
+    for &(s, v) in values {
+        if better(any, v) {
+            any = Some((s, v));
+        }
+        if counts.get(region, s) < limit && better(fresh, v) {
+            fresh = Some((s, v));
+        }
+    }
+    let pick = fresh.or(any).map(|(s, _)| s);
+    if let Some(s) = pick {
+        counts.bump(region, s);
+    }
+    Ok(pick)
+}
+
 /// Runs a policy episode: each step, with probability `p_gen` (when `generation` is given)
 /// the heuristic proposes a recovery skill which is added to `library` and executed;
-/// otherwise, or when it proposes nothing, the policy selects a skill.
+/// otherwise, or when it proposes nothing, the policy selects a skill. `hook` sees every
+/// step; the episode fails with [`RecoveryError::Hook`] when it does.
 #[allow(clippy::too_many_arguments)]
-pub(crate) fn run_policy<E: SkillEnvironment>(
+pub(crate) fn run_policy<E: SkillEnvironment, H: EpisodeHook<E> + ?Sized>(
     env: &mut E,
     model: &FunnelModel,
     library: &mut SkillLibrary,
@@ -246,11 +344,13 @@ pub(crate) fn run_policy<E: SkillEnvironment>(
     rng: &mut ChaCha8Rng,
     scratch: &mut QueryScratch,
     experiences: &mut Vec<Experience>,
+    hook: &mut H,
 ) -> Result<EpisodeRecord, RecoveryError> {
     let layout = env.layout();
     let start = experiences.len();
     let mut record = EpisodeRecord::new(phase, episode);
-    let Some(mut z) = reset(env, layout, env_seed, &mut record) else {
+    let mut counts = RepeatCounts::default();
+    let Some(mut z) = reset(env, layout, env_seed, &mut record, hook)? else {
         return Ok(record);
     };
     for _ in 0..max_steps {
@@ -285,7 +385,10 @@ pub(crate) fn run_policy<E: SkillEnvironment>(
             Some(id) => id,
             None => {
                 let pick = match selection {
-                    Selection::Greedy => model.greedy(&z, scratch)?,
+                    Selection::Greedy { repeat_limit: None } => model.greedy(&z, scratch)?,
+                    Selection::Greedy {
+                        repeat_limit: Some(k),
+                    } => greedy_with_limit(model, &z, k, &mut counts, scratch)?,
                     Selection::Softmax => model.sample(&z, rng, scratch)?,
                     Selection::SoftmaxAll => {
                         let values = model.q_values_with(&z, SkillGate::Literal, scratch)?;
@@ -302,7 +405,7 @@ pub(crate) fn run_policy<E: SkillEnvironment>(
             what: "model",
             reason: format!("the model selected skill {id}, which is not in the library"),
         })?;
-        match execute(env, layout, z, skill, &mut record, experiences) {
+        match execute(env, layout, z, skill, &mut record, experiences, hook)? {
             StepOutcome::Continue(next) => z = next,
             StepOutcome::Ended => return Ok(record),
         }

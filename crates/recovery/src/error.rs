@@ -32,7 +32,7 @@ pub enum RecoveryError {
     },
     /// Learning or querying the funnel model failed (the source says which parameter to
     /// change).
-    #[error("funnel model: {0}")]
+    #[error("funnel model")]
     Model(#[from] FunnelError),
     /// Exploration produced no experience at all (every reset or first skill failed).
     #[error(
@@ -58,6 +58,14 @@ pub enum RecoveryError {
     Factory {
         /// The factory's error, with its source chain.
         message: String,
+    },
+    /// An [`crate::EpisodeHook`] failed; the episode was abandoned.
+    #[error("episode hook failed at step {step} (0 = after the reset)")]
+    Hook {
+        /// Skills executed when it failed.
+        step: usize,
+        /// The hook's error.
+        source: crate::HookError,
     },
     /// A saved run or skill library parsed but is inconsistent.
     #[error("invalid {what}: {reason}")]

@@ -12,7 +12,7 @@ pub mod toy;
 mod trainer;
 
 pub use config::{EvaluationPolicy, TrainerConfig, TrainerParams, TrainingSelection};
-pub use episode::{EpisodeEnd, EpisodeRecord};
+pub use episode::{EpisodeEnd, EpisodeHook, EpisodeRecord, HookError, run_demonstration};
 pub use error::RecoveryError;
 pub use graph::{Node, SuccessorGraph, SuccessorWeighting};
 pub use heuristic::{Candidate, CandidateFilter, CandidateReport, Proposal, Rejection};

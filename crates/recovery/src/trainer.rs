@@ -6,17 +6,19 @@ use funnel_core::{
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::episode::{Generation, Selection, run_demonstration, run_policy};
+use crate::episode::{Generation, Selection, run_policy};
 use crate::error::{parse_error, ser_error};
 use crate::heuristic::CandidateReport;
 use crate::seed::episode_streams;
 use crate::{
-    EpisodeRecord, EvaluationPolicy, Phase, RecoveryError, SkillLibrary, SuccessorGraph,
-    TrainerConfig, TrainingSelection,
+    EpisodeHook, EpisodeRecord, EvaluationPolicy, Phase, RecoveryError, SkillLibrary,
+    SuccessorGraph, TrainerConfig, TrainingSelection, run_demonstration,
 };
 
-/// Version of the run file format written by [`Trainer::save`].
-pub const RUN_FORMAT_VERSION: u32 = 1;
+/// Version of the run file format written by [`Trainer::save`]. [`Trainer::load`] also reads
+/// version 1, which predates `greedy_repeat_limit`: its runs evaluated without the limit, and
+/// are resumed that way.
+pub const RUN_FORMAT_VERSION: u32 = 2;
 
 /// The next unit of work of a run, in the order they happen.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -398,7 +400,8 @@ impl Trainer {
                     episode,
                     env_seed,
                     &mut self.experiences,
-                );
+                    &mut (),
+                )?;
                 observer.observe(&Event::EpisodeFinished { record: &record });
                 self.exploration.push(record);
             }
@@ -494,6 +497,7 @@ impl Trainer {
             &mut rng,
             &mut scratch,
             &mut experiences,
+            &mut (),
         );
         let record = match record {
             Ok(r) => r,
@@ -551,54 +555,67 @@ impl Trainer {
         E: SkillEnvironment,
         F: Fn() -> Result<E, E::Error> + Sync,
     {
-        let cfg = &self.config;
-        let selection = match cfg.evaluation_policy {
-            EvaluationPolicy::Greedy => Selection::Greedy,
-            EvaluationPolicy::Softmax => Selection::Softmax,
-        };
-        let episodes = (0..cfg.evaluation_episodes)
+        let episodes = (0..self.config.evaluation_episodes)
             .into_par_iter()
             .map_init(
-                || {
-                    (
-                        factory(),
-                        self.library.clone(),
-                        QueryScratch::default(),
-                        Vec::new(),
-                    )
-                },
-                |(env, library, scratch, experiences), e| {
+                || (factory(), self.library.clone(), QueryScratch::default()),
+                |(env, library, scratch), e| {
                     let env = env.as_mut().map_err(|err| factory_error(&*err))?;
-                    let (env_seed, mut rng) = episode_streams(cfg.seed, phase, e);
-                    experiences.clear();
-                    match model {
-                        None => Ok(run_demonstration(
-                            env,
-                            library.demonstration(),
-                            phase,
-                            e,
-                            env_seed,
-                            experiences,
-                        )),
-                        Some(model) => run_policy(
-                            env,
-                            model,
-                            library,
-                            None,
-                            selection,
-                            cfg.max_steps,
-                            phase,
-                            e,
-                            env_seed,
-                            &mut rng,
-                            scratch,
-                            experiences,
-                        ),
-                    }
+                    let run = EvaluationRun {
+                        model,
+                        seed: self.config.seed,
+                        config: &self.config,
+                        phase,
+                    };
+                    evaluation_episode(env, &run, library, e, scratch, &mut ())
                 },
             )
             .collect::<Result<Vec<_>, _>>()?;
         Ok(Evaluation { episodes })
+    }
+
+    /// Runs evaluation episode `episode` of checkpoint `checkpoint` again, exactly as the
+    /// trainer ran it (same environment seed and policy stream), with `model` frozen, the
+    /// skills of `library` and the evaluation settings of `config` (this run's, or a copy
+    /// with other evaluation settings, e.g. `greedy_repeat_limit`, to evaluate the same
+    /// model under another policy); episode indices beyond the run's `evaluation_episodes`
+    /// are fresh episodes of the same stream. `hook` sees every step.
+    ///
+    /// # Errors
+    /// [`RecoveryError::Hook`] when the hook fails, or a model that selects no skill or a
+    /// skill the library lacks ([`RecoveryError::Invalid`]).
+    #[allow(clippy::too_many_arguments)]
+    pub fn replay_evaluation<E, H>(
+        &self,
+        env: &mut E,
+        model: &FunnelModel,
+        library: &mut SkillLibrary,
+        config: &TrainerConfig,
+        checkpoint: usize,
+        episode: usize,
+        hook: &mut H,
+    ) -> Result<EpisodeRecord, RecoveryError>
+    where
+        E: SkillEnvironment,
+        H: EpisodeHook<E> + ?Sized,
+    {
+        let run = EvaluationRun {
+            model: Some(model),
+            seed: self.config.seed,
+            config,
+            phase: Phase::Evaluation { checkpoint },
+        };
+        let mut scratch = QueryScratch::default();
+        evaluation_episode(env, &run, library, episode, &mut scratch, hook)
+    }
+
+    /// Units of work done so far, counted as [`TrainerConfig::total_steps`] counts them.
+    pub fn steps_done(&self) -> usize {
+        self.exploration.len()
+            + usize::from(self.model.is_some())
+            + usize::from(self.demonstration.is_some())
+            + self.checkpoints.len()
+            + self.training.len()
     }
 
     /// The whole run state as RON text: configuration, library, experiences, model and all
@@ -624,12 +641,16 @@ impl Trainer {
     /// Loads a run written by [`Trainer::save`]; everything is validated and the successor
     /// graph is recomputed from the model and the experiences.
     pub fn load(text: &str) -> Result<Self, RecoveryError> {
-        let file: RunFile = ron::from_str(text).map_err(|e| parse_error("run state", e))?;
-        if file.format_version != RUN_FORMAT_VERSION {
-            return Err(internal(&format!(
-                "format version {}, this build reads {RUN_FORMAT_VERSION}",
-                file.format_version
-            )));
+        let mut file: RunFile = ron::from_str(text).map_err(|e| parse_error("run state", e))?;
+        match file.format_version {
+            1 => file.params.greedy_repeat_limit = None,
+            RUN_FORMAT_VERSION => {}
+            v => {
+                return Err(internal(&format!(
+                    "format version {v}, this build reads 1 and {RUN_FORMAT_VERSION}: \
+                     written by a newer build, read it with that build"
+                )));
+            }
         }
         let config = file.params.check()?;
         file.library.validate()?;
@@ -688,14 +709,69 @@ impl Trainer {
     }
 }
 
+/// What a frozen evaluation runs: the demonstration (no model) or `config`'s evaluation
+/// policy on `model`, with the random streams of run `seed` in `phase`.
+struct EvaluationRun<'a> {
+    model: Option<&'a FunnelModel>,
+    seed: u64,
+    config: &'a TrainerConfig,
+    phase: Phase,
+}
+
+/// One frozen evaluation episode.
+fn evaluation_episode<E, H>(
+    env: &mut E,
+    run: &EvaluationRun<'_>,
+    library: &mut SkillLibrary,
+    episode: usize,
+    scratch: &mut QueryScratch,
+    hook: &mut H,
+) -> Result<EpisodeRecord, RecoveryError>
+where
+    E: SkillEnvironment,
+    H: EpisodeHook<E> + ?Sized,
+{
+    let mut experiences = Vec::new();
+    let (env_seed, mut rng) = episode_streams(run.seed, run.phase, episode);
+    let phase = run.phase;
+    let Some(model) = run.model else {
+        return run_demonstration(
+            env,
+            library.demonstration(),
+            phase,
+            episode,
+            env_seed,
+            &mut experiences,
+            hook,
+        );
+    };
+    let cfg = run.config;
+    let selection = match cfg.evaluation_policy {
+        EvaluationPolicy::Greedy => Selection::Greedy {
+            repeat_limit: cfg.greedy_repeat_limit,
+        },
+        EvaluationPolicy::Softmax => Selection::Softmax,
+    };
+    run_policy(
+        env,
+        model,
+        library,
+        None,
+        selection,
+        cfg.max_steps,
+        phase,
+        episode,
+        env_seed,
+        &mut rng,
+        scratch,
+        &mut experiences,
+        hook,
+    )
+}
+
 /// [`RecoveryError::Factory`] with the error's whole source chain.
 fn factory_error(e: &(dyn std::error::Error + 'static)) -> RecoveryError {
-    let mut message = e.to_string();
-    let mut source = e.source();
-    while let Some(s) = source {
-        message.push_str(": ");
-        message.push_str(&s.to_string());
-        source = s.source();
+    RecoveryError::Factory {
+        message: funnel_core::error_chain(e),
     }
-    RecoveryError::Factory { message }
 }

@@ -7,8 +7,7 @@
 //! ```
 
 use funnel_core::{
-    AugmentedState, Experience, FunnelModel, FunnelParams, RecoveryRule, Skill, SkillId,
-    SkillOrigin, Terminal,
+    AugmentedState, Experience, FunnelModel, FunnelParams, RecoveryRule, SkillId, Terminal,
 };
 use recovery::heuristic::{candidates, propose};
 use recovery::{
@@ -21,17 +20,11 @@ const B: [f64; 2] = [20.0, 0.0];
 const E: [f64; 2] = [20.0, 8.0];
 const G: [f64; 2] = [30.0, 0.0];
 
-/// Deterministic jitter in [-0.1, 0.1] cm.
-fn jit(k: usize, i: usize) -> f64 {
-    ((k * 7 + i * 3) % 5) as f64 * 0.05 - 0.1
-}
+mod common;
+use common::{jit, jittered};
 
 fn z(p: [f64; 2], k: usize, i: usize) -> AugmentedState {
-    AugmentedState::new(
-        vec![p[0] + jit(k, i), p[1] + jit(k, i + 1)],
-        vec![],
-        vec![1.0 + jit(k, i + 2) * 0.1],
-    )
+    AugmentedState::new(jittered(p, k, i), vec![], vec![1.0 + jit(k, i + 2) * 0.1])
 }
 
 fn exp(
@@ -122,18 +115,7 @@ fn fixture(direct: bool, weighting: SuccessorWeighting) -> Fixture {
 }
 
 fn library(n: u32) -> SkillLibrary {
-    let goals = [A, B, G, B];
-    SkillLibrary::from_demonstration(
-        (0..n as usize)
-            .map(|k| Skill {
-                id: SkillId(k as u32),
-                goal: goals[k].to_vec(),
-                gripper: None,
-                origin: SkillOrigin::Demonstration { index: k },
-            })
-            .collect(),
-    )
-    .unwrap()
+    common::library(&[A, B, G, B][..n as usize])
 }
 
 #[test]

@@ -476,3 +476,26 @@ fn a_failing_factory_is_a_typed_error() {
     assert!(err.to_string().contains("factory"), "{err}");
     assert_eq!(t.exploration().len(), 30);
 }
+
+/// The steps a run takes are the steps its configuration counts, with and without the
+/// demonstration's evaluation, and `steps_done` follows them one by one.
+#[test]
+fn total_steps_counts_every_step_of_a_run() {
+    for demo in [true, false] {
+        let mut p = params(5);
+        p.training_episodes = 3;
+        p.checkpoint_every = 2;
+        p.evaluation_episodes = 2;
+        p.evaluate_demonstration = demo;
+        let mut t = trainer(p);
+        let total = t.config().total_steps();
+        let mut steps = 0;
+        while t.next_step() != Step::Done {
+            assert_eq!(t.steps_done(), steps);
+            t.step(&mut ToyEnv::default(), &ToyEnv::factory, &mut NoObserver)
+                .unwrap();
+            steps += 1;
+        }
+        assert_eq!((t.steps_done(), steps), (total, total), "demo {demo}");
+    }
+}

@@ -108,18 +108,18 @@ pub struct SkillParams {
     pub stall_press_cm: f64,
     /// Also hold with the bounded push when the skill ran its whole line and settled while
     /// still blocked in contact short of its goal (lag above `stall_lag_cm`). Default true.
-    /// With `false` (the earlier behaviour) such a skill keeps pulling towards its goal at the
-    /// controller's full force, and the probe's small perturbations can free the end-effector
-    /// after its state was recorded: the next skill then starts centimetres away from it
-    /// (up to 9.6 cm seen in a Maze filmstrip, docs/SIMULATION.md).
+    /// With `false` such a skill keeps pulling towards its goal at the controller's full
+    /// force, and the probe's small perturbations can free the end-effector after its state
+    /// was recorded: the next skill then starts centimetres away from it (up to 9.6 cm seen
+    /// in a Maze filmstrip, docs/DECISIONS.md, section 15).
     #[serde(default = "yes")]
     pub press_when_settled_blocked: bool,
     /// A skill (and each settle of the probe) also waits for the gripper's fingers to come
     /// to rest below `settle_speed_cm_s`, as a real gripper's blocking command does, so that
     /// the state after a grasp is read with the fingers closed, not on their way. Default
-    /// true; `false` settles on the end-effector alone (the earlier behaviour: after a
-    /// grasp without palm motion the state was read with the fingers 0.9 cm short of the
-    /// bar, docs/DECISIONS.md section 16).
+    /// true; `false` settles on the end-effector alone, so after a grasp without palm
+    /// motion the state is read with the fingers still 0.9 cm short of the bar
+    /// (docs/DECISIONS.md, section 16).
     #[serde(default = "yes")]
     pub settle_gripper: bool,
 }

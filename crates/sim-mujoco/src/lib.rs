@@ -18,7 +18,7 @@ pub use reward::{DistanceUnit, TimeBudget, reward};
 pub use robot::{FloatingEe, FloatingParams, Robot, Sawyer, SawyerParams};
 pub use world::{
     GripperCommand, GripperReading, Health, Observation, Pose, ProbeOutcome, Skill, SkillOutcome,
-    State, Stop, World,
+    State, StepTally, Stop, World,
 };
 
 /// MuJoCo's version string (the linked library's).

@@ -103,7 +103,8 @@ impl State {
 /// The augmented state `z = <s, o_m>` after a probe.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Observation {
-    /// The state `s` (before the probe; the probe returns to it).
+    /// The state `s` (before the probe; the probe goes back to it, in contact only
+    /// approximately: docs/TASKS.md, "Not done yet").
     pub state: State,
     /// The contact-mode observation `o_m = diag(A)`, dimensionless.
     pub mode: Vec3,
@@ -180,6 +181,42 @@ pub struct ProbeOutcome {
     pub steps: u64,
 }
 
+/// Physics steps by what they were for, counted since the world was built (a reset does not
+/// clear them): where the simulated time of a run goes.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct StepTally {
+    /// Steps moving along a skill's straight line (up to its end or a stall).
+    pub motion: u64,
+    /// Steps settling at the end of a skill.
+    pub settle: u64,
+    /// Steps inside the contact probe (each perturbation settled out and back).
+    pub probe: u64,
+}
+
+impl StepTally {
+    /// All steps.
+    pub fn total(&self) -> u64 {
+        self.motion + self.settle + self.probe
+    }
+
+    /// What `self` has on top of `earlier` (a tally taken before).
+    pub fn since(&self, earlier: &StepTally) -> StepTally {
+        StepTally {
+            motion: self.motion.saturating_sub(earlier.motion),
+            settle: self.settle.saturating_sub(earlier.settle),
+            probe: self.probe.saturating_sub(earlier.probe),
+        }
+    }
+}
+
+/// What the steps being taken are for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum StepKind {
+    Motion,
+    Settle,
+    Probe,
+}
+
 /// A MuJoCo model and data, one robot under impedance control, and the skill machinery.
 ///
 /// Every random draw comes from the generator passed to [`World::execute`]; the world holds
@@ -199,6 +236,8 @@ pub struct World<R: Robot> {
     ee: EeState,
     diverged: bool,
     steps: u64,
+    tally: StepTally,
+    kind: StepKind,
     record: Option<Vec<f64>>,
 }
 
@@ -391,6 +430,8 @@ impl<R: Robot> World<R> {
             ee: EeState::default(),
             diverged: false,
             steps: 0,
+            tally: StepTally::default(),
+            kind: StepKind::Settle,
             record: None,
         };
         world.reset();
@@ -427,6 +468,7 @@ impl<R: Robot> World<R> {
         };
         self.diverged = false;
         self.steps = 0;
+        self.kind = StepKind::Settle;
     }
 
     /// The validated configuration.
@@ -463,6 +505,11 @@ impl<R: Robot> World<R> {
     /// Physics steps since the last reset.
     pub fn steps(&self) -> u64 {
         self.steps
+    }
+
+    /// Physics steps by purpose since the world was built.
+    pub fn step_tally(&self) -> StepTally {
+        self.tally
     }
 
     /// Whether a divergence is waiting for a reset.
@@ -570,6 +617,11 @@ impl<R: Robot> World<R> {
         }
         self.data.step2();
         self.steps += 1;
+        match self.kind {
+            StepKind::Motion => self.tally.motion += 1,
+            StepKind::Settle => self.tally.settle += 1,
+            StepKind::Probe => self.tally.probe += 1,
+        }
         match self.divergence() {
             None => Ok(()),
             Some(kind) => {
@@ -739,6 +791,7 @@ impl<R: Robot> World<R> {
         let mut stalled_for = 0;
         let mut taken = 0u64;
 
+        self.kind = StepKind::Motion;
         for i in 1..=line_steps {
             if taken >= budget_steps {
                 stop = Stop::TimedOut;
@@ -767,6 +820,7 @@ impl<R: Robot> World<R> {
                 stalled_for = 0;
             }
         }
+        self.kind = StepKind::Settle;
         if stop == Stop::Settled {
             let left = budget_steps.saturating_sub(taken);
             let (n, settled) = self.settle(left)?;
@@ -836,7 +890,10 @@ impl<R: Robot> World<R> {
         let t0 = self.data.time();
         let steps0 = self.steps;
         let config = self.config.probe().clone();
-        let result = contact_probe::probe(&mut Prober { world: self }, &config)?;
+        self.kind = StepKind::Probe;
+        let result = contact_probe::probe(&mut Prober { world: self }, &config);
+        self.kind = StepKind::Settle;
+        let result = result?;
         Ok(ProbeOutcome {
             result,
             duration_s: self.data.time() - t0,

@@ -5,8 +5,8 @@
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use sim_mujoco::{
-    FloatingEe, FloatingParams, Robot, Sawyer, SawyerParams, SimError, SimParams, Skill, Stop,
-    World,
+    FloatingEe, FloatingParams, Robot, Sawyer, SawyerParams, SimError, SimParams, Skill, StepTally,
+    Stop, World,
 };
 
 /// Free-space goals are reached within this distance, cm (measured: 0.002 floating, 0.006
@@ -218,7 +218,8 @@ fn yaw_goal_is_reached<R: Robot>(mut w: World<R>) {
 }
 
 /// Noisy episodes into the wall and back stay healthy, and the applied generalized forces stay
-/// bounded (a contact once drove the arm unstable when only the force part was saturated).
+/// bounded (fails if a contact drives the arm unstable, as one can when only the force part
+/// is saturated).
 fn noisy_wall_episodes_stay_bounded<R: Robot>(make: fn() -> World<R>) {
     let mut w = make();
     for seed in 0..4 {
@@ -241,6 +242,40 @@ fn noisy_wall_episodes_stay_bounded<R: Robot>(make: fn() -> World<R>) {
     }
 }
 
+/// The step tally splits every physics step into motion, settling and probing: a free skill
+/// has both motion and settling, a stalled one settles nothing, and a probe only probes.
+fn steps_are_tallied_by_purpose<R: Robot>(make: fn() -> World<R>) {
+    let mut w = make();
+    assert_eq!(w.step_tally(), StepTally::default());
+    let free = w.execute_exact(&Skill::to([0.0, 4.0, 0.0]), 60.0).unwrap();
+    let t1 = w.step_tally();
+    assert_eq!(t1.total(), free.steps, "{}", R::KIND);
+    assert!(
+        t1.motion > 0 && t1.settle > 0 && t1.probe == 0,
+        "{}: {t1:?}",
+        R::KIND
+    );
+    let probe = w.probe().unwrap();
+    let t2 = w.step_tally().since(&t1);
+    assert_eq!(
+        (t2.motion, t2.settle, t2.probe),
+        (0, 0, probe.steps),
+        "{}",
+        R::KIND
+    );
+    w.reset();
+    let t3 = w.step_tally();
+    let wall = w.execute_exact(&Skill::to([10.0, 0.0, 0.0]), 60.0).unwrap();
+    assert_eq!(wall.stop, Stop::Stalled);
+    let t4 = w.step_tally().since(&t3);
+    assert_eq!(
+        (t4.motion, t4.settle),
+        (wall.steps, 0),
+        "{}: {t4:?}",
+        R::KIND
+    );
+}
+
 macro_rules! both_robots {
     ($($name:ident => $body:expr;)*) => {
         mod floating {
@@ -259,6 +294,7 @@ both_robots! {
     free_space => |make: fn() -> World<_>| free_space_skill_reaches_goal(make());
     wall => |make: fn() -> World<_>| skill_into_wall_stops_and_probe_shows_it(make());
     determinism => same_seed_same_trajectory_after_reset;
+    step_tally => steps_are_tallied_by_purpose;
     divergence => divergence_is_an_error_and_reset_recovers;
     budget => |make: fn() -> World<_>| budget_cuts_a_skill_short(make());
     yaw => |make: fn() -> World<_>| yaw_goal_is_reached(make());

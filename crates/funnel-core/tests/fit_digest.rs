@@ -1,0 +1,195 @@
+//! The fitted model on the synthetic chain is bit-for-bit what it has always been.
+//!
+//! Each case fits a model and hashes (FNV-1a, 64 bits) everything it holds: the model's RON
+//! text (every region's mean and covariance, every funnel's reward, `q` and `q_greedy`,
+//! printed in round-trip precision), the fit report, and Algorithm 1's regions (mean,
+//! covariance, log-determinant and member list of each). The expected digests were computed
+//! with the code of commit 49f531a, before the clustering, the log-density and the value
+//! iteration were made faster; the project's committed experiment results depend on these
+//! models staying the same.
+
+use funnel_core::algorithm1::algorithm1;
+use funnel_core::synthetic::ChainSpec;
+use funnel_core::{FunnelModel, FunnelParams, QUpdate, SkillGate, validate_experiences};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+fn fnv1a(hash: &mut u64, bytes: &[u8]) {
+    for &b in bytes {
+        *hash ^= u64::from(b);
+        *hash = hash.wrapping_mul(0x0100_0000_01b3);
+    }
+}
+
+/// Digest of the model fitted to `n` experiences of `spec` (seed `n`, as in the bench), or
+/// of the error if the fit fails.
+fn digest(spec: ChainSpec, n: usize, params: FunnelParams) -> u64 {
+    let data = spec.experiences(n, &mut ChaCha8Rng::seed_from_u64(n as u64));
+    let cfg = params.check().unwrap();
+    let mut h = 0xcbf2_9ce4_8422_2325;
+    let (model, report) = match FunnelModel::fit(&data, &cfg) {
+        Ok(fitted) => fitted,
+        Err(e) => {
+            fnv1a(&mut h, e.to_string().as_bytes());
+            return h;
+        }
+    };
+    let layout = validate_experiences(&data, None).unwrap();
+    let a1 = algorithm1(&data, layout, &cfg).unwrap();
+    fnv1a(&mut h, model.to_ron().unwrap().as_bytes());
+    fnv1a(&mut h, format!("{report:?}").as_bytes());
+    for (g, members) in &a1.regions {
+        let (mean, cov, log_det) = (g.mean(), g.cov(), g.log_det());
+        fnv1a(
+            &mut h,
+            format!("{mean:?}{cov:?}{log_det:?}{members:?}").as_bytes(),
+        );
+    }
+    fnv1a(
+        &mut h,
+        format!("{:?}{:?}", a1.funnels, a1.report).as_bytes(),
+    );
+    h
+}
+
+/// The configurations: (name, task, parameters). Besides the paper's parameters with and
+/// without contact modes: DBSCAN's radius and density, the task's shape and the mode
+/// weight, the value rules, the gate and the weights.
+fn cases() -> Vec<(&'static str, ChainSpec, FunnelParams)> {
+    let chain = ChainSpec::default();
+    let flat = ChainSpec {
+        skills: 4,
+        pose_dim: 2,
+        object_dim: 0,
+        mode_dim: 2,
+        error_rate: 0.35,
+        noise: 0.8,
+    };
+    let wide = ChainSpec {
+        skills: 6,
+        pose_dim: 1,
+        object_dim: 2,
+        mode_dim: 4,
+        error_rate: 0.1,
+        noise: 1.5,
+    };
+    let p = FunnelParams::default;
+    let gradient = p().q_update(QUpdate::BatchGradient);
+    vec![
+        ("paper", chain, p()),
+        ("no modes", chain, p().use_contact_modes(false)),
+        ("eps 0.7", chain, p().eps_s(0.7)),
+        (
+            "eps 2.5, min_samples 1",
+            chain,
+            p().eps_s(2.5).min_samples(1),
+        ),
+        ("min_samples 8", chain, p().min_samples(8)),
+        ("eps 4, min_samples 5", chain, p().eps_s(4.0).min_samples(5)),
+        ("flat", flat, p()),
+        ("wide", wide, p()),
+        ("flat, w 3", flat, p().mode_distance_weight(3.0).eps_s(1.5)),
+        ("wide, w 0", wide, p().mode_distance_weight(0.0).eps_s(1.5)),
+        ("batch average", chain, p().q_update(QUpdate::BatchAverage)),
+        (
+            "batch gradient",
+            chain,
+            gradient.clone().alpha(0.002).max_sweeps(500),
+        ),
+        ("diverging", chain, gradient),
+        (
+            "per sample",
+            chain,
+            p().q_update(QUpdate::PerSample).alpha(0.05).max_sweeps(300),
+        ),
+        ("literal gate", chain, p().gate(SkillGate::Literal)),
+        ("greedy prior 0", chain, p().greedy_prior_count(0.0)),
+        (
+            "greedy prior 5, gamma 0.8",
+            chain,
+            p().greedy_prior_count(5.0).gamma(0.8),
+        ),
+        ("no weight floor", chain, p().weight_floor(0.0)),
+        ("no novelty", chain, p().novelty(false)),
+    ]
+}
+
+/// Fits every case to `n` experiences and fails listing each digest that differs from `want`.
+fn check_all(n: usize, want: &[u64]) {
+    let cases = cases();
+    assert_eq!(cases.len(), want.len());
+    let wrong: Vec<String> = cases
+        .into_iter()
+        .zip(want)
+        .filter_map(|((name, spec, params), &want)| {
+            let got = digest(spec, n, params);
+            (got != want).then(|| format!("{name}: {got:#018x}, expected {want:#018x}"))
+        })
+        .collect();
+    assert!(
+        wrong.is_empty(),
+        "the fitted models changed ({n} experiences): {wrong:#?}"
+    );
+}
+
+#[test]
+fn every_case_at_800_experiences() {
+    check_all(
+        800,
+        &[
+            0xf136_dfbc_eec8_1ff8,
+            0x08b8_5ae2_271a_ca7a,
+            0xd83c_02f5_3dd8_6173,
+            0xe162_106f_3bb0_82a7,
+            0x16b5_3a1f_9f14_5a82,
+            0x508b_a162_a563_6923,
+            0x0aaf_2f89_5dfd_2da9,
+            0x4a1b_5263_9224_7f05,
+            0xb261_dbab_9886_18c5,
+            0xb572_f6b5_462d_93ed,
+            0xf889_7563_84e8_95c1,
+            0x3dca_7170_0106_4df9,
+            0xb7f3_0f9c_ffa7_02a2,
+            0x6c1c_3a6a_3404_f725,
+            0x9ca0_ead5_8cfc_06c5,
+            0x988a_9a1b_caf2_399e,
+            0x5a7f_6a2e_2daa_c80b,
+            0x31b4_75f6_4643_46fd,
+            0x89be_b4c8_8770_1325,
+        ],
+    );
+}
+
+/// Ten thousand experiences a case, and the bench's largest size. Slow without
+/// optimisation: `cargo test --release -p funnel-core --test fit_digest -- --ignored`.
+#[test]
+#[ignore]
+fn every_case_at_10k_experiences_and_100k() {
+    check_all(
+        10_000,
+        &[
+            0x536a_a1a4_bb20_6fb1,
+            0xdad1_0c05_ed90_e113,
+            0xf6ec_226a_9389_325e,
+            0x1975_5e09_dfb0_e71c,
+            0x7970_ef9a_604b_b153,
+            0x3ea9_ec73_7c16_de14,
+            0x9cc2_32b3_af2e_5067,
+            0xf1c4_e36f_82a9_ea4b,
+            0x6516_6d47_5c03_b577,
+            0x7074_5ab8_3eb1_b2d4,
+            0x6028_619f_c657_0148,
+            0xc748_c81e_161b_f102,
+            0xdb42_6b89_c0a0_9fc8,
+            0x6eb5_b916_79a4_8485,
+            0xcf53_0a56_37aa_fe34,
+            0x826b_480a_b859_af3b,
+            0x5a01_4014_6b07_af28,
+            0xc4a5_20ee_8c50_997a,
+            0xa6bd_c519_a08d_2e5c,
+        ],
+    );
+    let p = FunnelParams::default();
+    let got = digest(ChainSpec::default(), 100_000, p);
+    assert_eq!(got, 0xd9b6_74e2_20ec_fa9b, "100k: {got:#018x}");
+}
