@@ -130,8 +130,8 @@ pub struct TaskFile {
     /// (docs/DECISIONS.md, section 15).
     #[serde(default)]
     pub skill: Option<SkillParams>,
-    /// Physics timestep, s, if not sim-mujoco's default (0.002); for measuring how coarse a
-    /// step the task's contacts allow (docs/SIMULATION.md).
+    /// Physics timestep, s, if not sim-mujoco's default (0.002). The shipped tasks set 0.004,
+    /// measured against 2 and 5 ms in docs/SIMULATION.md ("The timestep").
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub timestep_s: Option<f64>,
     /// Gripper, for tasks that have one.
