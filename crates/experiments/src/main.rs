@@ -8,7 +8,7 @@ use experiments::protocol::{self, Condition, Experiment};
 use experiments::sweep::{self, SweepParam};
 use experiments::task::{RobotKind, Task};
 use experiments::{calibrate, inspect, log};
-use funnel_core::{FunnelConfig, FunnelModel, FunnelParams};
+use funnel_core::{FunnelConfig, FunnelModel, FunnelParams, GreedyPrior};
 
 #[derive(Parser)]
 #[command(
@@ -129,8 +129,16 @@ enum Command {
         greedy_repeat_limit: Option<String>,
         /// Rank the mean values (the paper's greedy rule), not the pessimistic ones of
         /// `funnel.greedy_prior_count`.
-        #[arg(long)]
+        #[arg(long, conflicts_with_all = ["greedy_prior_count", "greedy_prior"])]
         paper_greedy: bool,
+        /// Pessimistic greedy values with this `funnel.greedy_prior_count`, refitted on the
+        /// run's experiences (default: the run's own).
+        #[arg(long)]
+        greedy_prior_count: Option<f64>,
+        /// Pessimistic greedy values formed by this `funnel.greedy_prior` rule, refitted on
+        /// the run's experiences (default: the run's own).
+        #[arg(long, value_enum)]
+        greedy_prior: Option<GreedyPriorArg>,
         /// The CSV to write (one row per episode).
         #[arg(long)]
         out: PathBuf,
@@ -248,6 +256,24 @@ fn load_config(path: Option<&PathBuf>, no_modes: bool) -> Result<FunnelConfig, B
 }
 
 /// `--greedy-repeat-limit`: `none` or a count >= 1.
+/// `--greedy-prior`'s values.
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum GreedyPriorArg {
+    /// `GreedyPrior::Chain`.
+    Chain,
+    /// `GreedyPrior::Once`.
+    Once,
+}
+
+impl From<GreedyPriorArg> for GreedyPrior {
+    fn from(a: GreedyPriorArg) -> Self {
+        match a {
+            GreedyPriorArg::Chain => Self::Chain,
+            GreedyPriorArg::Once => Self::Once,
+        }
+    }
+}
+
 fn parse_repeat_limit(s: &str) -> Result<Option<usize>, BoxError> {
     if s == "none" {
         return Ok(None);
@@ -734,6 +760,8 @@ fn run(cli: Cli) -> Result<(), BoxError> {
             episodes,
             greedy_repeat_limit,
             paper_greedy,
+            greedy_prior_count,
+            greedy_prior,
             out,
             states,
             threads,
@@ -747,6 +775,8 @@ fn run(cli: Cli) -> Result<(), BoxError> {
                     .map(parse_repeat_limit)
                     .transpose()?,
                 paper_greedy,
+                greedy_prior_count,
+                greedy_prior: greedy_prior.map(GreedyPrior::from),
             };
             check_threads(threads)?;
             let pool = rayon::ThreadPoolBuilder::new()

@@ -5,7 +5,7 @@
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 
-use funnel_core::{AugmentedState, FunnelModel, Skill, Transition};
+use funnel_core::{AugmentedState, FunnelModel, GreedyPrior, Skill, Transition};
 use rayon::prelude::*;
 use recovery::{EpisodeHook, EpisodeRecord, HookError, SkillLibrary, Trainer, TrainerConfig};
 use sim_mujoco::Robot;
@@ -287,6 +287,13 @@ pub struct EvaluateOptions {
     /// ones ([`FunnelModel::without_greedy_prior`]): what the run would have evaluated with
     /// `funnel.greedy_prior_count: 0`.
     pub paper_greedy: bool,
+    /// Another `funnel.greedy_prior_count` (`None`: the model's own). With this or
+    /// `greedy_prior` set, the pessimistic greedy values are refitted on the run's experiences
+    /// ([`FunnelModel::with_greedy_prior`]): what the run would have evaluated with those
+    /// settings, which never change its training data.
+    pub greedy_prior_count: Option<f64>,
+    /// Another `funnel.greedy_prior` rule (`None`: the model's own).
+    pub greedy_prior: Option<GreedyPrior>,
 }
 
 /// One run's evaluation.
@@ -337,6 +344,17 @@ pub fn evaluate_folder(
         let mut run = load_run(&folder, opts.checkpoint, None)?;
         if opts.paper_greedy {
             run.model = run.model.without_greedy_prior();
+        } else if opts.greedy_prior_count.is_some() || opts.greedy_prior.is_some() {
+            let own = run.model.config().params();
+            let count = opts.greedy_prior_count.unwrap_or(own.greedy_prior_count);
+            let rule = opts.greedy_prior.unwrap_or(own.greedy_prior);
+            run.model = run
+                .model
+                .with_greedy_prior(count, rule, run.trainer.experiences())
+                .map_err(|e| ReplayError::Run {
+                    run: folder.clone(),
+                    message: crate::error_chain(&e),
+                })?;
         }
         let mut params = run.trainer.config().params().clone();
         if let Some(limit) = opts.greedy_repeat_limit {

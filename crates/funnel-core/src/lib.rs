@@ -21,7 +21,7 @@ pub use model::{
     FitReport, Funnel, FunnelModel, MODEL_FORMAT_VERSION, QueryScratch, Region, RegionOrigin,
     softmax_draw,
 };
-pub use params::{FunnelConfig, FunnelParams, QUpdate, SkillGate};
+pub use params::{FunnelConfig, FunnelParams, GreedyPrior, QUpdate, SkillGate};
 pub use state::{
     AugmentedState, Experience, RecoveryRule, Skill, SkillId, SkillOrigin, StateLayout, Terminal,
     validate_experiences,

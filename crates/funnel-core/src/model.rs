@@ -7,10 +7,10 @@ use serde::{Deserialize, Serialize};
 use crate::algorithm1::{ClusterReport, algorithm1};
 use crate::chi2::chi2_quantile;
 use crate::features::regulariser;
-use crate::qfit::{Prior, QFitReport, WeightMatrix, fit_q};
+use crate::qfit::{Prior, QFitReport, WeightMatrix, fit_q, total_weights};
 use crate::{
-    AugmentedState, Experience, FunnelConfig, FunnelError, Gaussian, QUpdate, SkillGate, SkillId,
-    StateLayout, Terminal, validate_experiences,
+    AugmentedState, Experience, FunnelConfig, FunnelError, Gaussian, GreedyPrior, QUpdate, SkillGate,
+    SkillId, StateLayout, Terminal, validate_experiences,
 };
 
 /// Where a region came from.
@@ -400,7 +400,8 @@ impl FunnelModel {
         self
     }
 
-    /// The pessimistic values of `FunnelParams::greedy_prior_count`, warm-started from `q`.
+    /// The pessimistic values of `FunnelParams::greedy_prior_count`, formed as
+    /// `FunnelParams::greedy_prior` says (the chain warm-started from `q`).
     fn fit_greedy_values(&mut self, w: &WeightMatrix, mut q: Vec<f64>) -> Result<(), FunnelError> {
         let cfg = &self.config;
         if cfg.greedy_prior_count == 0.0 {
@@ -412,23 +413,67 @@ impl FunnelModel {
             count: cfg.greedy_prior_count,
             value: r_min / (1.0 - cfg.gamma),
         };
-        for (v, f) in q.iter_mut().zip(&self.funnels) {
-            *v = f.q_greedy.unwrap_or(*v);
+        match cfg.greedy_prior {
+            GreedyPrior::Once => {
+                let weight = total_weights(w, q.len(), None);
+                for (v, wi) in q.iter_mut().zip(weight) {
+                    *v = (wi * *v + prior.count * prior.value) / (wi + prior.count);
+                }
+            }
+            GreedyPrior::Chain => {
+                for (v, f) in q.iter_mut().zip(&self.funnels) {
+                    *v = f.q_greedy.unwrap_or(*v);
+                }
+                fit_q(
+                    w,
+                    &mut q,
+                    QUpdate::TargetAverage,
+                    cfg.gamma,
+                    cfg.alpha,
+                    cfg.tolerance,
+                    cfg.max_sweeps,
+                    Some(prior),
+                )?;
+            }
         }
-        fit_q(
-            w,
-            &mut q,
-            QUpdate::TargetAverage,
-            cfg.gamma,
-            cfg.alpha,
-            cfg.tolerance,
-            cfg.max_sweeps,
-            Some(prior),
-        )?;
         for (f, v) in self.funnels.iter_mut().zip(q) {
             f.q_greedy = Some(v);
         }
         Ok(())
+    }
+
+    /// The same model with other pessimistic greedy values (`greedy_prior_count` and
+    /// `greedy_prior`), refitted on `experiences`, the log the model has seen (it may be
+    /// longer; only the first [`FunnelModel::experiences_seen`] count). Regions, funnels and
+    /// the mean values `q` stay what they were (within the fit's tolerance), so this is the
+    /// greedy policy a run with those settings would have evaluated: they never change the
+    /// training data.
+    ///
+    /// # Errors
+    /// Invalid settings, or a log shorter than what the model has seen or of another layout.
+    pub fn with_greedy_prior(
+        &self,
+        count: f64,
+        rule: GreedyPrior,
+        experiences: &[Experience],
+    ) -> Result<Self, FunnelError> {
+        let seen = self.experiences_seen;
+        let log = experiences
+            .get(..seen)
+            .ok_or_else(|| FunnelError::InvalidModel {
+                reason: format!(
+                    "the model has seen {seen} experiences, the log holds {}",
+                    experiences.len()
+                ),
+            })?;
+        let mut params = self.config.params().clone();
+        params.greedy_prior_count = count;
+        params.greedy_prior = rule;
+        let mut next = self.clone();
+        next.config = params.check()?;
+        next.funnels.iter_mut().for_each(|f| f.q_greedy = None);
+        next.update(log)?;
+        Ok(next)
     }
 
     fn rebuild_index(&mut self) {

@@ -42,6 +42,21 @@ pub enum SkillGate {
     Region,
 }
 
+/// How the pessimistic greedy values of `FunnelParams::greedy_prior_count` are formed
+/// (docs/DECISIONS.md, section 19).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub enum GreedyPrior {
+    /// Default: the pseudo-experiences join every funnel's average of targets in a second
+    /// value iteration, so a funnel's pessimistic value bootstraps from its successors'
+    /// pessimistic values and the pull towards failure compounds along a chain of funnels.
+    #[default]
+    Chain,
+    /// Each funnel's mean value `q_i` is shrunk once: `(W_i q_i + c v) / (W_i + c)`, with `W_i`
+    /// the funnel's total input weight, `c` the count and `v` the lowest possible value. The
+    /// successors' values stay the means.
+    Once,
+}
+
 /// Hyperparameters of funnel learning, value fitting and skill generation.
 ///
 /// Plain data with the paper's defaults (Sec. III-B, IV); deserialisable from RON with any
@@ -111,6 +126,8 @@ pub struct FunnelParams {
     /// few lucky samples. 0 is the paper's greedy policy on `q`. Our choice: 1
     /// (docs/DECISIONS.md section 16).
     pub greedy_prior_count: f64,
+    /// How those pessimistic values are formed. Our choice: `Chain` (section 19).
+    pub greedy_prior: GreedyPrior,
 }
 
 impl Default for FunnelParams {
@@ -139,6 +156,7 @@ impl Default for FunnelParams {
             successor_threshold: 0.1,
             p_gen: 0.1,
             greedy_prior_count: 1.0,
+            greedy_prior: GreedyPrior::Chain,
         }
     }
 }
@@ -209,6 +227,8 @@ builder_setters! { FunnelParams {
     p_gen: f64,
     /// Sets `greedy_prior_count`.
     greedy_prior_count: f64,
+    /// Sets `greedy_prior`.
+    greedy_prior: GreedyPrior,
 }}
 
 fn invalid(

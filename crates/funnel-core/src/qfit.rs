@@ -202,7 +202,7 @@ fn per_sample_sweep(w: &WeightMatrix, q: &mut [f64], gamma: f64, alpha: f64) {
 
 /// Per funnel, the prior's count plus the total input weight of the experiences (the same
 /// in every sweep).
-fn total_weights(w: &WeightMatrix, nf: usize, prior: Option<Prior>) -> Vec<f64> {
+pub(crate) fn total_weights(w: &WeightMatrix, nf: usize, prior: Option<Prior>) -> Vec<f64> {
     let mut den = vec![prior.map_or(0.0, |p| p.count); nf];
     for t in 0..w.len() {
         for (i, wt) in w.inputs(t) {

@@ -2,7 +2,8 @@
 //! with two error modes, serialisation, and bad input.
 
 use funnel_core::{
-    AugmentedState, Experience, FunnelError, FunnelModel, FunnelParams, QUpdate, QueryScratch,
+    AugmentedState, Experience, FunnelError, FunnelModel, FunnelParams, GreedyPrior, QUpdate,
+    QueryScratch,
     RegionOrigin, SkillGate, SkillId, Terminal,
 };
 use rand::{RngExt, SeedableRng};
@@ -598,4 +599,61 @@ fn greedy_values_do_not_follow_a_few_lucky_samples() {
     assert_eq!(stripped.to_ron().unwrap(), fit(0.0).to_ron().unwrap());
     let mut scratch = QueryScratch::default();
     assert_eq!(stripped.greedy(&z, &mut scratch).unwrap(), Some(SkillId(1)));
+}
+
+/// A (0,0): skill 0 (20 samples, -1) to B (10,0), where skill 2 (3 samples, -1) reaches
+/// the goal; or skill 1 (20 samples, -3.5) straight to the goal.
+fn thin_successor() -> Vec<Experience> {
+    let goal = |k| st(near([20.0, 0.0], k), FREE);
+    let mut v = Vec::new();
+    for k in 0..20 {
+        let (a, b) = (st(near([0.0, 0.0], k), FREE), st(near([10.0, 0.0], k), FREE));
+        v.push(exp(a.clone(), 0, -1.0, b, None));
+        v.push(exp(a, 1, -3.5, goal(k), Some(Terminal::Goal)));
+    }
+    for k in 0..3 {
+        let b = st(near([10.0, 0.0], k), FREE);
+        v.push(exp(b, 2, -1.0, goal(k), Some(Terminal::Goal)));
+    }
+    v
+}
+
+#[test]
+fn the_once_prior_does_not_charge_a_skill_for_its_successors_few_samples() {
+    let z = st([0.0, 0.0], FREE);
+    let pick = |rule: GreedyPrior| {
+        let cfg = FunnelParams::default()
+            .greedy_prior(rule)
+            .check()
+            .unwrap();
+        let (m, _) = FunnelModel::fit(&thin_successor(), &cfg).unwrap();
+        m.greedy(&z, &mut QueryScratch::default()).unwrap()
+    };
+    // Floor -3.5 / 0.05 = -70. Chain: q(B, 2) = (3 * -1 - 70) / 4 = -18.25, so
+    // q(A, 0) = (20 * (-1 + 0.95 * -18.25) - 70) / 21 = -20.8 < q(A, 1) = -6.67.
+    assert_eq!(pick(GreedyPrior::Chain), Some(SkillId(1)));
+    // Once: q(A, 0) = (20 * -1.95 - 70) / 21 = -5.19 > -6.67.
+    assert_eq!(pick(GreedyPrior::Once), Some(SkillId(0)));
+    // Refitting a model's greedy values gives the model fitted with them.
+    let fit = |rule: GreedyPrior| {
+        let cfg = FunnelParams::default()
+            .greedy_prior(rule)
+            .check()
+            .unwrap();
+        FunnelModel::fit(&thin_successor(), &cfg).unwrap().0
+    };
+    let log = thin_successor();
+    let refit = fit(GreedyPrior::Chain)
+        .with_greedy_prior(1.0, GreedyPrior::Once, &log)
+        .unwrap();
+    let once = fit(GreedyPrior::Once);
+    for (a, b) in refit.funnels().iter().zip(once.funnels()) {
+        let (qa, qb) = (a.q_greedy.unwrap(), b.q_greedy.unwrap());
+        assert!((qa - qb).abs() < 1e-4, "{qa} vs {qb}");
+    }
+    // A log shorter than what the model has seen is refused.
+    let err = once
+        .with_greedy_prior(1.0, GreedyPrior::Chain, &log[..3])
+        .unwrap_err();
+    assert!(err.to_string().contains("has seen 43 experiences"), "{err}");
 }

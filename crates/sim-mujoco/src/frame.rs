@@ -1,6 +1,8 @@
 //! The one place where units and frames change: MuJoCo works in SI units in the world frame,
 //! the crate's API in centimetres in the task frame (docs/SIMULATION.md, "Units and frames").
 
+use crate::linalg::{add, mat_t_vec, mat_vec, sub};
+
 /// Centimetres per metre.
 pub const CM_PER_M: f64 = 100.0;
 
@@ -47,43 +49,22 @@ impl TaskFrame {
 
     /// A world point (m) in task coordinates (cm).
     pub fn point_to_task_cm(&self, p_m: &[f64; 3]) -> [f64; 3] {
-        let d = [
-            p_m[0] - self.origin_m[0],
-            p_m[1] - self.origin_m[1],
-            p_m[2] - self.origin_m[2],
-        ];
-        self.vector_to_task_cm(&d)
+        self.vector_to_task_cm(&sub(p_m, &self.origin_m))
     }
 
     /// A world vector (m) in task coordinates (cm).
     pub fn vector_to_task_cm(&self, v_m: &[f64; 3]) -> [f64; 3] {
-        let r = &self.rot;
-        [
-            CM_PER_M * (r[0] * v_m[0] + r[3] * v_m[1] + r[6] * v_m[2]),
-            CM_PER_M * (r[1] * v_m[0] + r[4] * v_m[1] + r[7] * v_m[2]),
-            CM_PER_M * (r[2] * v_m[0] + r[5] * v_m[1] + r[8] * v_m[2]),
-        ]
+        mat_t_vec(&self.rot, v_m).map(|x| CM_PER_M * x)
     }
 
     /// A task point (cm) in world coordinates (m).
     pub fn point_to_world_m(&self, p_cm: &[f64; 3]) -> [f64; 3] {
-        let v = self.vector_to_world_m(p_cm);
-        [
-            self.origin_m[0] + v[0],
-            self.origin_m[1] + v[1],
-            self.origin_m[2] + v[2],
-        ]
+        add(&self.origin_m, &self.vector_to_world_m(p_cm))
     }
 
     /// A task vector (cm) in world coordinates (m).
     pub fn vector_to_world_m(&self, v_cm: &[f64; 3]) -> [f64; 3] {
-        let r = &self.rot;
-        let v = [v_cm[0] / CM_PER_M, v_cm[1] / CM_PER_M, v_cm[2] / CM_PER_M];
-        [
-            r[0] * v[0] + r[1] * v[1] + r[2] * v[2],
-            r[3] * v[0] + r[4] * v[1] + r[5] * v[2],
-            r[6] * v[0] + r[7] * v[1] + r[8] * v[2],
-        ]
+        mat_vec(&self.rot, &v_cm.map(|x| x / CM_PER_M))
     }
 
     /// A speed or length in cm as m (frame-free).

@@ -4,6 +4,7 @@
 pub mod config;
 pub mod error;
 pub mod frame;
+mod linalg;
 #[cfg(feature = "renderer")]
 pub mod render;
 pub mod reward;

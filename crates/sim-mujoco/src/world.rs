@@ -12,6 +12,7 @@ use serde::{Deserialize, Serialize};
 use crate::config::{Integrator, SimConfig};
 use crate::error::{Divergence, LoadError, SimError};
 use crate::frame::TaskFrame;
+use crate::linalg::{dist, dist2};
 use crate::robot::{Data, EeState, Robot, Target, find_id};
 
 /// An end-effector pose in the task frame.
@@ -912,14 +913,6 @@ impl<R: Robot> World<R> {
             probe_duration_s: probe.duration_s,
         })
     }
-}
-
-fn dist2(a: &[f64; 3], b: &[f64; 3]) -> f64 {
-    (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)
-}
-
-fn dist(a: &[f64; 3], b: &[f64; 3]) -> f64 {
-    dist2(a, b).sqrt()
 }
 
 /// The world as a probe target: displace the hold target, settle, measure, go back, settle.
