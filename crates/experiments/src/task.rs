@@ -134,6 +134,10 @@ pub struct TaskFile {
     /// measured against 2 and 5 ms in docs/SIMULATION.md ("The timestep").
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub timestep_s: Option<f64>,
+    /// Physics timestep on the Sawyer, s, where it differs from `timestep_s` (the Drawer: 2 ms,
+    /// docs/SIMULATION.md).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sawyer_timestep_s: Option<f64>,
     /// Gripper, for tasks that have one.
     #[serde(default)]
     pub gripper: Option<GripperParams>,
@@ -454,13 +458,18 @@ impl Task {
         }
         .check()
         .map_err(|e| invalid("skill".into(), crate::error_chain(&e)))?;
-        if let Some(dt) = file.timestep_s {
-            SimParams {
-                timestep_s: dt,
-                ..SimParams::default()
+        for (field, dt) in [
+            ("timestep_s", file.timestep_s),
+            ("sawyer_timestep_s", file.sawyer_timestep_s),
+        ] {
+            if let Some(dt) = dt {
+                SimParams {
+                    timestep_s: dt,
+                    ..SimParams::default()
+                }
+                .check()
+                .map_err(|e| invalid(field.into(), crate::error_chain(&e)))?;
             }
-            .check()
-            .map_err(|e| invalid("timestep_s".into(), crate::error_chain(&e)))?;
         }
         let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
         Ok(Self {
@@ -571,7 +580,7 @@ impl Task {
             .map_or("other", |m| m.name.as_str())
     }
 
-    fn sim_params(&self) -> SimParams {
+    fn sim_params(&self, robot: RobotKind) -> SimParams {
         let mut p = SimParams {
             task_frame_site: Some("task".into()),
             object_joints: self.file.object_joints.clone(),
@@ -580,7 +589,11 @@ impl Task {
             ..SimParams::default()
         };
         p.skill.noise_sigma_cm = self.noise_sigma_cm;
-        if let Some(dt) = self.file.timestep_s {
+        let dt = match robot {
+            RobotKind::Sawyer => self.file.sawyer_timestep_s.or(self.file.timestep_s),
+            RobotKind::Floating => self.file.timestep_s,
+        };
+        if let Some(dt) = dt {
             p.timestep_s = dt;
         }
         p
@@ -655,7 +668,7 @@ impl Task {
             message,
         };
         let config = self
-            .sim_params()
+            .sim_params(robot)
             .check()
             .map_err(|e| sim(crate::error_chain(&e)))?;
         let world = World::<R>::from_xml_path(&path, params, config)

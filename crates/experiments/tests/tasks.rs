@@ -281,7 +281,9 @@ fn gripper_sense_is_validated() {
 #[test]
 fn a_task_sets_its_timestep_and_a_bad_one_is_refused() {
     let p = experiments::task::tasks_dir().join("maze.ron");
-    let maze = std::fs::read_to_string(&p).unwrap();
+    let shipped = std::fs::read_to_string(&p).unwrap();
+    let maze = shipped.replacen("    timestep_s: Some(0.004),\n", "", 1);
+    assert_ne!(maze, shipped, "maze.ron sets its timestep");
     let with = |dt: &str| {
         maze.replacen(
             "time_limit_s:",
@@ -307,4 +309,24 @@ fn a_task_sets_its_timestep_and_a_bad_one_is_refused() {
     };
     assert_eq!(fp(&plain), fp(&Task::parse(&p, &with("None")).unwrap()));
     assert_ne!(fp(&plain), fp(&coarse));
+}
+
+/// The Drawer runs at 4 ms on the floating gripper and at 2 ms on the Sawyer
+/// (`sawyer_timestep_s`); a bad Sawyer timestep names its field.
+#[test]
+fn the_sawyer_can_have_its_own_timestep() {
+    let drawer = Task::named("drawer").unwrap();
+    let floating = drawer.floating_env().unwrap();
+    assert_eq!(floating.world().config().timestep_s(), 0.004);
+    let sawyer = drawer.sawyer_env().unwrap();
+    assert_eq!(sawyer.world().config().timestep_s(), 0.002);
+    let p = experiments::task::tasks_dir().join("drawer.ron");
+    let text = std::fs::read_to_string(&p).unwrap();
+    let bad = text.replacen("sawyer_timestep_s: Some(0.002)", "sawyer_timestep_s: Some(-1.0)", 1);
+    assert_ne!(bad, text);
+    let err = Task::parse(&p, &bad).unwrap_err().to_string();
+    assert!(err.contains("sawyer_timestep_s"), "{err}");
+    // The maze sets no Sawyer timestep: its arm runs at the task's 4 ms.
+    let maze = Task::named("maze").unwrap().sawyer_env().unwrap();
+    assert_eq!(maze.world().config().timestep_s(), 0.004);
 }
