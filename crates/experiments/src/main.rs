@@ -139,6 +139,10 @@ enum Command {
         /// the run's experiences (default: the run's own).
         #[arg(long, value_enum)]
         greedy_prior: Option<GreedyPriorArg>,
+        /// The task file the runs were made with (default: the shipped task their folder
+        /// names; a run whose results folder recorded another task is refused).
+        #[arg(long)]
+        task: Option<PathBuf>,
         /// The CSV to write (one row per episode).
         #[arg(long)]
         out: PathBuf,
@@ -762,6 +766,7 @@ fn run(cli: Cli) -> Result<(), BoxError> {
             paper_greedy,
             greedy_prior_count,
             greedy_prior,
+            task,
             out,
             states,
             threads,
@@ -777,6 +782,7 @@ fn run(cli: Cli) -> Result<(), BoxError> {
                 paper_greedy,
                 greedy_prior_count,
                 greedy_prior: greedy_prior.map(GreedyPrior::from),
+                task,
             };
             check_threads(threads)?;
             let pool = rayon::ThreadPoolBuilder::new()

@@ -294,6 +294,8 @@ pub struct EvaluateOptions {
     pub greedy_prior_count: Option<f64>,
     /// Another `funnel.greedy_prior` rule (`None`: the model's own).
     pub greedy_prior: Option<GreedyPrior>,
+    /// The task file the runs were made with (`None`: the shipped task their folder names).
+    pub task: Option<PathBuf>,
 }
 
 /// One run's evaluation.
@@ -330,6 +332,44 @@ pub fn run_folders(dir: &Path) -> Result<Vec<PathBuf>, ReplayError> {
     Ok(out)
 }
 
+/// Refuses a run whose results folder (`RESULTS/runs/RUN`) recorded another fingerprint for
+/// its task than the task it is about to be evaluated with: replaying a model in other
+/// physics would not be the run's evaluation. Runs outside a results folder, or from one
+/// written before fingerprints, are not checked.
+fn check_fingerprint(run: &RunFiles) -> Result<(), ReplayError> {
+    let Some(results) = run.dir.parent().and_then(Path::parent) else {
+        return Ok(());
+    };
+    if !results.join(crate::layout::EXPERIMENT).is_file() {
+        return Ok(());
+    }
+    let exp = crate::protocol::Experiment::read(results).map_err(|e| ReplayError::Run {
+        run: run.dir.clone(),
+        message: crate::error_chain(&e),
+    })?;
+    let name = run.task.name();
+    let Some(recorded) = exp
+        .tasks
+        .iter()
+        .position(|t| t == name)
+        .and_then(|i| exp.task_fingerprints.get(i))
+    else {
+        return Ok(());
+    };
+    let now = run.task.fingerprint(run.robot)?;
+    if &now == recorded {
+        return Ok(());
+    }
+    Err(ReplayError::Run {
+        run: run.dir.clone(),
+        message: format!(
+            "was run with another `{name}` task than {} (task_fingerprints: {recorded} in \
+             experiment.ron, {now} now); pass the task file it ran with as --task",
+            run.task.path().display()
+        ),
+    })
+}
+
 /// Evaluates every run in `dir` ([`run_folders`]) as `opts` says, one run after the other,
 /// each run's episodes on the current rayon pool.
 ///
@@ -341,7 +381,9 @@ pub fn evaluate_folder(
 ) -> Result<Vec<RunEvaluation>, ReplayError> {
     let mut out = Vec::new();
     for folder in run_folders(dir)? {
-        let mut run = load_run(&folder, opts.checkpoint, None)?;
+        let task = opts.task.as_deref().map(Task::load).transpose()?;
+        let mut run = load_run(&folder, opts.checkpoint, task)?;
+        check_fingerprint(&run)?;
         if opts.paper_greedy {
             run.model = run.model.without_greedy_prior();
         } else if opts.greedy_prior_count.is_some() || opts.greedy_prior.is_some() {

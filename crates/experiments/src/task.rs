@@ -528,6 +528,11 @@ impl Task {
         &self.file.name
     }
 
+    /// The task file it was loaded from.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
     /// Whether the task's state `s` and skill goals include the yaw: when its floating
     /// end-effector has a yaw hinge. The layout of `s` is the task's, the same on every robot,
     /// so that the goal and failure-mode bounds index the same entries: the Sawyer, which

@@ -847,6 +847,29 @@ fn a_changed_task_under_the_same_name_is_refused_in_a_results_folder() {
     succeeded(run(&format!("// the same task\n{text}")));
     let out = run(&text.replace("time_limit_s: 60.0", "time_limit_s: 59.0"));
     failed(out, &["different experiment", "task_fingerprints"]);
+    // `evaluate` replays the run only with the task it ran with: the shipped maze differs
+    // (its MJCF path is written differently), the run's own file is accepted, and the
+    // pessimistic values can be refitted by another rule.
+    let evaluate = |extra: &[&str]| {
+        bin()
+            .arg("evaluate")
+            .arg(d.join("out"))
+            .args(["--episodes", "1"])
+            .args(extra)
+            .arg("--out")
+            .arg(d.join("eval.csv"))
+            .output()
+            .unwrap()
+    };
+    failed(evaluate(&[]), &["another `maze` task", "--task"]);
+    std::fs::write(&task, &text).unwrap();
+    let own = task.to_str().unwrap();
+    succeeded(evaluate(&["--task", own]));
+    succeeded(evaluate(&["--task", own, "--greedy-prior", "once"]));
+    failed(
+        evaluate(&["--task", own, "--greedy-prior-count=-1"]),
+        &["greedy_prior_count"],
+    );
 }
 
 /// The binary finds MuJoCo from anywhere (an absolute rpath to the repository's

@@ -322,7 +322,11 @@ fn the_sawyer_can_have_its_own_timestep() {
     assert_eq!(sawyer.world().config().timestep_s(), 0.002);
     let p = experiments::task::tasks_dir().join("drawer.ron");
     let text = std::fs::read_to_string(&p).unwrap();
-    let bad = text.replacen("sawyer_timestep_s: Some(0.002)", "sawyer_timestep_s: Some(-1.0)", 1);
+    let bad = text.replacen(
+        "sawyer_timestep_s: Some(0.002)",
+        "sawyer_timestep_s: Some(-1.0)",
+        1,
+    );
     assert_ne!(bad, text);
     let err = Task::parse(&p, &bad).unwrap_err().to_string();
     assert!(err.contains("sawyer_timestep_s"), "{err}");

@@ -9,8 +9,8 @@ use crate::chi2::chi2_quantile;
 use crate::features::regulariser;
 use crate::qfit::{Prior, QFitReport, WeightMatrix, fit_q, total_weights};
 use crate::{
-    AugmentedState, Experience, FunnelConfig, FunnelError, Gaussian, GreedyPrior, QUpdate, SkillGate,
-    SkillId, StateLayout, Terminal, validate_experiences,
+    AugmentedState, Experience, FunnelConfig, FunnelError, Gaussian, GreedyPrior, QUpdate,
+    SkillGate, SkillId, StateLayout, Terminal, validate_experiences,
 };
 
 /// Where a region came from.

@@ -3,8 +3,7 @@
 
 use funnel_core::{
     AugmentedState, Experience, FunnelError, FunnelModel, FunnelParams, GreedyPrior, QUpdate,
-    QueryScratch,
-    RegionOrigin, SkillGate, SkillId, Terminal,
+    QueryScratch, RegionOrigin, SkillGate, SkillId, Terminal,
 };
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -607,7 +606,10 @@ fn thin_successor() -> Vec<Experience> {
     let goal = |k| st(near([20.0, 0.0], k), FREE);
     let mut v = Vec::new();
     for k in 0..20 {
-        let (a, b) = (st(near([0.0, 0.0], k), FREE), st(near([10.0, 0.0], k), FREE));
+        let (a, b) = (
+            st(near([0.0, 0.0], k), FREE),
+            st(near([10.0, 0.0], k), FREE),
+        );
         v.push(exp(a.clone(), 0, -1.0, b, None));
         v.push(exp(a, 1, -3.5, goal(k), Some(Terminal::Goal)));
     }
@@ -622,10 +624,7 @@ fn thin_successor() -> Vec<Experience> {
 fn the_once_prior_does_not_charge_a_skill_for_its_successors_few_samples() {
     let z = st([0.0, 0.0], FREE);
     let pick = |rule: GreedyPrior| {
-        let cfg = FunnelParams::default()
-            .greedy_prior(rule)
-            .check()
-            .unwrap();
+        let cfg = FunnelParams::default().greedy_prior(rule).check().unwrap();
         let (m, _) = FunnelModel::fit(&thin_successor(), &cfg).unwrap();
         m.greedy(&z, &mut QueryScratch::default()).unwrap()
     };
@@ -636,10 +635,7 @@ fn the_once_prior_does_not_charge_a_skill_for_its_successors_few_samples() {
     assert_eq!(pick(GreedyPrior::Once), Some(SkillId(0)));
     // Refitting a model's greedy values gives the model fitted with them.
     let fit = |rule: GreedyPrior| {
-        let cfg = FunnelParams::default()
-            .greedy_prior(rule)
-            .check()
-            .unwrap();
+        let cfg = FunnelParams::default().greedy_prior(rule).check().unwrap();
         FunnelModel::fit(&thin_successor(), &cfg).unwrap().0
     };
     let log = thin_successor();
