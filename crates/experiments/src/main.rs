@@ -604,15 +604,13 @@ fn run_protocol(args: RunArgs, sweep: Vec<SweepParam>) -> Result<Experiment, Box
     bar.set_message(format!("{} runs", cells.len()));
     let started = std::time::Instant::now();
     let cpu0 = experiments::report::process_cpu_s();
+    let order = protocol::longest_first(&exp, &cells, &loaded)?;
     let results: Vec<Result<protocol::CellOutcome, protocol::ProtocolError>> = pool.install(|| {
-        use rayon::prelude::*;
-        cells
-            .par_iter()
-            .map(|c| {
-                let task = exp.cell_task(c, &loaded[c.task])?;
-                protocol::run_cell(&exp, c, &task, &out, &|_, _| bar.inc(1))
-            })
-            .collect()
+        protocol::run_in_order(&order, |i| {
+            let c = &cells[i];
+            let task = exp.cell_task(c, &loaded[c.task])?;
+            protocol::run_cell(&exp, c, &task, &out, &|_, _| bar.inc(1))
+        })
     });
     bar.finish_and_clear();
     let mut locked = Vec::new();

@@ -130,6 +130,48 @@ pub enum ProtocolError {
     },
 }
 
+/// The order in which to start `cells` (indices into it): by [`Experiment::cell_cost`],
+/// largest first, ties in grid order, so the longest runs do not start last and leave a
+/// worker idle at the end. `tasks` are the loaded tasks, indexed like `Experiment::tasks`.
+pub fn longest_first(
+    exp: &Experiment,
+    cells: &[Cell],
+    tasks: &[Task],
+) -> Result<Vec<usize>, ProtocolError> {
+    let mut costs = Vec::with_capacity(cells.len());
+    for (i, c) in cells.iter().enumerate() {
+        costs.push((exp.cell_cost(c, &exp.cell_task(c, &tasks[c.task])?)?, i));
+    }
+    costs.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+    Ok(costs.into_iter().map(|(_, i)| i).collect())
+}
+
+/// Runs `f` on every index of `order`, started in that order by the current rayon pool's
+/// threads, each taking the next index when it is free; the results come back indexed like
+/// the items (`out[i]` is `f(i)`), whatever the order. `order` is a permutation of
+/// `0..order.len()`, as [`longest_first`] gives.
+pub fn run_in_order<T: Send>(order: &[usize], f: impl Fn(usize) -> T + Sync) -> Vec<T> {
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let slots: Vec<std::sync::Mutex<Option<T>>> =
+        order.iter().map(|_| std::sync::Mutex::new(None)).collect();
+    rayon::scope(|s| {
+        for _ in 0..rayon::current_num_threads() {
+            s.spawn(|_| {
+                while let Some(&i) = order.get(next.fetch_add(1, Ordering::Relaxed)) {
+                    let value = f(i);
+                    if let Some(slot) = slots.get(i) {
+                        *slot.lock().unwrap_or_else(|p| p.into_inner()) = Some(value);
+                    }
+                }
+            });
+        }
+    });
+    slots
+        .into_iter()
+        .filter_map(|m| m.into_inner().unwrap_or_else(|p| p.into_inner()))
+        .collect()
+}
+
 /// Parses `I/N` (1-based).
 pub fn parse_shard(s: &str) -> Result<(usize, usize), ProtocolError> {
     let bad = || ProtocolError::Shard(s.to_string());
@@ -201,6 +243,24 @@ impl Experiment {
     /// The trainer parameters of a cell (its setting applied; unchecked).
     pub fn cell_params(&self, c: &Cell) -> Result<TrainerParams, ProtocolError> {
         Ok(self.cell_setup(c, None)?.0)
+    }
+
+    /// An upper bound of a cell's physics steps, for running the longest cells first: its
+    /// episodes (exploration, training, and every evaluation) times the task's time limit
+    /// over its timestep on the experiment's robot.
+    pub fn cell_cost(&self, c: &Cell, task: &Task) -> Result<f64, ProtocolError> {
+        let config = self
+            .cell_params(c)?
+            .check()
+            .map_err(|source| ProtocolError::Trainer {
+                cell: self.cell_name(c),
+                source,
+            })?;
+        let p = config.params();
+        let evaluations = config.checkpoints() + usize::from(p.evaluate_demonstration);
+        let episodes =
+            p.exploration_episodes + p.training_episodes + evaluations * p.evaluation_episodes;
+        Ok(episodes as f64 * task.file().time_limit_s / task.timestep_s(self.robot))
     }
 
     /// The task of a cell: `task` with the cell's `skill.*` settings applied.

@@ -585,6 +585,11 @@ impl Task {
             .map_or("other", |m| m.name.as_str())
     }
 
+    /// The physics timestep on `robot`, s.
+    pub fn timestep_s(&self, robot: RobotKind) -> f64 {
+        self.sim_params(robot).timestep_s
+    }
+
     fn sim_params(&self, robot: RobotKind) -> SimParams {
         let mut p = SimParams {
             task_frame_site: Some("task".into()),

@@ -372,3 +372,32 @@ fn a_locked_run_is_left_alone_and_a_stale_lock_file_is_not() {
     let got = run_cell(&exp, &cell, &task, &dir, &|_, _| {}).unwrap();
     assert_eq!(got, CellOutcome::AlreadyDone);
 }
+
+/// The longest cells start first: on the Sawyer the Drawer (2 ms, 3 training episodes) before
+/// the Maze (4 ms, 2), ties in grid order; and `run_in_order` returns every result at its
+/// item's index, whatever order the items ran in.
+#[test]
+fn the_longest_cells_start_first_and_results_keep_their_places() {
+    let exp = Experiment {
+        tasks: vec!["maze".into(), "drawer".into()],
+        robot: RobotKind::Sawyer,
+        training_episodes: vec![2, 3],
+        ..tiny()
+    };
+    let tasks = [Task::named("maze").unwrap(), Task::named("drawer").unwrap()];
+    let cells = exp.cells();
+    let order = experiments::protocol::longest_first(&exp, &cells, &tasks).unwrap();
+    let first: Vec<usize> = order.iter().map(|&i| cells[i].task).collect();
+    assert_eq!(first, [1, 1, 1, 1, 0, 0, 0, 0]);
+    assert_eq!(order[..4], [4, 5, 6, 7]);
+    let cost = |i: usize| exp.cell_cost(&cells[i], &tasks[cells[i].task]).unwrap();
+    // (3 exploration + 3 training + (4 checkpoints + the demonstration) x 3) x 60 s / 2 ms.
+    assert_eq!(cost(4), 21.0 * 60.0 / 0.002);
+    assert!(cost(4) > cost(0));
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap();
+    let squares = pool.install(|| experiments::protocol::run_in_order(&[3, 0, 2, 1], |i| i * i));
+    assert_eq!(squares, [0, 1, 4, 9]);
+}
