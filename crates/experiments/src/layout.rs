@@ -5,6 +5,7 @@
 //! DIR/summary.csv                   one row per (task, robot, condition, policy, checkpoint, run)
 //! DIR/report.md                     written by `paper`, `sweep` and `summarize`
 //! DIR/figures/                      written by `figures`
+//! DIR/MUJOCO_LOG.TXT                MuJoCo's own warnings, if it had any (`run`, `sweep`, `paper`)
 //! DIR/runs/TASK-ROBOT-CONDITION-runK/
 //!     state.ron                     the trainer's whole state, after every step (resume)
 //!     model-checkpoint-C.ron        the frozen model of checkpoint C
@@ -25,6 +26,8 @@ pub const EXPERIMENT: &str = "experiment.ron";
 pub const SUMMARY: &str = "summary.csv";
 /// The report.
 pub const REPORT: &str = "report.md";
+/// MuJoCo's log file, which MuJoCo appends to when it warns.
+pub const MUJOCO_LOG: &str = "MUJOCO_LOG.TXT";
 /// The figures' folder.
 pub const FIGURES: &str = "figures";
 /// The runs' folder.

@@ -900,8 +900,30 @@ fn run(cli: Cli) -> Result<(), BoxError> {
     Ok(())
 }
 
+/// Where MuJoCo's log file goes: `OUT/MUJOCO_LOG.TXT` for the commands that write a results
+/// folder, no file for the others (MuJoCo still prints its warnings); never the working
+/// directory, MuJoCo's own default.
+fn mujoco_log_file(command: &Command) -> Option<PathBuf> {
+    let out = match command {
+        Command::Run(args) | Command::Sweep { run: args, .. } => &args.out,
+        Command::Paper { out, .. } => out,
+        _ => return None,
+    };
+    std::path::absolute(out)
+        .ok()
+        .map(|o| o.join(experiments::layout::MUJOCO_LOG))
+}
+
 fn main() -> ExitCode {
-    match run(Cli::parse()) {
+    let cli = Cli::parse();
+    let log = mujoco_log_file(&cli.command);
+    // SAFETY: no thread has started and no MuJoCo object exists yet.
+    if !unsafe { sim_mujoco::route_mujoco_log(log.as_deref()) } {
+        // A path MuJoCo cannot hold: no log file rather than one in the working directory.
+        // SAFETY: as above.
+        unsafe { sim_mujoco::route_mujoco_log(None) };
+    }
+    match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {}", experiments::error_chain(&*e));

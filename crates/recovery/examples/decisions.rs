@@ -8,7 +8,7 @@
 //! Options: `--seeds N` (20), `--exploration N` (50), `--training N` (100), `--eval M` (100),
 //! `--every K` (25), `--only PREFIX` (run the conditions whose name starts with it, besides the default), `--verbose` (one line per seed).
 
-use funnel_core::{FunnelParams, QUpdate, SkillGate};
+use funnel_core::{FunnelParams, GreedyPrior, QUpdate, SkillGate};
 use rayon::prelude::*;
 use recovery::toy::{ToyEnv, demonstration};
 use recovery::{
@@ -117,6 +117,9 @@ fn conditions() -> Vec<Condition> {
         ("greedy_repeat_limit=3", |p| p.greedy_repeat_limit(Some(3))),
         ("greedy_prior_count=3", |p| {
             funnel(p, |f| f.greedy_prior_count(3.0))
+        }),
+        ("greedy_prior=Once", |p| {
+            funnel(p, |f| f.greedy_prior(GreedyPrior::Once))
         }),
     ]
 }
