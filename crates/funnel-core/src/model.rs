@@ -140,6 +140,47 @@ fn normalise(
     }
 }
 
+/// Per funnel, the average reward of its skill's experiences weighted by the unnormalised
+/// region density `phi_i(z_t)`, accumulated in log space (online log-sum-exp).
+struct RewardAverages {
+    max: Vec<f64>,
+    sum: Vec<f64>,
+    rsum: Vec<f64>,
+}
+
+impl RewardAverages {
+    fn new(n: usize) -> Self {
+        Self {
+            max: vec![f64::NEG_INFINITY; n],
+            sum: vec![0.0; n],
+            rsum: vec![0.0; n],
+        }
+    }
+
+    /// Adds reward `r` to funnel `i` with log weight `l`.
+    fn add(&mut self, i: usize, l: f64, r: f64) {
+        if l > self.max[i] {
+            let scale = (self.max[i] - l).exp();
+            self.sum[i] = self.sum[i] * scale + 1.0;
+            self.rsum[i] = self.rsum[i] * scale + r;
+            self.max[i] = l;
+        } else {
+            let x = (l - self.max[i]).exp();
+            self.sum[i] += x;
+            self.rsum[i] += x * r;
+        }
+    }
+
+    /// Funnel `i`'s average, 0 without experiences.
+    fn mean(&self, i: usize) -> f64 {
+        if self.sum[i] > 0.0 {
+            self.rsum[i] / self.sum[i]
+        } else {
+            0.0
+        }
+    }
+}
+
 impl FunnelModel {
     /// Learns a model from exploration experiences: Algorithm 1 and the cross-skill merge give
     /// the regions, then [`FunnelModel::update`] adds novelty regions, funnels, rewards and
@@ -204,47 +245,14 @@ impl FunnelModel {
     }
 
     fn update_inner(&mut self, experiences: &[Experience]) -> Result<FitReport, FunnelError> {
-        let cfg = self.config.clone();
-        let with_mode = cfg.use_contact_modes;
-        let d = self.feature_dim();
-        let mut feat = Vec::with_capacity(d);
-        let mut feat_next = Vec::with_capacity(d);
-
         // Funnels that already carry fitted values (none before the first update).
         let fitted = if self.experiences_seen == 0 {
             0
         } else {
             self.funnels.len()
         };
-
-        // 1. Novelty regions for new outlier input states.
         let regions_before = self.regions.len();
-        if cfg.novelty && experiences.len() > self.experiences_seen {
-            let threshold = chi2_quantile(cfg.novelty_quantile, d);
-            let var = regulariser(
-                self.layout,
-                with_mode,
-                cfg.novelty_var_pose,
-                cfg.novelty_var_mode,
-            );
-            for (t, e) in experiences.iter().enumerate().skip(self.experiences_seen) {
-                e.z.features_into(with_mode, &mut feat);
-                let outlier = self
-                    .regions
-                    .iter()
-                    .all(|r| r.gaussian.mahalanobis_sq(&feat) > threshold);
-                if outlier {
-                    let mut cov = vec![0.0; d * d];
-                    for k in 0..d {
-                        cov[k * d + k] = var[k];
-                    }
-                    self.regions.push(Region {
-                        gaussian: Gaussian::new(feat.clone(), cov)?,
-                        origin: RegionOrigin::Novel { experience: t },
-                    });
-                }
-            }
-        }
+        self.add_novelty_regions(experiences)?;
         self.experiences_seen = self.experiences_seen.max(experiences.len());
         if self.regions.is_empty() {
             return Err(FunnelError::InvalidModel {
@@ -253,10 +261,85 @@ impl FunnelModel {
                     .into(),
             });
         }
-        let nr = self.regions.len();
+        let region_of_next = self.add_funnels(experiences);
+        let w = self.weights_and_rewards(experiences, &region_of_next)?;
 
-        // 2. Funnels for every (region of z_t, a_t) pair.
-        let mut log_r = vec![0.0; nr];
+        // Q fitting, warm-started (new funnels start at their expected reward).
+        let cfg = self.config.clone();
+        let mut q: Vec<f64> = self
+            .funnels
+            .iter()
+            .enumerate()
+            .map(|(i, f)| if i < fitted { f.q } else { f.reward })
+            .collect();
+        let q_fit = fit_q(
+            &w,
+            &mut q,
+            cfg.q_update,
+            cfg.gamma,
+            cfg.alpha,
+            cfg.tolerance,
+            cfg.max_sweeps,
+            None,
+        )?;
+        for (f, v) in self.funnels.iter_mut().zip(&q) {
+            f.q = *v;
+        }
+        self.fit_greedy_values(&w, q)?;
+        Ok(FitReport {
+            clusters: None,
+            regions: self.regions.len(),
+            novel_regions: self.regions.len() - regions_before,
+            funnels: self.funnels.len(),
+            weights: w.nnz(),
+            q_fit,
+        })
+    }
+
+    /// Step 1 of an update: a novelty region for every new input state that is an outlier
+    /// for every region.
+    fn add_novelty_regions(&mut self, experiences: &[Experience]) -> Result<(), FunnelError> {
+        let cfg = &self.config;
+        if !cfg.novelty || experiences.len() <= self.experiences_seen {
+            return Ok(());
+        }
+        let with_mode = cfg.use_contact_modes;
+        let d = self.feature_dim();
+        let mut feat = Vec::with_capacity(d);
+        let threshold = chi2_quantile(cfg.novelty_quantile, d);
+        let var = regulariser(
+            self.layout,
+            with_mode,
+            cfg.novelty_var_pose,
+            cfg.novelty_var_mode,
+        );
+        for (t, e) in experiences.iter().enumerate().skip(self.experiences_seen) {
+            e.z.features_into(with_mode, &mut feat);
+            let outlier = self
+                .regions
+                .iter()
+                .all(|r| r.gaussian.mahalanobis_sq(&feat) > threshold);
+            if outlier {
+                let mut cov = vec![0.0; d * d];
+                for k in 0..d {
+                    cov[k * d + k] = var[k];
+                }
+                self.regions.push(Region {
+                    gaussian: Gaussian::new(feat.clone(), cov)?,
+                    origin: RegionOrigin::Novel { experience: t },
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// Step 2: a funnel for every (region of `z_t`, `a_t`) pair not yet present. Returns the
+    /// region of every `z_next`.
+    fn add_funnels(&mut self, experiences: &[Experience]) -> Vec<usize> {
+        let with_mode = self.config.use_contact_modes;
+        let d = self.feature_dim();
+        let (mut feat, mut feat_next) = (Vec::with_capacity(d), Vec::with_capacity(d));
+        let mut log_r = vec![0.0; self.regions.len()];
         let mut region_of_next = Vec::with_capacity(experiences.len());
         for e in experiences {
             e.z.features_into(with_mode, &mut feat);
@@ -278,13 +361,24 @@ impl FunnelModel {
             region_of_next.push(self.argmax_region(&feat_next, &mut log_r));
         }
         self.rebuild_index();
+        region_of_next
+    }
 
-        // 3. Weights, rewards.
+    /// Step 3: the weight matrix of the Q fit (input and successor weights per experience)
+    /// and every funnel's expected reward `r_i`.
+    fn weights_and_rewards(
+        &mut self,
+        experiences: &[Experience],
+        region_of_next: &[usize],
+    ) -> Result<WeightMatrix, FunnelError> {
+        let cfg = self.config.clone();
+        let with_mode = cfg.use_contact_modes;
+        let d = self.feature_dim();
+        let (mut feat, mut feat_next) = (Vec::with_capacity(d), Vec::with_capacity(d));
+        let mut log_r = vec![0.0; self.regions.len()];
         let nf = self.funnels.len();
         let mut w = WeightMatrix::new();
-        let mut rw_max = vec![f64::NEG_INFINITY; nf];
-        let mut rw_sum = vec![0.0; nf];
-        let mut rw_rsum = vec![0.0; nf];
+        let mut rewards = RewardAverages::new(nf);
         let mut buf = Vec::new();
         let all_skills: Vec<usize> = (0..self.by_skill.len()).collect();
         for (t, e) in experiences.iter().enumerate() {
@@ -296,20 +390,8 @@ impl FunnelModel {
                     reason: format!("experience {t}: skill {} has no funnel", e.skill),
                 })?;
             let idx = &self.by_skill[s].1;
-            // Reward average with unnormalised weights phi_i(z_t), online log-sum-exp.
             for &i in idx {
-                let i = i as usize;
-                let l = log_r[self.funnels[i].region];
-                if l > rw_max[i] {
-                    let scale = (rw_max[i] - l).exp();
-                    rw_sum[i] = rw_sum[i] * scale + 1.0;
-                    rw_rsum[i] = rw_rsum[i] * scale + e.reward;
-                    rw_max[i] = l;
-                } else {
-                    let x = (l - rw_max[i]).exp();
-                    rw_sum[i] += x;
-                    rw_rsum[i] += x * e.reward;
-                }
+                rewards.add(i as usize, log_r[self.funnels[i as usize].region], e.reward);
             }
             normalise(
                 idx.iter()
@@ -348,42 +430,9 @@ impl FunnelModel {
             w.finish_experience(e.reward, bootstrap);
         }
         for (i, f) in self.funnels.iter_mut().enumerate() {
-            f.reward = if rw_sum[i] > 0.0 {
-                rw_rsum[i] / rw_sum[i]
-            } else {
-                0.0
-            };
+            f.reward = rewards.mean(i);
         }
-
-        // 4. Q fitting, warm-started (new funnels start at their expected reward).
-        let mut q: Vec<f64> = self
-            .funnels
-            .iter()
-            .enumerate()
-            .map(|(i, f)| if i < fitted { f.q } else { f.reward })
-            .collect();
-        let q_fit = fit_q(
-            &w,
-            &mut q,
-            cfg.q_update,
-            cfg.gamma,
-            cfg.alpha,
-            cfg.tolerance,
-            cfg.max_sweeps,
-            None,
-        )?;
-        for (f, v) in self.funnels.iter_mut().zip(&q) {
-            f.q = *v;
-        }
-        self.fit_greedy_values(&w, q)?;
-        Ok(FitReport {
-            clusters: None,
-            regions: nr,
-            novel_regions: nr - regions_before,
-            funnels: nf,
-            weights: w.nnz(),
-            q_fit,
-        })
+        Ok(w)
     }
 
     /// The same model under the paper's greedy rule: `greedy_prior_count` 0 and no

@@ -5,8 +5,9 @@
 //! printed in round-trip precision), the fit report, and Algorithm 1's regions (mean,
 //! covariance, log-determinant and member list of each). The expected digests were computed
 //! with the code of commit 49f531a, before the clustering, the log-density and the value
-//! iteration were made faster; the project's committed experiment results depend on these
-//! models staying the same.
+//! iteration were made faster, and recomputed once the parameters gained `greedy_prior`
+//! (which the RON text holds; with that line removed the new digests equal the old ones);
+//! the project's committed experiment results depend on these models staying the same.
 
 use funnel_core::algorithm1::algorithm1;
 use funnel_core::synthetic::ChainSpec;
@@ -137,25 +138,25 @@ fn every_case_at_800_experiences() {
     check_all(
         800,
         &[
-            0xf136_dfbc_eec8_1ff8,
-            0x08b8_5ae2_271a_ca7a,
-            0xd83c_02f5_3dd8_6173,
-            0xe162_106f_3bb0_82a7,
-            0x16b5_3a1f_9f14_5a82,
-            0x508b_a162_a563_6923,
-            0x0aaf_2f89_5dfd_2da9,
-            0x4a1b_5263_9224_7f05,
-            0xb261_dbab_9886_18c5,
-            0xb572_f6b5_462d_93ed,
-            0xf889_7563_84e8_95c1,
-            0x3dca_7170_0106_4df9,
+            0x0713_15c5_f16c_fbfe,
+            0x0abb_b0d4_a36e_7efa,
+            0x8724_1a1e_3e33_5883,
+            0x0c2c_f56d_20a4_8f83,
+            0xd42c_00be_0fea_8a7a,
+            0xc5a0_9478_e3f8_a76d,
+            0x5390_4e62_af3a_ec93,
+            0xf6e5_1a39_d314_58ef,
+            0x7173_3e06_7b57_d487,
+            0xda25_e0ee_e9b3_6aa5,
+            0x8555_9db4_5cf9_2085,
+            0xe0fa_1f3a_683a_b2b9,
             0xb7f3_0f9c_ffa7_02a2,
-            0x6c1c_3a6a_3404_f725,
-            0x9ca0_ead5_8cfc_06c5,
-            0x988a_9a1b_caf2_399e,
-            0x5a7f_6a2e_2daa_c80b,
-            0x31b4_75f6_4643_46fd,
-            0x89be_b4c8_8770_1325,
+            0x6570_cb37_cd83_faa5,
+            0x4340_2ea0_a040_87f9,
+            0x9a2c_b754_f19b_6356,
+            0xc3bf_c91f_6237_1521,
+            0x7359_e0cc_3e7f_bf4f,
+            0x581b_3e50_4d0f_ffe9,
         ],
     );
 }
