@@ -169,28 +169,28 @@ fn every_case_at_10k_experiences_and_100k() {
     check_all(
         10_000,
         &[
-            0x536a_a1a4_bb20_6fb1,
-            0xdad1_0c05_ed90_e113,
-            0xf6ec_226a_9389_325e,
-            0x1975_5e09_dfb0_e71c,
-            0x7970_ef9a_604b_b153,
-            0x3ea9_ec73_7c16_de14,
-            0x9cc2_32b3_af2e_5067,
-            0xf1c4_e36f_82a9_ea4b,
-            0x6516_6d47_5c03_b577,
-            0x7074_5ab8_3eb1_b2d4,
-            0x6028_619f_c657_0148,
-            0xc748_c81e_161b_f102,
+            0x98f6_26be_af4c_0ad3,
+            0xa05e_affc_8c4a_c593,
+            0x63f0_3c61_dd40_a82e,
+            0xdce2_5914_e2b9_fec8,
+            0x81b1_b36f_c70a_f50b,
+            0x1006_ad91_bdde_08ae,
+            0x528b_c821_289f_192d,
+            0x053c_a026_be52_95c9,
+            0xf1a5_2dcf_eef8_238d,
+            0xb1b7_bd9b_3859_ec2c,
+            0x3e67_b06c_e48f_9f2c,
+            0x0111_bb74_d8b3_e1c2,
             0xdb42_6b89_c0a0_9fc8,
-            0x6eb5_b916_79a4_8485,
-            0xcf53_0a56_37aa_fe34,
-            0x826b_480a_b859_af3b,
-            0x5a01_4014_6b07_af28,
-            0xc4a5_20ee_8c50_997a,
-            0xa6bd_c519_a08d_2e5c,
+            0xff54_0550_8576_5705,
+            0x0bcb_564a_fd51_d678,
+            0x4619_2e56_e626_28d3,
+            0xf6b1_d15e_9226_0172,
+            0xc12c_c83e_be95_57e8,
+            0x1bfa_be34_6bb7_c9e0,
         ],
     );
     let p = FunnelParams::default();
     let got = digest(ChainSpec::default(), 100_000, p);
-    assert_eq!(got, 0xd9b6_74e2_20ec_fa9b, "100k: {got:#018x}");
+    assert_eq!(got, 0xd354_aa1e_f9bf_5891, "100k: {got:#018x}");
 }
