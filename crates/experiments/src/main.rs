@@ -259,7 +259,6 @@ fn load_config(path: Option<&PathBuf>, no_modes: bool) -> Result<FunnelConfig, B
     params.check().map_err(|e| format!("{where_}: {e}").into())
 }
 
-/// `--greedy-repeat-limit`: `none` or a count >= 1.
 /// `--greedy-prior`'s values.
 #[derive(Clone, Copy, clap::ValueEnum)]
 enum GreedyPriorArg {
@@ -278,6 +277,7 @@ impl From<GreedyPriorArg> for GreedyPrior {
     }
 }
 
+/// `--greedy-repeat-limit`: `none` or a count >= 1.
 fn parse_repeat_limit(s: &str) -> Result<Option<usize>, BoxError> {
     if s == "none" {
         return Ok(None);

@@ -132,7 +132,8 @@ pub enum ProtocolError {
 
 /// The order in which to start `cells` (indices into it): by [`Experiment::cell_cost`],
 /// largest first, ties in grid order, so the longest runs do not start last and leave a
-/// worker idle at the end. `tasks` are the loaded tasks, indexed like `Experiment::tasks`.
+/// worker idle at the end. `tasks` are the loaded tasks, indexed like `Experiment::tasks` (a
+/// sweep's `skill.*` settings change neither the time limit nor the timestep).
 pub fn longest_first(
     exp: &Experiment,
     cells: &[Cell],
@@ -140,7 +141,7 @@ pub fn longest_first(
 ) -> Result<Vec<usize>, ProtocolError> {
     let mut costs = Vec::with_capacity(cells.len());
     for (i, c) in cells.iter().enumerate() {
-        costs.push((exp.cell_cost(c, &exp.cell_task(c, &tasks[c.task])?)?, i));
+        costs.push((exp.cell_cost(c, &tasks[c.task])?, i));
     }
     costs.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
     Ok(costs.into_iter().map(|(_, i)| i).collect())

@@ -332,28 +332,38 @@ pub fn run_folders(dir: &Path) -> Result<Vec<PathBuf>, ReplayError> {
     Ok(out)
 }
 
-/// Refuses a run whose results folder (`RESULTS/runs/RUN`) recorded another fingerprint for
+/// The experiment of the results folder that holds run folder `run_dir`
+/// (`RESULTS/runs/RUN`), `None` for a run outside a results folder.
+fn results_experiment(run_dir: &Path) -> Result<Option<crate::protocol::Experiment>, ReplayError> {
+    let Some(results) = run_dir.parent().and_then(Path::parent) else {
+        return Ok(None);
+    };
+    if !results.join(crate::layout::EXPERIMENT).is_file() {
+        return Ok(None);
+    }
+    crate::protocol::Experiment::read(results)
+        .map(Some)
+        .map_err(|e| ReplayError::Run {
+            run: run_dir.to_path_buf(),
+            message: crate::error_chain(&e),
+        })
+}
+
+/// Refuses a run whose results folder's experiment `exp` recorded another fingerprint for
 /// its task than the task it is about to be evaluated with: replaying a model in other
 /// physics would not be the run's evaluation. Runs outside a results folder, or from one
 /// written before fingerprints, are not checked.
-fn check_fingerprint(run: &RunFiles) -> Result<(), ReplayError> {
-    let Some(results) = run.dir.parent().and_then(Path::parent) else {
-        return Ok(());
-    };
-    if !results.join(crate::layout::EXPERIMENT).is_file() {
-        return Ok(());
-    }
-    let exp = crate::protocol::Experiment::read(results).map_err(|e| ReplayError::Run {
-        run: run.dir.clone(),
-        message: crate::error_chain(&e),
-    })?;
+fn check_fingerprint(
+    run: &RunFiles,
+    exp: Option<&crate::protocol::Experiment>,
+) -> Result<(), ReplayError> {
     let name = run.task.name();
-    let Some(recorded) = exp
-        .tasks
-        .iter()
-        .position(|t| t == name)
-        .and_then(|i| exp.task_fingerprints.get(i))
-    else {
+    let Some(recorded) = exp.and_then(|exp| {
+        exp.tasks
+            .iter()
+            .position(|t| t == name)
+            .and_then(|i| exp.task_fingerprints.get(i))
+    }) else {
         return Ok(());
     };
     let now = run.task.fingerprint(run.robot)?;
@@ -380,10 +390,16 @@ pub fn evaluate_folder(
     opts: &EvaluateOptions,
 ) -> Result<Vec<RunEvaluation>, ReplayError> {
     let mut out = Vec::new();
-    for folder in run_folders(dir)? {
-        let task = opts.task.as_deref().map(Task::load).transpose()?;
-        let mut run = load_run(&folder, opts.checkpoint, task)?;
-        check_fingerprint(&run)?;
+    let folders = run_folders(dir)?;
+    let task = opts.task.as_deref().map(Task::load).transpose()?;
+    // Every folder of `run_folders` has the same parent, hence the same results folder.
+    let exp = match folders.first() {
+        Some(first) => results_experiment(first)?,
+        None => None,
+    };
+    for folder in folders {
+        let mut run = load_run(&folder, opts.checkpoint, task.clone())?;
+        check_fingerprint(&run, exp.as_ref())?;
         if opts.paper_greedy {
             run.model = run.model.without_greedy_prior();
         } else if opts.greedy_prior_count.is_some() || opts.greedy_prior.is_some() {

@@ -587,7 +587,17 @@ impl Task {
 
     /// The physics timestep on `robot`, s.
     pub fn timestep_s(&self, robot: RobotKind) -> f64 {
-        self.sim_params(robot).timestep_s
+        self.timestep_override(robot)
+            .unwrap_or(SimParams::default().timestep_s)
+    }
+
+    /// The task file's timestep on `robot`: `sawyer_timestep_s` on the Sawyer if set, else
+    /// `timestep_s`.
+    fn timestep_override(&self, robot: RobotKind) -> Option<f64> {
+        match robot {
+            RobotKind::Sawyer => self.file.sawyer_timestep_s.or(self.file.timestep_s),
+            RobotKind::Floating => self.file.timestep_s,
+        }
     }
 
     fn sim_params(&self, robot: RobotKind) -> SimParams {
@@ -599,11 +609,7 @@ impl Task {
             ..SimParams::default()
         };
         p.skill.noise_sigma_cm = self.noise_sigma_cm;
-        let dt = match robot {
-            RobotKind::Sawyer => self.file.sawyer_timestep_s.or(self.file.timestep_s),
-            RobotKind::Floating => self.file.timestep_s,
-        };
-        if let Some(dt) = dt {
+        if let Some(dt) = self.timestep_override(robot) {
             p.timestep_s = dt;
         }
         p

@@ -518,10 +518,11 @@ impl FunnelModel {
         let mut params = self.config.params().clone();
         params.greedy_prior_count = count;
         params.greedy_prior = rule;
+        validate_experiences(log, Some(self.layout))?;
         let mut next = self.clone();
         next.config = params.check()?;
         next.funnels.iter_mut().for_each(|f| f.q_greedy = None);
-        next.update(log)?;
+        next.update_inner(log)?;
         Ok(next)
     }
 
