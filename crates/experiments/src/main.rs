@@ -413,7 +413,6 @@ fn filmstrip(a: FilmstripArgs) -> Result<(), BoxError> {
         .frame
         .split_once('x')
         .and_then(|(w, h)| Some((w.trim().parse().ok()?, h.trim().parse().ok()?)))
-        .filter(|&(w, h): &(u32, u32)| w > 0 && h > 0)
         .ok_or_else(|| format!("--frame {}: expected WxH, e.g. 240x420", a.frame))?;
     let opts = FilmstripOptions {
         checkpoint: a.checkpoint,
@@ -570,6 +569,7 @@ fn run_protocol(args: RunArgs, sweep: Vec<SweepParam>) -> Result<Experiment, Box
             format!("{where_}: {}", experiments::error_chain(&e))
         })?;
     }
+    warn_far_goals(&loaded, robot)?;
     let cells = match &shard {
         Some(s) => {
             let (i, n) = protocol::parse_shard(s)?;
@@ -673,6 +673,8 @@ fn write_report(
 }
 
 fn figures(dir: &std::path::Path) -> Result<Vec<PathBuf>, BoxError> {
+    // Not a results folder: say so before making DIR/figures in it.
+    experiments::protocol::Experiment::read(dir)?;
     let out = dir.join(experiments::layout::FIGURES);
     std::fs::create_dir_all(&out).map_err(|e| format!("{}: {e}", out.display()))?;
     // A sweep's folder gets the sweep figure; Fig. 5 and 6 would mix its settings.
@@ -684,6 +686,16 @@ fn figures(dir: &std::path::Path) -> Result<Vec<PathBuf>, BoxError> {
     written.extend(experiments::figures::fig6(dir, &out)?);
     written.extend(experiments::figures::fig3_results(dir, &out)?);
     Ok(written)
+}
+
+/// Prints a warning for every demonstrated goal far outside its task's scene.
+fn warn_far_goals(tasks: &[Task], robot: RobotKind) -> Result<(), BoxError> {
+    for t in tasks {
+        for w in t.far_goals(robot)? {
+            eprintln!("warning: {w}");
+        }
+    }
+    Ok(())
 }
 
 fn load_task(name: &str) -> Result<Task, BoxError> {
@@ -741,7 +753,12 @@ fn run(cli: Cli) -> Result<(), BoxError> {
             dump,
             contacts,
         } => {
+            if episodes == 0 {
+                return Err("--episodes 0: calibrate at least one episode".into());
+            }
+            check_threads(threads)?;
             let task = load_task(&task)?;
+            warn_far_goals(std::slice::from_ref(&task), robot)?;
             let pool = rayon::ThreadPoolBuilder::new()
                 .num_threads(threads)
                 .build()?;

@@ -36,10 +36,18 @@ fn camera(lookat_cm: [f64; 3], distance_m: f64, azimuth_deg: f64) -> Camera {
 /// Writes `DIR/TASK_floating.png` (and `DIR/TASK_sawyer.png` where the task has a Sawyer
 /// model) showing the scene at its initial state. Returns the files written.
 pub fn task_pictures(task: &Task, dir: &Path) -> Result<Vec<PathBuf>, PictureError> {
-    std::fs::create_dir_all(dir).map_err(|e| RenderError::Write {
-        path: dir.display().to_string(),
-        message: e.to_string(),
-    })?;
+    let message = if dir.is_file() {
+        Some("names a file, not a folder".to_string())
+    } else {
+        std::fs::create_dir_all(dir).err().map(|e| e.to_string())
+    };
+    if let Some(message) = message {
+        return Err(RenderError::Write {
+            path: dir.display().to_string(),
+            message,
+        }
+        .into());
+    }
     let view = task.file().picture.clone().unwrap_or_default();
     let mut written = Vec::new();
     {
@@ -536,7 +544,7 @@ fn search_and_draw<R: Robot>(
             }
             let mut best: Option<(u8, &recovery::EpisodeRecord)> = None;
             let mut count = 0;
-            for r in candidates.into_iter().take(opts.max_search.max(1)) {
+            for r in candidates.into_iter().take(opts.max_search) {
                 count += 1;
                 let got =
                     replay(&mut env, run, r.episode, None).map_err(|m| replay_err(r.episode, m))?;
@@ -608,7 +616,19 @@ pub fn filmstrip_from_run(
     run_dir: &Path,
     opts: &FilmstripOptions,
 ) -> Result<(Picture, FilmstripEpisode), FilmstripError> {
+    let (w, h) = opts.frame_size;
+    if !(1..=640).contains(&w) || !(1..=480).contains(&h) || opts.max_search == 0 {
+        return Err(FilmstripError::Run {
+            run: run_dir.to_path_buf(),
+            message: format!(
+                "a frame of {w}x{h} pixels and {} episodes to search: frames are 1x1 to \
+                 640x480, and at least one episode is searched",
+                opts.max_search
+            ),
+        });
+    }
     let run = load_run(run_dir, opts.checkpoint, opts.task.clone())?;
+    crate::replay::check_task(&run)?;
     struct Draw<'a> {
         run: &'a RunFiles,
         opts: &'a FilmstripOptions,

@@ -120,6 +120,13 @@ pub fn load_run(
     };
     let (robot, task_name) = parse_run_name(dir)?;
     let task = match (task, task_name) {
+        (Some(t), Some(name)) if t.name() != name => {
+            return Err(run_err(format!(
+                "is a `{name}` run; the task given is `{}` ({})",
+                t.name(),
+                t.path().display()
+            )));
+        }
         (Some(t), _) => t,
         (None, Some(t)) => Task::named(&t)?,
         (None, None) => return Err(run_err("no task in the folder's name".into())),
@@ -378,6 +385,16 @@ fn check_fingerprint(
             run.task.path().display()
         ),
     })
+}
+
+/// Refuses a run whose results folder (the folder above `runs/`) recorded another
+/// fingerprint for the run's task than the task it was loaded with (see
+/// [`crate::task::Task::fingerprint`]); a run outside a results folder is not checked.
+///
+/// # Errors
+/// An unreadable `experiment.ron`, or a task that is not the one the run was made with.
+pub fn check_task(run: &RunFiles) -> Result<(), ReplayError> {
+    check_fingerprint(run, results_experiment(&run.dir)?.as_ref())
 }
 
 /// Evaluates every run in `dir` ([`run_folders`]) as `opts` says, one run after the other,

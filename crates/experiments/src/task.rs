@@ -732,10 +732,63 @@ pub trait OnRobot {
     ) -> Self::Output;
 }
 
+impl Task {
+    /// The demonstrated skills on `robot` whose goal lies farther outside the scene (the box
+    /// of the fixtures and the start pose, [`World::scene_box_cm`]) than the scene's own
+    /// largest side, on some axis: more likely a typo or a wrong unit than a motion the task
+    /// needs (objects that move, like a drawer, take goals a little outside the box). One
+    /// message each, for a warning before a run; the skill still runs as written.
+    ///
+    /// # Errors
+    /// The task's environment cannot be built.
+    pub fn far_goals(&self, robot: RobotKind) -> Result<Vec<String>, TaskError> {
+        struct Scene;
+        impl OnRobot for Scene {
+            type Output = Result<([f64; 3], [f64; 3]), TaskError>;
+            fn run<R: Robot>(
+                self,
+                make: &(dyn Fn() -> Result<TaskEnv<R>, TaskError> + Sync),
+            ) -> Self::Output {
+                Ok(make()?.world().scene_box_cm())
+            }
+        }
+        let (lo, hi) = self.on_robot(robot, Scene)?;
+        let size = (0..3).map(|k| hi[k] - lo[k]).fold(0.0, f64::max);
+        let mut out = Vec::new();
+        for (i, skill) in self.demonstration_for(robot).iter().enumerate() {
+            let outside = (0..3)
+                .map(|k| (lo[k] - skill.goal[k]).max(skill.goal[k] - hi[k]))
+                .fold(0.0, f64::max);
+            if outside > size {
+                out.push(format!(
+                    "task `{}` ({}): skill {i}'s goal ({:.1}, {:.1}, {:.1}) cm lies \
+                     {outside:.0} cm outside the scene, which spans x {:.1}..{:.1}, \
+                     y {:.1}..{:.1}, z {:.1}..{:.1} cm",
+                    self.name(),
+                    robot.name(),
+                    skill.goal[0],
+                    skill.goal[1],
+                    skill.goal[2],
+                    lo[0],
+                    hi[0],
+                    lo[1],
+                    hi[1],
+                    lo[2],
+                    hi[2]
+                ));
+            }
+        }
+        Ok(out)
+    }
+}
+
 /// A task running in MuJoCo: the [`SkillEnvironment`] the trainer and the calibration use.
 ///
-/// Time accounting: every skill's duration and the probe after it count toward the episode's
-/// time limit, and `dt` in the reward is their sum. The probe at reset is free.
+/// Time accounting: every skill's motion and the probe after it count toward the episode's
+/// time limit, and `dt` in the reward is their sum. The probe at reset is free. An episode's
+/// time never passes the limit: the motion stops there, a probe that would run past it is
+/// charged only up to it, and the probe after a motion that ended in the goal is not charged
+/// (the episode ended with the motion).
 pub struct TaskEnv<R: Robot> {
     world: World<R>,
     task: Task,
@@ -819,6 +872,19 @@ impl<R: Robot> TaskEnv<R> {
     }
 }
 
+/// The episode time a skill charges: its motion and the probe after it, but never past the
+/// time limit (`budget_s` is what was left when the skill started; the motion stops there), and
+/// without the probe when the motion ended in the goal: the episode ended with the motion, the
+/// probe only confirmed it. So every episode's time is at most the limit, and a success is a
+/// goal reached within it. The reward still charges a failed skill's probe in full.
+fn charged_time(motion_s: f64, probe_s: f64, budget_s: f64, in_goal: bool) -> f64 {
+    if in_goal {
+        motion_s.min(budget_s)
+    } else {
+        (motion_s + probe_s).min(budget_s)
+    }
+}
+
 impl<R: Robot> SkillEnvironment for TaskEnv<R> {
     type Error = EnvError;
 
@@ -856,15 +922,16 @@ impl<R: Robot> SkillEnvironment for TaskEnv<R> {
                 .execute(&sim_mujoco::Skill { goal, gripper }, &mut self.rng, budget)?;
         let (next, probe_s) = self.observe()?;
         let dt = out.duration_s + probe_s;
-        self.elapsed_s += dt;
         let f = &self.task.file;
         let in_goal = f.goal.contains(&self.s, &self.mode);
         let reward = sim_mujoco::reward(out.distance_cm, dt, in_goal, f.reward_distance);
-        let terminal = Terminal::after(in_goal, self.elapsed_s, limit);
+        let terminal = Terminal::after(in_goal, self.elapsed_s + dt, limit);
+        let charged = charged_time(out.duration_s, probe_s, budget, in_goal);
+        self.elapsed_s += charged;
         Ok(Transition {
             next,
             reward,
-            duration: dt,
+            duration: charged,
             distance: out.distance_cm,
             terminal,
         })

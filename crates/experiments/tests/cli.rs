@@ -565,6 +565,30 @@ fn bad_inputs_are_clear_errors_not_panics() {
         ],
         "beyond the limit of 256",
     );
+    // A state far wider than the clustering can use: refused before any fit.
+    let wide = d.join("wide.csv");
+    let header: String = ["z", "z_next"]
+        .iter()
+        .flat_map(|p| (0..100).map(move |k| format!(",{p}.pose.{k}")))
+        .collect();
+    let row: String = (0..200).map(|k| format!(",{k}")).collect();
+    std::fs::write(
+        &wide,
+        format!("skill,reward,duration,terminal{header}\n0,-1,1,{row}\n"),
+    )
+    .unwrap();
+    fails(
+        &[
+            "fit",
+            "--experiences",
+            &wide.display().to_string(),
+            "--out",
+            &m,
+        ],
+        "wide.csv: the state has 100 pose, 0 object and 0 contact-mode entries, 100 in all; \
+         the limit is 64",
+    );
+    assert!(!d.join("m.ron").exists(), "no model is written");
     // `inspect --dot` with a log of another layout: an error, not a failed assertion.
     let log = d.join("log.csv");
     std::fs::write(&log, to_csv(&data(200))).unwrap();
@@ -650,6 +674,83 @@ fn bad_inputs_are_clear_errors_not_panics() {
     fails(
         &["run", "--task", "mazee", "--out", &out],
         "maze, keyhole, drawer",
+    );
+    fails(
+        &[
+            "calibrate",
+            "--task",
+            "maze",
+            "--robot",
+            "sawyer",
+            "--episodes",
+            "0",
+        ],
+        "--episodes 0",
+    );
+    fails(
+        &["calibrate", "--task", "maze", "--threads", "100000"],
+        "at most 256",
+    );
+    // `figures` on a folder that holds no results: said, and no `figures` folder made in it.
+    let plain = d.join("plain");
+    std::fs::create_dir_all(&plain).unwrap();
+    fails(
+        &["figures", &plain.display().to_string()],
+        "a results folder of `experiments run`",
+    );
+    assert!(!plain.join("figures").exists());
+    // A task file whose Sawyer model is missing, on the Sawyer.
+    let no_arm = d.join("no_arm.ron");
+    std::fs::write(
+        &no_arm,
+        maze.replace(
+            "sawyer_mjcf: Some(\"maze_sawyer.xml\")",
+            "sawyer_mjcf: None",
+        ),
+    )
+    .unwrap();
+    fails(
+        &[
+            "run",
+            "--task",
+            &no_arm.display().to_string(),
+            "--robot",
+            "sawyer",
+            "--out",
+            &d.join("out-arm").display().to_string(),
+        ],
+        "`sawyer_mjcf`: task `maze` has no model for the sawyer robot",
+    );
+    // A goal far outside the scene: one warning, and the command goes on.
+    let far = d.join("far.ron");
+    let mjcf = experiments::task::tasks_dir().join("maze_floating.xml");
+    let far_text = maze
+        .replace(
+            "\"maze_floating.xml\"",
+            &format!("{:?}", mjcf.display().to_string()),
+        )
+        .replacen(
+            "(goal_cm: (0.0, 12.3, 0.0))",
+            "(goal_cm: (0.0, 12.3, 5000.0))",
+            1,
+        );
+    assert_eq!(far_text.matches("5000.0").count(), 1);
+    std::fs::write(&far, far_text).unwrap();
+    let out = bin()
+        .args([
+            "calibrate",
+            "--task",
+            &far.display().to_string(),
+            "--episodes",
+            "1",
+        ])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&succeeded(out).stderr).to_string();
+    assert_eq!(err.matches("warning: ").count(), 1, "{err}");
+    assert!(
+        err.contains("warning: task `maze` (floating): skill 0's goal (0.0, 12.3, 5000.0) cm lies"),
+        "{err}"
     );
 }
 

@@ -11,6 +11,17 @@ use recovery::TrainerParams;
 fn task_pictures_show_a_scene() {
     let dir = std::env::temp_dir().join(format!("experiments-pictures-{}", std::process::id()));
     let task = Task::named("maze").unwrap();
+    let file =
+        std::env::temp_dir().join(format!("experiments-pictures-{}.png", std::process::id()));
+    std::fs::write(&file, "x").unwrap();
+    let e = task_pictures(&task, &file).unwrap_err().to_string();
+    assert!(e.contains("names a file, not a folder"), "{e}");
+    assert_eq!(
+        std::fs::read(&file).unwrap(),
+        b"x",
+        "the file is left alone"
+    );
+    let _ = std::fs::remove_file(&file);
     let files = task_pictures(&task, &dir).unwrap();
     assert_eq!(files.len(), 2);
     for f in files {
@@ -45,7 +56,12 @@ fn tiny_run(dir: &std::path::Path) -> std::path::PathBuf {
         },
         training_episodes: vec![1],
         sweep: vec![],
-        task_fingerprints: vec![],
+        task_fingerprints: vec![
+            Task::named("maze")
+                .unwrap()
+                .fingerprint(RobotKind::Floating)
+                .unwrap(),
+        ],
     };
     let cell = Cell {
         task: 0,
@@ -93,6 +109,49 @@ fn a_filmstrip_replays_a_recorded_evaluation_episode() {
         Err(FilmstripError::NotFound { episodes, .. }) => assert_eq!(episodes, 2),
         Err(e) => panic!("{e}"),
     }
+
+    // Frames beyond the offscreen buffer, or nothing to search: refused before any replay.
+    for (frame_size, max_search) in [((5000, 3), 30), ((0, 100), 30), ((160, 120), 0)] {
+        let e = filmstrip_from_run(
+            &run,
+            &FilmstripOptions {
+                frame_size,
+                max_search,
+                ..opts.clone()
+            },
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("frames are 1x1 to 640x480"), "{e}");
+    }
+    // Another task, or the same task changed since the run, is refused before any replay.
+    let e = filmstrip_from_run(
+        &run,
+        &FilmstripOptions {
+            task: Some(Task::named("drawer").unwrap()),
+            ..opts.clone()
+        },
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("is a `maze` run; the task given is `drawer`"),
+        "{e}"
+    );
+    let maze = experiments::task::tasks_dir().join("maze.ron");
+    let text = std::fs::read_to_string(&maze).unwrap();
+    let changed = text.replacen("time_limit_s: 60.0", "time_limit_s: 50.0", 1);
+    assert_ne!(changed, text);
+    let e = filmstrip_from_run(
+        &run,
+        &FilmstripOptions {
+            task: Some(Task::parse(&maze, &changed).unwrap()),
+            ..opts.clone()
+        },
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("was run with another `maze` task"), "{e}");
 
     // Bad input names the file.
     let model = run.join("model-checkpoint-1.ron");

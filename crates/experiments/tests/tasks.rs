@@ -334,3 +334,75 @@ fn the_sawyer_can_have_its_own_timestep() {
     let maze = Task::named("maze").unwrap().sawyer_env().unwrap();
     assert_eq!(maze.world().config().timestep_s(), 0.004);
 }
+
+/// An episode's time never passes the task's limit and a success is a goal reached within it:
+/// the skill's motion stops at the limit, and the probe after it is charged only up to the
+/// limit (a failure) or not at all (the motion ended in the goal). A 2 s limit ends the Maze's
+/// first skill by its budget; the probe after it takes more than a second.
+#[test]
+fn an_episode_never_takes_longer_than_its_time_limit() {
+    let p = experiments::task::tasks_dir().join("maze.ron");
+    let shipped = std::fs::read_to_string(&p).unwrap();
+    let short = shipped.replacen("time_limit_s: 60.0", "time_limit_s: 2.0", 1);
+    assert_ne!(short, shipped, "maze.ron has a 60 s limit");
+    let anywhere = short.replacen(
+        "bounds: [(index: 1, min: Some(41.0))]",
+        "bounds: [(index: 0, min: Some(-1000.0))]",
+        1,
+    );
+    assert_ne!(anywhere, short, "maze.ron's goal has the expected form");
+    for (text, reached) in [(&short, false), (&anywhere, true)] {
+        let task = Task::parse(&p, text).unwrap().with_noise(0.0).unwrap();
+        let mut env = task.floating_env().unwrap();
+        env.reset(0).unwrap();
+        let tr = env.execute(&task.demonstration()[0]).unwrap();
+        let end = if reached {
+            funnel_core::Terminal::Goal
+        } else {
+            funnel_core::Terminal::Timeout
+        };
+        assert_eq!(tr.terminal, Some(end));
+        assert!(tr.duration <= 2.0, "{}", tr.duration);
+        assert_eq!(env.elapsed_s(), tr.duration);
+        if !reached {
+            assert_eq!(tr.duration, 2.0, "a timeout is charged up to the limit");
+            // The reward still charges the probe's time: more than the 2 s.
+            assert!(-tr.reward - tr.distance / 100.0 > 2.5, "{}", tr.reward);
+        }
+    }
+}
+
+/// No shipped demonstration has a goal far outside its scene, on either robot; a goal a
+/// metre out (a wrong unit, say) is reported with the skill's index and the scene's box.
+#[test]
+fn goals_far_outside_the_scene_are_reported() {
+    use experiments::task::RobotKind;
+    for name in TASKS {
+        let task = Task::named(name).unwrap();
+        for robot in [RobotKind::Floating, RobotKind::Sawyer] {
+            assert_eq!(
+                task.far_goals(robot).unwrap(),
+                Vec::<String>::new(),
+                "{name}"
+            );
+        }
+    }
+    let p = experiments::task::tasks_dir().join("drawer.ron");
+    let text = std::fs::read_to_string(&p).unwrap();
+    let far = text.replacen(
+        "(goal_cm: (0.0, -17.0, -2.7))",
+        "(goal_cm: (0.0, -170.0, -2.7))",
+        1,
+    );
+    assert_ne!(far, text);
+    let warnings = Task::parse(&p, &far)
+        .unwrap()
+        .far_goals(RobotKind::Floating)
+        .unwrap();
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert!(
+        warnings[0].contains("skill 4's goal (0.0, -170.0, -2.7) cm lies"),
+        "{}",
+        warnings[0]
+    );
+}

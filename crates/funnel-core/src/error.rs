@@ -35,6 +35,22 @@ pub enum FunnelError {
         /// The duration given.
         duration: f64,
     },
+    /// The augmented state has more entries than the model can use.
+    #[error(
+        "the state has {pose} pose, {object} object and {mode} contact-mode entries, {} in all; \
+         the limit is {limit} (every region holds a full covariance of the state's size)",
+        pose + object + mode
+    )]
+    StateTooLarge {
+        /// Pose entries.
+        pose: usize,
+        /// Object entries.
+        object: usize,
+        /// Contact-mode entries.
+        mode: usize,
+        /// [`crate::MAX_STATE_DIM`].
+        limit: usize,
+    },
     /// An experience's vectors do not have the dimensions of the first experience (or the model).
     #[error("experience {index}: `{field}` has {found} entries, expected {expected}")]
     DimensionMismatch {
@@ -46,6 +62,18 @@ pub enum FunnelError {
         expected: usize,
         /// Dimension found.
         found: usize,
+    },
+    /// A query state does not have the layout of the model's experiences.
+    #[error(
+        "query state: {} pose, {} object and {} contact-mode entries; the model was learned on \
+         {} pose, {} object and {} (a model of another task?)",
+        found.pose, found.object, found.mode, expected.pose, expected.object, expected.mode
+    )]
+    StateLayoutMismatch {
+        /// The query state's layout.
+        found: crate::StateLayout,
+        /// The model's layout.
+        expected: crate::StateLayout,
     },
     /// A state handed to a query holds a NaN or infinite number.
     #[error("query state: `{field}` is not finite (NaN or infinite)")]

@@ -23,6 +23,6 @@ pub use model::{
 };
 pub use params::{FunnelConfig, FunnelParams, GreedyPrior, QUpdate, SkillGate};
 pub use state::{
-    AugmentedState, Experience, RecoveryRule, Skill, SkillId, SkillOrigin, StateLayout, Terminal,
-    validate_experiences,
+    AugmentedState, Experience, MAX_STATE_DIM, RecoveryRule, Skill, SkillId, SkillOrigin,
+    StateLayout, Terminal, validate_experiences,
 };

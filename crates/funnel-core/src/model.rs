@@ -612,19 +612,14 @@ impl FunnelModel {
     /// The model's feature vector of `z` (`[pose, object, mode]`, or without the mode).
     ///
     /// # Errors
-    /// If `z` holds a NaN or infinite value.
-    ///
-    /// # Panics
-    /// If `z` does not have the model's layout (a caller bug).
-    #[track_caller]
+    /// If `z` does not have the model's layout, or holds a NaN or infinite value.
     pub fn features_into(&self, z: &AugmentedState, out: &mut Vec<f64>) -> Result<(), FunnelError> {
-        assert_eq!(
-            z.layout(),
-            self.layout,
-            "FunnelModel: state layout {:?}, model expects {:?}",
-            z.layout(),
-            self.layout
-        );
+        if z.layout() != self.layout {
+            return Err(FunnelError::StateLayoutMismatch {
+                found: z.layout(),
+                expected: self.layout,
+            });
+        }
         if let Some(field) = z.first_non_finite() {
             return Err(FunnelError::NonFiniteState { field });
         }

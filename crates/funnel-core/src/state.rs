@@ -136,14 +136,28 @@ pub struct Experience {
     pub terminal: Option<Terminal>,
 }
 
+/// The most entries an augmented state (pose, object and contact-mode parts together) may
+/// have. Every region holds a mean and a full covariance of the state's size, fitted from the
+/// experiences in it, so a model's size grows with the square of the dimension and its regions
+/// need at least as many samples as dimensions; the shipped tasks use 7 to 9.
+pub const MAX_STATE_DIM: usize = 64;
+
 /// Checks a slice of experiences: all finite, all with the same layout (the first one's, or
-/// `expected` when given). Returns that layout.
+/// `expected` when given), at most [`MAX_STATE_DIM`] entries per state. Returns that layout.
 pub fn validate_experiences(
     experiences: &[Experience],
     expected: Option<StateLayout>,
 ) -> Result<StateLayout, FunnelError> {
     let first = experiences.first().ok_or(FunnelError::EmptyExperiences)?;
     let layout = expected.unwrap_or_else(|| first.z.layout());
+    if layout.s_dim() + layout.mode > MAX_STATE_DIM {
+        return Err(FunnelError::StateTooLarge {
+            pose: layout.pose,
+            object: layout.object,
+            mode: layout.mode,
+            limit: MAX_STATE_DIM,
+        });
+    }
     for (index, e) in experiences.iter().enumerate() {
         for (state, names) in [
             (&e.z, ["z.pose", "z.object", "z.mode"]),

@@ -434,6 +434,24 @@ fn bad_experiences_name_the_index_and_leave_the_model_unchanged() {
     );
     assert!(!err.to_string().contains("not finite"), "{err}");
     let mut data = chain();
+    for e in &mut data {
+        e.z.object = vec![0.0; 70];
+        e.z_next.object = vec![0.0; 70];
+    }
+    let err = FunnelModel::fit(&data, &cfg).unwrap_err();
+    assert!(
+        matches!(
+            err,
+            FunnelError::StateTooLarge {
+                object: 70,
+                limit: 64,
+                ..
+            }
+        ),
+        "{err}"
+    );
+    assert!(err.to_string().contains("74 in all"), "{err}");
+    let mut data = chain();
     data[4].z.pose.push(1.0);
     assert_eq!(
         FunnelModel::fit(&data, &cfg).unwrap_err(),
@@ -466,6 +484,14 @@ fn bad_experiences_name_the_index_and_leave_the_model_unchanged() {
     assert_eq!(
         model.greedy(&st([f64::NAN, 0.0], FREE), &mut s),
         Err(FunnelError::NonFiniteState { field: "pose" })
+    );
+    // A state of another layout (a model of another task) is an error, not a panic.
+    let wide = AugmentedState::new(vec![0.0; 3], vec![], FREE.to_vec());
+    let err = model.greedy(&wide, &mut s).unwrap_err();
+    assert!(
+        matches!(err, FunnelError::StateLayoutMismatch { found, expected }
+            if found.pose == 3 && expected.pose == 2),
+        "{err}"
     );
 }
 

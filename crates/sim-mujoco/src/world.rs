@@ -487,6 +487,28 @@ impl<R: Robot> World<R> {
         &self.robot
     }
 
+    /// The box, in task-frame cm (`(min, max)` per axis), that holds the end effector and
+    /// every geom that is not part of the robot, each by its bounding sphere at the current
+    /// state: the scene that skill goals are meant to lie in. A plane counts by its origin
+    /// only (MuJoCo gives it no bounding radius).
+    pub fn scene_box_cm(&self) -> ([f64; 3], [f64; 3]) {
+        let ee = self.frame.point_to_task_cm(&self.ee.pos);
+        let (mut lo, mut hi) = (ee, ee);
+        let rbound = self.data.model().geom_rbound();
+        for (g, c) in self.data.geom_xpos().iter().enumerate() {
+            if self.robot_geom[g] {
+                continue;
+            }
+            let c = self.frame.point_to_task_cm(c);
+            let r = TaskFrame::m_to_cm(rbound[g]);
+            for k in 0..3 {
+                lo[k] = lo[k].min(c[k] - r);
+                hi[k] = hi[k].max(c[k] + r);
+            }
+        }
+        (lo, hi)
+    }
+
     /// MuJoCo's data (read access for tasks: object poses, contacts).
     pub fn data(&self) -> &Data {
         &self.data
