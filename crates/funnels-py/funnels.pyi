@@ -144,6 +144,7 @@ class FunnelParams:
     p_gen: float
     greedy_prior_count: float
     greedy_prior: str  # "Chain" or "Once"
+    greedy_cap: str  # "None" or "RealisedReturns"
 
     def __init__(self, values: Mapping[str, Any] | FunnelParams | None = None, **kwargs: Any) -> None: ...
     def replace(self, **kwargs: Any) -> FunnelParams:

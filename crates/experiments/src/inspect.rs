@@ -47,9 +47,12 @@ pub fn summary(model: &FunnelModel) -> String {
     }
     let _ = writeln!(s, "\nfunnels:");
     for (i, f) in model.funnels().iter().enumerate() {
+        let greedy = f
+            .q_greedy
+            .map_or(String::new(), |g| format!("  greedy {g:>9.3}"));
         let _ = writeln!(
             s,
-            "  F{i:<3} R{:<3} {:<4} r {:>9.3}  q {:>9.3}",
+            "  F{i:<3} R{:<3} {:<4} r {:>9.3}  q {:>9.3}{greedy}",
             f.region, f.skill, f.reward, f.q
         );
     }

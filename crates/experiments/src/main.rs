@@ -8,7 +8,7 @@ use experiments::protocol::{self, Condition, Experiment};
 use experiments::sweep::{self, SweepParam};
 use experiments::task::{RobotKind, Task};
 use experiments::{calibrate, inspect, log};
-use funnel_core::{FunnelConfig, FunnelModel, FunnelParams, GreedyPrior};
+use funnel_core::{FunnelConfig, FunnelModel, FunnelParams, GreedyCap, GreedyPrior};
 
 #[derive(Parser)]
 #[command(
@@ -139,6 +139,10 @@ enum Command {
         /// the run's experiences (default: the run's own).
         #[arg(long, value_enum)]
         greedy_prior: Option<GreedyPriorArg>,
+        /// Greedy values bounded by this `funnel.greedy_cap`, refitted on the run's
+        /// experiences (default: the run's own).
+        #[arg(long, value_enum)]
+        greedy_cap: Option<GreedyCapArg>,
         /// The task file the runs were made with (default: the shipped task their folder
         /// names; a run whose results folder recorded another task is refused).
         #[arg(long)]
@@ -266,6 +270,24 @@ enum GreedyPriorArg {
     Chain,
     /// `GreedyPrior::Once`.
     Once,
+}
+
+/// `funnel.greedy_cap` on the command line.
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum GreedyCapArg {
+    /// `GreedyCap::None`.
+    None,
+    /// `GreedyCap::RealisedReturns`.
+    RealisedReturns,
+}
+
+impl From<GreedyCapArg> for GreedyCap {
+    fn from(a: GreedyCapArg) -> Self {
+        match a {
+            GreedyCapArg::None => Self::None,
+            GreedyCapArg::RealisedReturns => Self::RealisedReturns,
+        }
+    }
 }
 
 impl From<GreedyPriorArg> for GreedyPrior {
@@ -781,6 +803,7 @@ fn run(cli: Cli) -> Result<(), BoxError> {
             paper_greedy,
             greedy_prior_count,
             greedy_prior,
+            greedy_cap,
             task,
             out,
             states,
@@ -797,6 +820,7 @@ fn run(cli: Cli) -> Result<(), BoxError> {
                 paper_greedy,
                 greedy_prior_count,
                 greedy_prior: greedy_prior.map(GreedyPrior::from),
+                greedy_cap: greedy_cap.map(GreedyCap::from),
                 task,
             };
             check_threads(threads)?;

@@ -5,7 +5,9 @@
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 
-use funnel_core::{AugmentedState, FunnelModel, GreedyPrior, Skill, Transition};
+use funnel_core::{
+    AugmentedState, FunnelError, FunnelModel, GreedyCap, GreedyPrior, Skill, Transition,
+};
 use rayon::prelude::*;
 use recovery::{EpisodeHook, EpisodeRecord, HookError, SkillLibrary, Trainer, TrainerConfig};
 use sim_mujoco::Robot;
@@ -301,6 +303,9 @@ pub struct EvaluateOptions {
     pub greedy_prior_count: Option<f64>,
     /// Another `funnel.greedy_prior` rule (`None`: the model's own).
     pub greedy_prior: Option<GreedyPrior>,
+    /// Another `funnel.greedy_cap` (`None`: the model's own), refitted on the run's
+    /// experiences ([`FunnelModel::with_greedy_cap`]) after the options above.
+    pub greedy_cap: Option<GreedyCap>,
     /// The task file the runs were made with (`None`: the shipped task their folder names).
     pub task: Option<PathBuf>,
 }
@@ -397,6 +402,25 @@ pub fn check_task(run: &RunFiles) -> Result<(), ReplayError> {
     check_fingerprint(run, results_experiment(&run.dir)?.as_ref())
 }
 
+/// The run's frozen model with the greedy values `opts` asks for.
+fn greedy_model(run: &RunFiles, opts: &EvaluateOptions) -> Result<FunnelModel, FunnelError> {
+    let own = run.model.config().params();
+    let experiences = run.trainer.experiences();
+    let mut model = if opts.paper_greedy {
+        run.model.clone().without_greedy_prior()
+    } else if opts.greedy_prior_count.is_some() || opts.greedy_prior.is_some() {
+        let count = opts.greedy_prior_count.unwrap_or(own.greedy_prior_count);
+        let rule = opts.greedy_prior.unwrap_or(own.greedy_prior);
+        run.model.with_greedy_prior(count, rule, experiences)?
+    } else {
+        run.model.clone()
+    };
+    if let Some(cap) = opts.greedy_cap {
+        model = model.with_greedy_cap(cap, experiences)?;
+    }
+    Ok(model)
+}
+
 /// Evaluates every run in `dir` ([`run_folders`]) as `opts` says, one run after the other,
 /// each run's episodes on the current rayon pool.
 ///
@@ -417,20 +441,10 @@ pub fn evaluate_folder(
     for folder in folders {
         let mut run = load_run(&folder, opts.checkpoint, task.clone())?;
         check_fingerprint(&run, exp.as_ref())?;
-        if opts.paper_greedy {
-            run.model = run.model.without_greedy_prior();
-        } else if opts.greedy_prior_count.is_some() || opts.greedy_prior.is_some() {
-            let own = run.model.config().params();
-            let count = opts.greedy_prior_count.unwrap_or(own.greedy_prior_count);
-            let rule = opts.greedy_prior.unwrap_or(own.greedy_prior);
-            run.model = run
-                .model
-                .with_greedy_prior(count, rule, run.trainer.experiences())
-                .map_err(|e| ReplayError::Run {
-                    run: folder.clone(),
-                    message: crate::error_chain(&e),
-                })?;
-        }
+        run.model = greedy_model(&run, opts).map_err(|e| ReplayError::Run {
+            run: folder.clone(),
+            message: crate::error_chain(&e),
+        })?;
         let mut params = run.trainer.config().params().clone();
         if let Some(limit) = opts.greedy_repeat_limit {
             params.greedy_repeat_limit = limit;

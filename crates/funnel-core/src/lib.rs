@@ -21,7 +21,7 @@ pub use model::{
     FitReport, Funnel, FunnelModel, MODEL_FORMAT_VERSION, QueryScratch, Region, RegionOrigin,
     softmax_draw,
 };
-pub use params::{FunnelConfig, FunnelParams, GreedyPrior, QUpdate, SkillGate};
+pub use params::{FunnelConfig, FunnelParams, GreedyCap, GreedyPrior, QUpdate, SkillGate};
 pub use state::{
     AugmentedState, Experience, MAX_STATE_DIM, RecoveryRule, Skill, SkillId, SkillOrigin,
     StateLayout, Terminal, validate_experiences,

@@ -7,10 +7,10 @@ use serde::{Deserialize, Serialize};
 use crate::algorithm1::{ClusterReport, algorithm1};
 use crate::chi2::chi2_quantile;
 use crate::features::regulariser;
-use crate::qfit::{Prior, QFitReport, WeightMatrix, fit_q, total_weights};
+use crate::qfit::{Prior, QFitReport, WeightMatrix, fit_q, realised_returns, total_weights};
 use crate::{
-    AugmentedState, Experience, FunnelConfig, FunnelError, Gaussian, GreedyPrior, QUpdate,
-    SkillGate, SkillId, StateLayout, Terminal, validate_experiences,
+    AugmentedState, Experience, FunnelConfig, FunnelError, FunnelParams, Gaussian, GreedyCap,
+    GreedyPrior, QUpdate, SkillGate, SkillId, StateLayout, Terminal, validate_experiences,
 };
 
 /// Where a region came from.
@@ -285,7 +285,7 @@ impl FunnelModel {
         for (f, v) in self.funnels.iter_mut().zip(&q) {
             f.q = *v;
         }
-        self.fit_greedy_values(&w, q)?;
+        self.fit_greedy_values(&w, q, experiences)?;
         Ok(FitReport {
             clusters: None,
             regions: self.regions.len(),
@@ -449,9 +449,41 @@ impl FunnelModel {
         self
     }
 
-    /// The pessimistic values of `FunnelParams::greedy_prior_count`, formed as
-    /// `FunnelParams::greedy_prior` says (the chain warm-started from `q`).
-    fn fit_greedy_values(&mut self, w: &WeightMatrix, mut q: Vec<f64>) -> Result<(), FunnelError> {
+    /// The greedy values: the pessimistic values of `FunnelParams::greedy_prior_count`,
+    /// formed as `FunnelParams::greedy_prior` says (the chain warm-started from `q`), then
+    /// bounded as `FunnelParams::greedy_cap` says. `None` where both are off.
+    fn fit_greedy_values(
+        &mut self,
+        w: &WeightMatrix,
+        q: Vec<f64>,
+        experiences: &[Experience],
+    ) -> Result<(), FunnelError> {
+        let cap = match self.config.greedy_cap {
+            GreedyCap::None => None,
+            GreedyCap::RealisedReturns => {
+                let continues: Vec<bool> = experiences
+                    .iter()
+                    .zip(experiences.iter().skip(1).map(Some).chain([None]))
+                    .map(|(e, next)| e.terminal.is_none() && next.is_some_and(|n| n.z == e.z_next))
+                    .collect();
+                Some(realised_returns(w, &q, self.config.gamma, &continues))
+            }
+        };
+        self.fit_pessimistic_values(w, q)?;
+        if let Some(cap) = cap {
+            for (f, c) in self.funnels.iter_mut().zip(cap) {
+                f.q_greedy = Some(f.q_greedy.unwrap_or(f.q).min(c));
+            }
+        }
+        Ok(())
+    }
+
+    /// The pessimistic values of `FunnelParams::greedy_prior_count` (`None` at count 0).
+    fn fit_pessimistic_values(
+        &mut self,
+        w: &WeightMatrix,
+        mut q: Vec<f64>,
+    ) -> Result<(), FunnelError> {
         let cfg = &self.config;
         if cfg.greedy_prior_count == 0.0 {
             self.funnels.iter_mut().for_each(|f| f.q_greedy = None);
@@ -506,6 +538,31 @@ impl FunnelModel {
         rule: GreedyPrior,
         experiences: &[Experience],
     ) -> Result<Self, FunnelError> {
+        self.with_greedy_params(experiences, |p| {
+            p.greedy_prior_count = count;
+            p.greedy_prior = rule;
+        })
+    }
+
+    /// The same model with another bound on its greedy values (`greedy_cap`), refitted on
+    /// `experiences` as [`FunnelModel::with_greedy_prior`] does: the greedy policy a run with
+    /// that setting would have evaluated, since it never changes the training data.
+    ///
+    /// # Errors
+    /// A log shorter than what the model has seen or of another layout.
+    pub fn with_greedy_cap(
+        &self,
+        cap: GreedyCap,
+        experiences: &[Experience],
+    ) -> Result<Self, FunnelError> {
+        self.with_greedy_params(experiences, |p| p.greedy_cap = cap)
+    }
+
+    fn with_greedy_params(
+        &self,
+        experiences: &[Experience],
+        set: impl FnOnce(&mut FunnelParams),
+    ) -> Result<Self, FunnelError> {
         let seen = self.experiences_seen;
         let log = experiences
             .get(..seen)
@@ -516,8 +573,7 @@ impl FunnelModel {
                 ),
             })?;
         let mut params = self.config.params().clone();
-        params.greedy_prior_count = count;
-        params.greedy_prior = rule;
+        set(&mut params);
         validate_experiences(log, Some(self.layout))?;
         let mut next = self.clone();
         next.config = params.check()?;

@@ -57,6 +57,21 @@ pub enum GreedyPrior {
     Once,
 }
 
+/// A bound on the greedy values from what the experiences realised
+/// (`FunnelParams::greedy_cap`, docs/DECISIONS.md, section 20).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub enum GreedyCap {
+    /// Default: the greedy values are the fitted (pessimistic) values.
+    #[default]
+    None,
+    /// A funnel's greedy value is at most the input-weighted mean of the discounted returns
+    /// its experiences realised in their episodes (`G_t = r_t + gamma G_{t+1}`, ending in the
+    /// fitted target where an episode ended or was cut off). A skill whose fitted value
+    /// bootstraps from successors that look better than what followed it (a state the model
+    /// cannot tell from a good one) is valued by what happened instead.
+    RealisedReturns,
+}
+
 /// Hyperparameters of funnel learning, value fitting and skill generation.
 ///
 /// Plain data with the paper's defaults (Sec. III-B, IV); deserialisable from RON with any
@@ -128,6 +143,14 @@ pub struct FunnelParams {
     pub greedy_prior_count: f64,
     /// How those pessimistic values are formed. Our choice: `Chain` (section 19).
     pub greedy_prior: GreedyPrior,
+    /// A bound on the greedy values from the returns the experiences realised. Our choice:
+    /// `None` (section 20). Left out of a written model or configuration when `None`.
+    #[serde(skip_serializing_if = "is_no_cap")]
+    pub greedy_cap: GreedyCap,
+}
+
+fn is_no_cap(c: &GreedyCap) -> bool {
+    *c == GreedyCap::None
 }
 
 impl Default for FunnelParams {
@@ -157,6 +180,7 @@ impl Default for FunnelParams {
             p_gen: 0.1,
             greedy_prior_count: 1.0,
             greedy_prior: GreedyPrior::Chain,
+            greedy_cap: GreedyCap::None,
         }
     }
 }
@@ -229,6 +253,8 @@ builder_setters! { FunnelParams {
     greedy_prior_count: f64,
     /// Sets `greedy_prior`.
     greedy_prior: GreedyPrior,
+    /// Sets `greedy_cap`.
+    greedy_cap: GreedyCap,
 }}
 
 fn invalid(

@@ -200,6 +200,39 @@ fn per_sample_sweep(w: &WeightMatrix, q: &mut [f64], gamma: f64, alpha: f64) {
     }
 }
 
+/// Per funnel, the input-weighted mean of the discounted returns its experiences realised:
+/// `G_t = r_t + gamma G_{t+1}` while the episode goes on (`continues[t]`: experience `t + 1`
+/// starts where `t` ended), and the fitted target `r_t + gamma max Q(z', .)` under `q` (`r_t`
+/// at the goal) where it ended or was cut off. A funnel without input weight gets its `q`.
+pub(crate) fn realised_returns(
+    w: &WeightMatrix,
+    q: &[f64],
+    gamma: f64,
+    continues: &[bool],
+) -> Vec<f64> {
+    let mut g = vec![0.0; w.len()];
+    let mut next = 0.0;
+    for t in (0..w.len()).rev() {
+        g[t] = if continues[t] {
+            w.reward[t] + gamma * next
+        } else {
+            w.class_target(w.class[t] as usize, q, gamma)
+        };
+        next = g[t];
+    }
+    let (mut num, mut den) = (vec![0.0; q.len()], vec![0.0; q.len()]);
+    for (t, gt) in g.iter().enumerate() {
+        for (i, wt) in w.inputs(t) {
+            num[i] += wt * gt;
+            den[i] += wt;
+        }
+    }
+    q.iter()
+        .enumerate()
+        .map(|(i, &v)| if den[i] > 0.0 { num[i] / den[i] } else { v })
+        .collect()
+}
+
 /// Per funnel, the prior's count plus the total input weight of the experiences (the same
 /// in every sweep).
 pub(crate) fn total_weights(w: &WeightMatrix, nf: usize, prior: Option<Prior>) -> Vec<f64> {

@@ -2,8 +2,8 @@
 //! with two error modes, serialisation, and bad input.
 
 use funnel_core::{
-    AugmentedState, Experience, FunnelError, FunnelModel, FunnelParams, GreedyPrior, QUpdate,
-    QueryScratch, RegionOrigin, SkillGate, SkillId, Terminal,
+    AugmentedState, Experience, FunnelError, FunnelModel, FunnelParams, GreedyCap, GreedyPrior,
+    QUpdate, QueryScratch, RegionOrigin, SkillGate, SkillId, Terminal,
 };
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -678,4 +678,69 @@ fn the_once_prior_does_not_charge_a_skill_for_its_successors_few_samples() {
         .with_greedy_prior(1.0, GreedyPrior::Chain, &log[..3])
         .unwrap_err();
     assert!(err.to_string().contains("has seen 43 experiences"), "{err}");
+}
+
+/// Two ways from A (0, 0) to B (10, 0), where skill 1 ends at the goal half of the time. The
+/// robot cannot tell the two arrivals apart, but they differ: by skill 0 (r -1) skill 1 then
+/// always reaches the goal; by the cheaper skill 2 (r -0.5) it always ends in C (0, 20), where
+/// skill 3 runs out the time. Twelve episodes each way.
+fn aliased_successor() -> Vec<Experience> {
+    let (a, b, c, g) = ([0.0, 0.0], [10.0, 0.0], [0.0, 20.0], [20.0, 0.0]);
+    let mut v = Vec::new();
+    for k in 0..12 {
+        let (za, zb) = (st(near(a, k), FREE), st(near(b, k), FREE));
+        v.push(exp(za, 0, -1.0, zb.clone(), None));
+        v.push(exp(zb, 1, -1.0, st(near(g, k), FREE), Some(Terminal::Goal)));
+        let (za, zb, zc) = (
+            st(near(a, k + 12), FREE),
+            st(near(b, k + 12), FREE),
+            st(near(c, k), FREE),
+        );
+        v.push(exp(za, 2, -0.5, zb.clone(), None));
+        v.push(exp(zb, 1, -1.0, zc.clone(), None));
+        v.push(exp(
+            zc,
+            3,
+            -3.0,
+            st(near(c, k + 12), FREE),
+            Some(Terminal::Timeout),
+        ));
+    }
+    v
+}
+
+/// The fitted values rank the cheaper way into the aliased successor first (both share its
+/// value); bounded by the returns they realised, the greedy policy takes the way that works.
+/// Refitting a model's greedy values with the cap gives the model fitted with it.
+#[test]
+fn realised_returns_bound_a_skill_whose_successor_only_looks_good() {
+    let z = st([0.0, 0.0], FREE);
+    let fit = |cap: GreedyCap| {
+        let cfg = FunnelParams::default().greedy_cap(cap).check().unwrap();
+        FunnelModel::fit(&aliased_successor(), &cfg).unwrap().0
+    };
+    let pick = |m: &FunnelModel| m.greedy(&z, &mut QueryScratch::default()).unwrap();
+    assert_eq!(pick(&fit(GreedyCap::None)), Some(SkillId(2)));
+    let capped = fit(GreedyCap::RealisedReturns);
+    assert_eq!(pick(&capped), Some(SkillId(0)));
+    // The mean values are the same either way: only the greedy ones are bounded.
+    for (a, b) in capped.funnels().iter().zip(fit(GreedyCap::None).funnels()) {
+        assert_eq!(a.q, b.q);
+        assert!(a.q_greedy.unwrap() <= b.q_greedy.unwrap() + 1e-9);
+    }
+    let refit = fit(GreedyCap::None)
+        .with_greedy_cap(GreedyCap::RealisedReturns, &aliased_successor())
+        .unwrap();
+    assert_eq!(pick(&refit), Some(SkillId(0)));
+    for (a, b) in refit.funnels().iter().zip(capped.funnels()) {
+        let (qa, qb) = (a.q_greedy.unwrap(), b.q_greedy.unwrap());
+        assert!((qa - qb).abs() < 1e-4, "{qa} vs {qb}");
+    }
+    // Without the cap the written model is what it was (the field is left out).
+    assert!(
+        !fit(GreedyCap::None)
+            .to_ron()
+            .unwrap()
+            .contains("greedy_cap")
+    );
 }

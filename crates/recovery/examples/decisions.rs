@@ -8,7 +8,7 @@
 //! Options: `--seeds N` (20), `--exploration N` (50), `--training N` (100), `--eval M` (100),
 //! `--every K` (25), `--only PREFIX` (run the conditions whose name starts with it, besides the default), `--verbose` (one line per seed).
 
-use funnel_core::{FunnelParams, GreedyPrior, QUpdate, SkillGate};
+use funnel_core::{FunnelParams, GreedyCap, GreedyPrior, QUpdate, SkillGate};
 use rayon::prelude::*;
 use recovery::toy::{ToyEnv, demonstration};
 use recovery::{
@@ -120,6 +120,15 @@ fn conditions() -> Vec<Condition> {
         }),
         ("greedy_prior=Once", |p| {
             funnel(p, |f| f.greedy_prior(GreedyPrior::Once))
+        }),
+        ("greedy_cap=RealisedReturns", |p| {
+            funnel(p, |f| f.greedy_cap(GreedyCap::RealisedReturns))
+        }),
+        ("greedy_prior_count=0, greedy_cap=RealisedReturns", |p| {
+            funnel(p, |f| {
+                f.greedy_prior_count(0.0)
+                    .greedy_cap(GreedyCap::RealisedReturns)
+            })
         }),
     ]
 }
