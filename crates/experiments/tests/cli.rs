@@ -675,6 +675,28 @@ fn bad_inputs_are_clear_errors_not_panics() {
         &["run", "--task", "mazee", "--out", &out],
         "maze, keyhole, drawer",
     );
+    // `paper` and the Sawyer refuse the same inputs as `run`, before anything runs.
+    let file = d.join("a-file");
+    std::fs::write(&file, "x").unwrap();
+    fails(
+        &["paper", "--out", &file.display().to_string()],
+        "names a file, not a folder",
+    );
+    fails(
+        &["paper", "--robot", "sawyer", "--runs", "0", "--out", &out],
+        "--runs 0",
+    );
+    fails(
+        &["paper", "--threads", "100000", "--out", &out],
+        "at most 256",
+    );
+    fails(
+        &[
+            "run", "--task", "maze", "--robot", "sawyer", "--runs", "1", "--shard", "2/3",
+            "--out", &out,
+        ],
+        "this shard has no runs",
+    );
     fails(
         &[
             "calibrate",
