@@ -83,81 +83,12 @@ enum Command {
     },
     /// Execute a task's demonstration with action noise; print outcomes by failure mode and
     /// `success_rate: X.XXX`.
-    Calibrate {
-        /// Task name (a file `assets/tasks/NAME.ron`) or a path to a task file.
-        #[arg(long)]
-        task: String,
-        /// Robot.
-        #[arg(long, value_enum, default_value = "floating")]
-        robot: RobotKind,
-        /// Number of episodes.
-        #[arg(long, default_value_t = 200)]
-        episodes: usize,
-        /// Run seed (episode seeds derive from it).
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
-        /// Worker threads (0: one per core). Results do not depend on it.
-        #[arg(long, default_value_t = 0)]
-        threads: usize,
-        /// Also print every episode's steps (state, o_m) as CSV to this file.
-        #[arg(long)]
-        dump: Option<PathBuf>,
-        /// Also print the contact states: nominal o_m per skill, and how close each failure
-        /// mode lies to a nominal state in pose and in o_m.
-        #[arg(long)]
-        contacts: bool,
-    },
+    Calibrate(CalibrateArgs),
     /// Evaluate the frozen models of runs again: a checkpoint's evaluation episodes as
     /// recorded, fresh ones (`--first-episode` at or beyond the run's count), or under
     /// another greedy repeat limit; writes every episode to OUT (CSV) and prints the mean
     /// success per task, robot and condition.
-    Evaluate {
-        /// A run folder (`DIR/runs/TASK-ROBOT-CONDITION-runK`) or a results folder (every
-        /// run in `DIR/runs`).
-        dir: PathBuf,
-        /// The checkpoint (default: each run's last).
-        #[arg(long)]
-        checkpoint: Option<usize>,
-        /// The first evaluation episode; the run's recorded episodes are 0 to M-1.
-        #[arg(long, default_value_t = 0)]
-        first_episode: usize,
-        /// Episodes per run (default: the run's M).
-        #[arg(long)]
-        episodes: Option<usize>,
-        /// The greedy policy's repeat limit, a number or `none` (default: the run's own).
-        #[arg(long)]
-        greedy_repeat_limit: Option<String>,
-        /// Rank the mean values (the paper's greedy rule), not the pessimistic ones of
-        /// `funnel.greedy_prior_count`.
-        #[arg(long, conflicts_with_all = ["greedy_prior_count", "greedy_prior"])]
-        paper_greedy: bool,
-        /// Pessimistic greedy values with this `funnel.greedy_prior_count`, refitted on the
-        /// run's experiences (default: the run's own).
-        #[arg(long)]
-        greedy_prior_count: Option<f64>,
-        /// Pessimistic greedy values formed by this `funnel.greedy_prior` rule, refitted on
-        /// the run's experiences (default: the run's own).
-        #[arg(long, value_enum)]
-        greedy_prior: Option<GreedyPriorArg>,
-        /// Greedy values bounded by this `funnel.greedy_cap`, refitted on the run's
-        /// experiences (default: the run's own).
-        #[arg(long, value_enum)]
-        greedy_cap: Option<GreedyCapArg>,
-        /// The task file the runs were made with (default: the shipped task their folder
-        /// names; a run whose results folder recorded another task is refused).
-        #[arg(long)]
-        task: Option<PathBuf>,
-        /// The CSV to write (one row per episode).
-        #[arg(long)]
-        out: PathBuf,
-        /// Also write every state of every episode (after the reset and after each skill)
-        /// to this CSV.
-        #[arg(long)]
-        states: Option<PathBuf>,
-        /// Worker threads (0: one per core). Results do not depend on it.
-        #[arg(long, default_value_t = 0)]
-        threads: usize,
-    },
+    Evaluate(EvaluateArgs),
     /// (Re)draw the figures (Fig. 5 and Fig. 6, PNG and SVG; Fig. 3 when DIR has a Maze run
     /// with contact modes) from the results in DIR (all shards merged) into DIR/figures; for
     /// a sweep's folder, the contact-mode effect per setting (`fig_sweep_TASK_ROBOT`).
@@ -234,11 +165,11 @@ struct RunArgs {
 
 type BoxError = Box<dyn std::error::Error>;
 
-fn read(path: &PathBuf) -> Result<String, BoxError> {
+fn read(path: &std::path::Path) -> Result<String, BoxError> {
     std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()).into())
 }
 
-fn read_ron<T: serde::de::DeserializeOwned>(path: &PathBuf) -> Result<T, BoxError> {
+fn read_ron<T: serde::de::DeserializeOwned>(path: &std::path::Path) -> Result<T, BoxError> {
     ron::from_str::<T>(&read(path)?).map_err(|e| {
         format!(
             "{}:{}:{}: {}",
@@ -361,6 +292,83 @@ fn pictures(_task: &str, _out: &std::path::Path) -> Result<(), BoxError> {
          scripts/install-system-deps)"
             .into(),
     )
+}
+
+/// The `calibrate` subcommand's arguments.
+#[derive(clap::Args)]
+struct CalibrateArgs {
+    /// Task name (a file `assets/tasks/NAME.ron`) or a path to a task file.
+    #[arg(long)]
+    task: String,
+    /// Robot.
+    #[arg(long, value_enum, default_value = "floating")]
+    robot: RobotKind,
+    /// Number of episodes.
+    #[arg(long, default_value_t = 200)]
+    episodes: usize,
+    /// Run seed (episode seeds derive from it).
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Worker threads (0: one per core). Results do not depend on it.
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
+    /// Also print every episode's steps (state, o_m) as CSV to this file.
+    #[arg(long)]
+    dump: Option<PathBuf>,
+    /// Also print the contact states: nominal o_m per skill, and how close each failure
+    /// mode lies to a nominal state in pose and in o_m.
+    #[arg(long)]
+    contacts: bool,
+}
+
+/// The `evaluate` subcommand's arguments.
+#[derive(clap::Args)]
+struct EvaluateArgs {
+    /// A run folder (`DIR/runs/TASK-ROBOT-CONDITION-runK`) or a results folder (every
+    /// run in `DIR/runs`).
+    dir: PathBuf,
+    /// The checkpoint (default: each run's last).
+    #[arg(long)]
+    checkpoint: Option<usize>,
+    /// The first evaluation episode; the run's recorded episodes are 0 to M-1.
+    #[arg(long, default_value_t = 0)]
+    first_episode: usize,
+    /// Episodes per run (default: the run's M).
+    #[arg(long)]
+    episodes: Option<usize>,
+    /// The greedy policy's repeat limit, a number or `none` (default: the run's own).
+    #[arg(long)]
+    greedy_repeat_limit: Option<String>,
+    /// Rank the mean values (the paper's greedy rule), not the pessimistic ones of
+    /// `funnel.greedy_prior_count`.
+    #[arg(long, conflicts_with_all = ["greedy_prior_count", "greedy_prior"])]
+    paper_greedy: bool,
+    /// Pessimistic greedy values with this `funnel.greedy_prior_count`, refitted on the
+    /// run's experiences (default: the run's own).
+    #[arg(long)]
+    greedy_prior_count: Option<f64>,
+    /// Pessimistic greedy values formed by this `funnel.greedy_prior` rule, refitted on
+    /// the run's experiences (default: the run's own).
+    #[arg(long, value_enum)]
+    greedy_prior: Option<GreedyPriorArg>,
+    /// Greedy values bounded by this `funnel.greedy_cap`, refitted on the run's
+    /// experiences (default: the run's own).
+    #[arg(long, value_enum)]
+    greedy_cap: Option<GreedyCapArg>,
+    /// The task file the runs were made with (default: the shipped task their folder
+    /// names; a run whose results folder recorded another task is refused).
+    #[arg(long)]
+    task: Option<PathBuf>,
+    /// The CSV to write (one row per episode).
+    #[arg(long)]
+    out: PathBuf,
+    /// Also write every state of every episode (after the reset and after each skill)
+    /// to this CSV.
+    #[arg(long)]
+    states: Option<PathBuf>,
+    /// Worker threads (0: one per core). Results do not depend on it.
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
 }
 
 /// The `filmstrip` subcommand's arguments.
@@ -519,45 +527,41 @@ fn filmstrip(_: FilmstripArgs) -> Result<(), BoxError> {
 }
 
 fn run_protocol(args: RunArgs, sweep: Vec<SweepParam>) -> Result<Experiment, BoxError> {
-    let RunArgs {
-        task,
-        robot,
-        no_contact_modes,
-        both_conditions,
-        runs,
-        seed,
-        config,
-        training,
-        out,
-        quick,
-        shard,
-        threads,
-    } = args;
-    if runs == Some(0) {
+    if args.runs == Some(0) {
         return Err("--runs 0: a grid needs at least one run".into());
     }
-    check_threads(threads)?;
-    let tasks: Vec<String> = if task == "all" {
+    check_threads(args.threads)?;
+    let (exp, loaded) = grid(&args, sweep)?;
+    let cells = shard_cells(&exp, args.shard.as_deref())?;
+    exp.claim(&args.out)?;
+    run_cells(&exp, &cells, &loaded, &args.out, args.threads)?;
+    Ok(exp)
+}
+
+/// The experiment `args` describe, with its tasks loaded; the sweep and every cell's
+/// parameters are checked (and far goals warned about) before anything runs.
+fn grid(args: &RunArgs, sweep: Vec<SweepParam>) -> Result<(Experiment, Vec<Task>), BoxError> {
+    let names: Vec<String> = if args.task == "all" {
         TASKS.iter().map(|s| s.to_string()).collect()
     } else {
-        vec![task]
+        vec![args.task.clone()]
     };
-    let loaded = tasks
+    let loaded = names
         .iter()
         .map(|t| load_task(t))
         .collect::<Result<Vec<_>, _>>()?;
     // A task given as a file path is named by its file's `name` (results folders, figures).
     let tasks: Vec<String> = loaded.iter().map(|t| t.name().to_string()).collect();
-    let mut params = match &config {
+    let mut params = match &args.config {
         Some(p) => read_ron::<recovery::TrainerParams>(p)?,
         None => recovery::TrainerParams::default(),
     };
-    if quick {
+    if args.quick {
         params.evaluation_episodes = 30;
     }
-    let conditions = if both_conditions {
+    let conditions = if args.both_conditions {
         vec![Condition::ContactModes, Condition::NoContactModes]
-    } else if no_contact_modes {
+    } else if args.no_contact_modes {
         vec![Condition::NoContactModes]
     } else {
         vec![Condition::ContactModes]
@@ -565,49 +569,65 @@ fn run_protocol(args: RunArgs, sweep: Vec<SweepParam>) -> Result<Experiment, Box
     let exp = Experiment {
         training_episodes: tasks
             .iter()
-            .map(|t| training.unwrap_or_else(|| protocol::paper_training_episodes(t)))
+            .map(|t| {
+                args.training
+                    .unwrap_or_else(|| protocol::paper_training_episodes(t))
+            })
             .collect(),
         tasks,
-        robot,
+        robot: args.robot,
         conditions,
-        runs: runs.unwrap_or(if quick { 2 } else { 10 }),
-        seed,
+        runs: args.runs.unwrap_or(if args.quick { 2 } else { 10 }),
+        seed: args.seed,
         params,
         sweep,
         task_fingerprints: loaded
             .iter()
-            .map(|t| t.fingerprint(robot))
+            .map(|t| t.fingerprint(args.robot))
             .collect::<Result<_, _>>()?,
     };
-    // Validate the sweep and every cell's parameters before anything runs.
     for t in &loaded {
         sweep::validate(&exp.sweep, &exp.params, &t.skill_params())?;
     }
     for c in exp.cells() {
         exp.cell_params(&c)?.check().map_err(|e| {
-            let where_ = config
+            let where_ = args
+                .config
                 .as_ref()
                 .map_or("parameters".to_string(), |p| p.display().to_string());
             format!("{where_}: {}", experiments::error_chain(&e))
         })?;
     }
-    warn_far_goals(&loaded, robot)?;
-    let cells = match &shard {
-        Some(s) => {
-            let (i, n) = protocol::parse_shard(s)?;
-            let cells = exp.shard(i, n);
-            if cells.is_empty() {
-                return Err(format!(
-                    "--shard {s}: this shard has no runs (the grid has {}; use N <= {0})",
-                    exp.cells().len()
-                )
-                .into());
-            }
-            cells
-        }
-        None => exp.cells(),
+    warn_far_goals(&loaded, args.robot)?;
+    Ok((exp, loaded))
+}
+
+/// The cells of `shard` (`I/N`), or all of them; a shard with none is an error.
+fn shard_cells(exp: &Experiment, shard: Option<&str>) -> Result<Vec<protocol::Cell>, BoxError> {
+    let Some(s) = shard else {
+        return Ok(exp.cells());
     };
-    exp.claim(&out)?;
+    let (i, n) = protocol::parse_shard(s)?;
+    let cells = exp.shard(i, n);
+    if cells.is_empty() {
+        return Err(format!(
+            "--shard {s}: this shard has no runs (the grid has {}; use N <= {0})",
+            exp.cells().len()
+        )
+        .into());
+    }
+    Ok(cells)
+}
+
+/// Runs `cells` longest first on `threads` workers with a progress bar, then writes the
+/// summary and says what this process did.
+fn run_cells(
+    exp: &Experiment,
+    cells: &[protocol::Cell],
+    loaded: &[Task],
+    out: &std::path::Path,
+    threads: usize,
+) -> Result<(), BoxError> {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()?;
@@ -619,19 +639,19 @@ fn run_protocol(args: RunArgs, sweep: Vec<SweepParam>) -> Result<Experiment, Box
         .map_err(|e| e.to_string())?,
     );
     let mut total = 0;
-    for c in &cells {
+    for c in cells {
         total += exp.cell_params(c)?.check()?.total_steps();
     }
     bar.set_length(total as u64);
     bar.set_message(format!("{} runs", cells.len()));
     let started = std::time::Instant::now();
     let cpu0 = experiments::report::process_cpu_s();
-    let order = protocol::longest_first(&exp, &cells, &loaded)?;
+    let order = protocol::longest_first(exp, cells, loaded)?;
     let results: Vec<Result<protocol::CellOutcome, protocol::ProtocolError>> = pool.install(|| {
         protocol::run_in_order(&order, |i| {
             let c = &cells[i];
             let task = exp.cell_task(c, &loaded[c.task])?;
-            protocol::run_cell(&exp, c, &task, &out, &|_, _| bar.inc(1))
+            protocol::run_cell(exp, c, &task, out, &|_, _| bar.inc(1))
         })
     });
     bar.finish_and_clear();
@@ -647,7 +667,7 @@ fn run_protocol(args: RunArgs, sweep: Vec<SweepParam>) -> Result<Experiment, Box
             locked.join(", ")
         );
     }
-    let finished = protocol::write_summary(&exp, &out)?;
+    let finished = protocol::write_summary(exp, out)?;
     let wall_s = started.elapsed().as_secs_f64();
     let busy = cpu0
         .zip(experiments::report::process_cpu_s())
@@ -668,7 +688,7 @@ fn run_protocol(args: RunArgs, sweep: Vec<SweepParam>) -> Result<Experiment, Box
         cells.len(),
         out.join(experiments::layout::SUMMARY).display()
     );
-    Ok(exp)
+    Ok(())
 }
 
 /// Writes `DIR/report.md` from `DIR/summary.csv` and returns it: a sweep's paired
@@ -746,134 +766,19 @@ fn run(cli: Cli) -> Result<(), BoxError> {
             out,
             config,
             no_contact_modes,
-        } => {
-            let config = load_config(config.as_ref(), no_contact_modes)?;
-            let data = log::read_experiences(&experiences)?;
-            let (model, report) = FunnelModel::fit(&data, &config)?;
-            log::write_atomic(&out, &model.to_ron()?)?;
-            println!(
-                "{} experiences -> {} regions ({} novel), {} funnels; Q {} after {} sweeps; wrote {}",
-                data.len(),
-                report.regions,
-                report.novel_regions,
-                report.funnels,
-                if report.q_fit.converged {
-                    "converged"
-                } else {
-                    "did NOT converge"
-                },
-                report.q_fit.sweeps,
-                out.display()
-            );
-        }
-        Command::Calibrate {
-            task,
-            robot,
-            episodes,
-            seed,
-            threads,
-            dump,
-            contacts,
-        } => {
-            if episodes == 0 {
-                return Err("--episodes 0: calibrate at least one episode".into());
-            }
-            check_threads(threads)?;
-            let task = load_task(&task)?;
-            warn_far_goals(std::slice::from_ref(&task), robot)?;
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(threads)
-                .build()?;
-            let outcomes =
-                pool.install(|| calibrate::calibrate_task(&task, robot, episodes, seed))?;
-            if let Some(path) = dump {
-                log::write_atomic(&path, &calibrate::steps_csv(&outcomes))?;
-            }
-            print!("{}", calibrate::report(&task, robot.name(), &outcomes));
-            if contacts {
-                print!("{}", calibrate::contact_analysis(&task, &outcomes));
-            }
-        }
-        Command::Evaluate {
-            dir,
-            checkpoint,
-            first_episode,
-            episodes,
-            greedy_repeat_limit,
-            paper_greedy,
-            greedy_prior_count,
-            greedy_prior,
-            greedy_cap,
-            task,
-            out,
-            states,
-            threads,
-        } => {
-            let opts = experiments::replay::EvaluateOptions {
-                checkpoint,
-                first_episode,
-                episodes,
-                greedy_repeat_limit: greedy_repeat_limit
-                    .as_deref()
-                    .map(parse_repeat_limit)
-                    .transpose()?,
-                paper_greedy,
-                greedy_prior_count,
-                greedy_prior: greedy_prior.map(GreedyPrior::from),
-                greedy_cap: greedy_cap.map(GreedyCap::from),
-                task,
-            };
-            check_threads(threads)?;
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(threads)
-                .build()?;
-            let evals = pool.install(|| experiments::replay::evaluate_folder(&dir, &opts))?;
-            log::write_atomic(&out, &experiments::replay::evaluations_csv(&evals))?;
-            if let Some(path) = states {
-                log::write_atomic(&path, &experiments::replay::states_csv(&evals))?;
-            }
-            print!("{}", experiments::replay::evaluations_summary(&evals));
-        }
-        Command::Pictures { task, out } => pictures(&task, &out)?,
-        Command::Filmstrip(args) => filmstrip(args)?,
+        } => fit(&experiences, &out, config.as_ref(), no_contact_modes),
+        Command::Calibrate(args) => calibrate_cmd(args),
+        Command::Evaluate(args) => evaluate(args),
+        Command::Pictures { task, out } => pictures(&task, &out),
+        Command::Filmstrip(args) => filmstrip(args),
         Command::Figures { dir } => {
             for path in figures(&dir)? {
                 println!("wrote {}", path.display());
             }
+            Ok(())
         }
-        Command::Run(args) => drop(run_protocol(args, Vec::new())?),
-        Command::Summarize { dir } => {
-            let exp = Experiment::read(&dir)?;
-            let cells = exp.cells();
-            let done = |c: &protocol::Cell| {
-                let run = dir.join(experiments::layout::RUNS).join(exp.cell_name(c));
-                run.join(experiments::layout::DONE).exists()
-            };
-            if !cells.iter().any(done) {
-                return Err(format!(
-                    "{}: none of the {} runs is finished yet (no runs/*/done)",
-                    dir.display(),
-                    cells.len()
-                )
-                .into());
-            }
-            let finished = protocol::write_summary(&exp, &dir)?;
-            write_report(&exp, &dir, None)?;
-            println!(
-                "{finished} of {} runs finished; wrote {} and {}",
-                cells.len(),
-                dir.join(experiments::layout::SUMMARY).display(),
-                dir.join(experiments::layout::REPORT).display()
-            );
-            let missing: Vec<String> = cells
-                .iter()
-                .filter(|c| !done(c))
-                .map(|c| exp.cell_name(c))
-                .collect();
-            if !missing.is_empty() {
-                println!("not finished (rerun their shards): {}", missing.join(" "));
-            }
-        }
+        Command::Run(args) => run_protocol(args, Vec::new()).map(drop),
+        Command::Summarize { dir } => summarize(&dir),
         Command::Sweep { run, set } => {
             let out = run.out.clone();
             let sweep = set
@@ -882,6 +787,7 @@ fn run(cli: Cli) -> Result<(), BoxError> {
                 .collect::<Result<Vec<_>, _>>()?;
             let exp = run_protocol(run, sweep)?;
             print!("{}", write_report(&exp, &out, None)?);
+            Ok(())
         }
         Command::Paper {
             robot,
@@ -889,54 +795,184 @@ fn run(cli: Cli) -> Result<(), BoxError> {
             runs,
             out,
             threads,
-        } => {
-            let started = std::time::Instant::now();
-            let cpu0 = experiments::report::process_cpu_s();
-            let args = RunArgs {
-                task: "all".into(),
-                robot,
-                no_contact_modes: false,
-                both_conditions: true,
-                runs,
-                seed: 0,
-                config: None,
-                training: None,
-                out: out.clone(),
-                quick,
-                shard: None,
-                threads,
-            };
-            let exp = run_protocol(args, Vec::new())?;
-            let time = cpu0
-                .zip(experiments::report::process_cpu_s())
-                .map(|(a, b)| experiments::report::CommandTime {
-                    wall_s: started.elapsed().as_secs_f64(),
-                    cpu_s: b - a,
-                    threads: worker_threads(threads),
-                });
-            print!("{}", write_report(&exp, &out, time)?);
-            for path in figures(&out)? {
-                println!("wrote {}", path.display());
-            }
-        }
+        } => paper(robot, quick, runs, &out, threads),
         Command::Inspect {
             model,
             dot,
             experiences,
-        } => {
-            let text = read(&model)?;
-            let m =
-                FunnelModel::from_ron(&text).map_err(|e| format!("{}: {e}", model.display()))?;
-            if dot {
-                let exps = experiences
-                    .as_ref()
-                    .map(|p| log::read_experiences(p))
-                    .transpose()?;
-                print!("{}", inspect::dot(&m, exps.as_deref())?);
-            } else {
-                print!("{}", inspect::summary(&m));
-            }
-        }
+        } => inspect_model(&model, dot, experiences.as_deref()),
+    }
+}
+
+/// `experiments fit`.
+fn fit(
+    experiences: &std::path::Path,
+    out: &std::path::Path,
+    config: Option<&PathBuf>,
+    no_contact_modes: bool,
+) -> Result<(), BoxError> {
+    let config = load_config(config, no_contact_modes)?;
+    let data = log::read_experiences(experiences)?;
+    let (model, report) = FunnelModel::fit(&data, &config)?;
+    log::write_atomic(out, &model.to_ron()?)?;
+    println!(
+        "{} experiences -> {} regions ({} novel), {} funnels; Q {} after {} sweeps; wrote {}",
+        data.len(),
+        report.regions,
+        report.novel_regions,
+        report.funnels,
+        if report.q_fit.converged {
+            "converged"
+        } else {
+            "did NOT converge"
+        },
+        report.q_fit.sweeps,
+        out.display()
+    );
+    Ok(())
+}
+
+/// `experiments calibrate`.
+fn calibrate_cmd(a: CalibrateArgs) -> Result<(), BoxError> {
+    if a.episodes == 0 {
+        return Err("--episodes 0: calibrate at least one episode".into());
+    }
+    check_threads(a.threads)?;
+    let task = load_task(&a.task)?;
+    warn_far_goals(std::slice::from_ref(&task), a.robot)?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(a.threads)
+        .build()?;
+    let outcomes =
+        pool.install(|| calibrate::calibrate_task(&task, a.robot, a.episodes, a.seed))?;
+    if let Some(path) = a.dump {
+        log::write_atomic(&path, &calibrate::steps_csv(&outcomes))?;
+    }
+    print!("{}", calibrate::report(&task, a.robot.name(), &outcomes));
+    if a.contacts {
+        print!("{}", calibrate::contact_analysis(&task, &outcomes));
+    }
+    Ok(())
+}
+
+/// `experiments evaluate`.
+fn evaluate(a: EvaluateArgs) -> Result<(), BoxError> {
+    let opts = experiments::replay::EvaluateOptions {
+        checkpoint: a.checkpoint,
+        first_episode: a.first_episode,
+        episodes: a.episodes,
+        greedy_repeat_limit: a
+            .greedy_repeat_limit
+            .as_deref()
+            .map(parse_repeat_limit)
+            .transpose()?,
+        paper_greedy: a.paper_greedy,
+        greedy_prior_count: a.greedy_prior_count,
+        greedy_prior: a.greedy_prior.map(GreedyPrior::from),
+        greedy_cap: a.greedy_cap.map(GreedyCap::from),
+        task: a.task,
+    };
+    check_threads(a.threads)?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(a.threads)
+        .build()?;
+    let evals = pool.install(|| experiments::replay::evaluate_folder(&a.dir, &opts))?;
+    log::write_atomic(&a.out, &experiments::replay::evaluations_csv(&evals))?;
+    if let Some(path) = a.states {
+        log::write_atomic(&path, &experiments::replay::states_csv(&evals))?;
+    }
+    print!("{}", experiments::replay::evaluations_summary(&evals));
+    Ok(())
+}
+
+/// `experiments summarize`: the summary and report of the finished runs, and the others named.
+fn summarize(dir: &std::path::Path) -> Result<(), BoxError> {
+    let exp = Experiment::read(dir)?;
+    let cells = exp.cells();
+    let done = |c: &protocol::Cell| {
+        let run = dir.join(experiments::layout::RUNS).join(exp.cell_name(c));
+        run.join(experiments::layout::DONE).exists()
+    };
+    if !cells.iter().any(done) {
+        return Err(format!(
+            "{}: none of the {} runs is finished yet (no runs/*/done)",
+            dir.display(),
+            cells.len()
+        )
+        .into());
+    }
+    let finished = protocol::write_summary(&exp, dir)?;
+    write_report(&exp, dir, None)?;
+    println!(
+        "{finished} of {} runs finished; wrote {} and {}",
+        cells.len(),
+        dir.join(experiments::layout::SUMMARY).display(),
+        dir.join(experiments::layout::REPORT).display()
+    );
+    let missing: Vec<String> = cells
+        .iter()
+        .filter(|c| !done(c))
+        .map(|c| exp.cell_name(c))
+        .collect();
+    if !missing.is_empty() {
+        println!("not finished (rerun their shards): {}", missing.join(" "));
+    }
+    Ok(())
+}
+
+/// `experiments paper`: every task, both conditions, then the report (with the command's own
+/// wall and CPU time) and the figures.
+fn paper(
+    robot: RobotKind,
+    quick: bool,
+    runs: Option<usize>,
+    out: &std::path::Path,
+    threads: usize,
+) -> Result<(), BoxError> {
+    let started = std::time::Instant::now();
+    let cpu0 = experiments::report::process_cpu_s();
+    let args = RunArgs {
+        task: "all".into(),
+        robot,
+        no_contact_modes: false,
+        both_conditions: true,
+        runs,
+        seed: 0,
+        config: None,
+        training: None,
+        out: out.to_path_buf(),
+        quick,
+        shard: None,
+        threads,
+    };
+    let exp = run_protocol(args, Vec::new())?;
+    let time = cpu0
+        .zip(experiments::report::process_cpu_s())
+        .map(|(a, b)| experiments::report::CommandTime {
+            wall_s: started.elapsed().as_secs_f64(),
+            cpu_s: b - a,
+            threads: worker_threads(threads),
+        });
+    print!("{}", write_report(&exp, out, time)?);
+    for path in figures(out)? {
+        println!("wrote {}", path.display());
+    }
+    Ok(())
+}
+
+/// `experiments inspect`: a model's text summary, or Graphviz DOT.
+fn inspect_model(
+    model: &std::path::Path,
+    dot: bool,
+    experiences: Option<&std::path::Path>,
+) -> Result<(), BoxError> {
+    let text = read(model)?;
+    let m = FunnelModel::from_ron(&text).map_err(|e| format!("{}: {e}", model.display()))?;
+    if dot {
+        let exps = experiences.map(log::read_experiences).transpose()?;
+        print!("{}", inspect::dot(&m, exps.as_deref())?);
+    } else {
+        print!("{}", inspect::summary(&m));
     }
     Ok(())
 }

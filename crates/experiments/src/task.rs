@@ -273,17 +273,168 @@ fn object_dim(file: &TaskFile) -> usize {
     file.object_joints.len() + file.gripper_sense.map_or(0, |g| g.len())
 }
 
-fn check_gripper_sense(file: &TaskFile) -> Result<(), (String, String)> {
+/// A task file's field that fails a check, and why.
+type Invalid = (String, String);
+
+fn invalid(field: impl Into<String>, reason: impl Into<String>) -> Invalid {
+    (field.into(), reason.into())
+}
+
+fn check_name_and_limit(file: &TaskFile) -> Result<(), Invalid> {
+    if file.name.is_empty()
+        || !file
+            .name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '_')
+    {
+        return Err(invalid(
+            "name",
+            format!(
+                "`{}`: a task name is a non-empty word of letters, digits and `_` (it names \
+                 results folders)",
+                file.name
+            ),
+        ));
+    }
+    if !(file.time_limit_s.is_finite() && file.time_limit_s > 0.0) {
+        return Err(invalid("time_limit_s", "must be finite and > 0"));
+    }
+    Ok(())
+}
+
+fn check_demonstrations(file: &TaskFile) -> Result<(), Invalid> {
+    if file.demonstration.is_empty() {
+        return Err(invalid("demonstration", "needs at least one skill"));
+    }
+    if file
+        .sawyer_demonstration
+        .as_ref()
+        .is_some_and(Vec::is_empty)
+    {
+        return Err(invalid(
+            "sawyer_demonstration",
+            "needs at least one skill (or leave it out)",
+        ));
+    }
+    let demos = std::iter::once(("demonstration", &file.demonstration)).chain(
+        file.sawyer_demonstration
+            .iter()
+            .map(|d| ("sawyer_demonstration", d)),
+    );
+    for (field, demo) in demos {
+        for (i, d) in demo.iter().enumerate() {
+            if d.goal_cm.iter().chain(&d.yaw_rad).any(|v| !v.is_finite()) {
+                return Err(invalid(format!("{field}[{i}]"), "goal is not finite"));
+            }
+        }
+    }
+    Ok(())
+}
+
+fn check_object_scale(file: &TaskFile) -> Result<(), Invalid> {
+    if file.object_scale.is_empty() {
+        return Ok(());
+    }
+    if file.object_scale.len() != file.object_joints.len() {
+        return Err(invalid(
+            "object_scale",
+            format!(
+                "has {} entries, object_joints has {}",
+                file.object_scale.len(),
+                file.object_joints.len()
+            ),
+        ));
+    }
+    match file
+        .object_scale
+        .iter()
+        .position(|v| !(v.is_finite() && *v > 0.0))
+    {
+        Some(k) => Err(invalid(
+            format!("object_scale[{k}]"),
+            "must be finite and > 0",
+        )),
+        None => Ok(()),
+    }
+}
+
+/// The goal and failure boxes: indices inside `s` and `o_m`, finite, non-empty bounds; the
+/// goal has at least one bound.
+fn check_boxes(file: &TaskFile) -> Result<(), Invalid> {
+    let n_s = 3 + usize::from(file.floating.yaw_hinge.is_some()) + object_dim(file);
+    for (what, b) in std::iter::once(("goal", &file.goal))
+        .chain(file.failure_modes.iter().map(|m| ("failure_modes", m)))
+    {
+        for (k, bound) in b.mode_bounds.iter().enumerate() {
+            if bound.index >= 3 {
+                return Err(invalid(
+                    format!("{what} `{}`.mode_bounds[{k}].index", b.name),
+                    format!("{} is outside o_m (dimension 3)", bound.index),
+                ));
+            }
+        }
+        for (k, bound) in b.bounds.iter().enumerate() {
+            let field = || format!("{what} `{}`.bounds[{k}]", b.name);
+            if bound.index >= n_s {
+                return Err(invalid(
+                    format!("{}.index", field()),
+                    format!("{} is outside the state (dimension {n_s})", bound.index),
+                ));
+            }
+            if bound.min.iter().chain(&bound.max).any(|v| !v.is_finite()) {
+                return Err(invalid(field(), "bound is not finite"));
+            }
+            if let (Some(lo), Some(hi)) = (bound.min, bound.max)
+                && lo > hi
+            {
+                return Err(invalid(
+                    field(),
+                    format!("min {lo} > max {hi}: the box is empty"),
+                ));
+            }
+        }
+    }
+    if file.goal.bounds.is_empty() {
+        return Err(invalid("goal.bounds", "needs at least one bound"));
+    }
+    Ok(())
+}
+
+/// The skill parameters and the timesteps, checked by sim-mujoco's own rules.
+fn check_sim_params(file: &TaskFile) -> Result<(), Invalid> {
+    SimParams {
+        skill: file.skill.clone().unwrap_or_default(),
+        ..SimParams::default()
+    }
+    .check()
+    .map_err(|e| invalid("skill", crate::error_chain(&e)))?;
+    for (field, dt) in [
+        ("timestep_s", file.timestep_s),
+        ("sawyer_timestep_s", file.sawyer_timestep_s),
+    ] {
+        if let Some(dt) = dt {
+            SimParams {
+                timestep_s: dt,
+                ..SimParams::default()
+            }
+            .check()
+            .map_err(|e| invalid(field, crate::error_chain(&e)))?;
+        }
+    }
+    Ok(())
+}
+
+fn check_gripper_sense(file: &TaskFile) -> Result<(), Invalid> {
     let Some(sense) = file.gripper_sense else {
         return Ok(());
     };
     if file.gripper.is_none() {
-        return Err(("gripper_sense".into(), "needs a `gripper` to read".into()));
+        return Err(invalid("gripper_sense", "needs a `gripper` to read"));
     }
     if sense.is_empty() {
-        return Err((
-            "gripper_sense".into(),
-            "chooses no reading: give `opening_scale` or `effort_scale` (or leave it out)".into(),
+        return Err(invalid(
+            "gripper_sense",
+            "chooses no reading: give `opening_scale` or `effort_scale` (or leave it out)",
         ));
     }
     for (field, v) in [
@@ -293,7 +444,7 @@ fn check_gripper_sense(file: &TaskFile) -> Result<(), (String, String)> {
         if let Some(k) = v
             && !(k.is_finite() && k > 0.0)
         {
-            return Err((
+            return Err(invalid(
                 format!("gripper_sense.{field}"),
                 format!("is {k}, must be finite and > 0"),
             ));
@@ -330,153 +481,24 @@ impl Task {
             col: e.span.start.col,
             message: e.code.to_string(),
         })?;
-        let invalid = |field: String, reason: String| TaskError::Invalid {
+        let invalid = |(field, reason): Invalid| TaskError::Invalid {
             path: path.to_path_buf(),
             field,
             reason,
         };
-        if file.name.is_empty()
-            || !file
-                .name
-                .chars()
-                .all(|c| c.is_ascii_alphanumeric() || c == '_')
-        {
-            return Err(invalid(
-                "name".into(),
-                format!(
-                    "`{}`: a task name is a non-empty word of letters, digits and `_` (it names \
-                     results folders)",
-                    file.name
-                ),
-            ));
-        }
-        if !(file.time_limit_s.is_finite() && file.time_limit_s > 0.0) {
-            return Err(invalid(
-                "time_limit_s".into(),
-                "must be finite and > 0".into(),
-            ));
-        }
-        if file.demonstration.is_empty() {
-            return Err(invalid(
-                "demonstration".into(),
-                "needs at least one skill".into(),
-            ));
-        }
-        if file
-            .sawyer_demonstration
-            .as_ref()
-            .is_some_and(Vec::is_empty)
-        {
-            return Err(invalid(
-                "sawyer_demonstration".into(),
-                "needs at least one skill (or leave it out)".into(),
-            ));
-        }
-        let demos = std::iter::once(("demonstration", &file.demonstration)).chain(
-            file.sawyer_demonstration
-                .iter()
-                .map(|d| ("sawyer_demonstration", d)),
-        );
-        for (field, demo) in demos {
-            for (i, d) in demo.iter().enumerate() {
-                if d.goal_cm.iter().chain(&d.yaw_rad).any(|v| !v.is_finite()) {
-                    return Err(invalid(
-                        format!("{field}[{i}]"),
-                        "goal is not finite".into(),
-                    ));
-                }
-            }
-        }
-        if !file.object_scale.is_empty() {
-            if file.object_scale.len() != file.object_joints.len() {
-                return Err(invalid(
-                    "object_scale".into(),
-                    format!(
-                        "has {} entries, object_joints has {}",
-                        file.object_scale.len(),
-                        file.object_joints.len()
-                    ),
-                ));
-            }
-            if let Some(k) = file
-                .object_scale
-                .iter()
-                .position(|v| !(v.is_finite() && *v > 0.0))
-            {
-                return Err(invalid(
-                    format!("object_scale[{k}]"),
-                    "must be finite and > 0".into(),
-                ));
-            }
-        }
-        check_gripper_sense(&file).map_err(|(field, reason)| invalid(field, reason))?;
-        let n_s = 3 + usize::from(file.floating.yaw_hinge.is_some()) + object_dim(&file);
-        for (what, b) in std::iter::once(("goal", &file.goal))
-            .chain(file.failure_modes.iter().map(|m| ("failure_modes", m)))
-        {
-            for (k, bound) in b.mode_bounds.iter().enumerate() {
-                if bound.index >= 3 {
-                    return Err(invalid(
-                        format!("{what} `{}`.mode_bounds[{k}].index", b.name),
-                        format!("{} is outside o_m (dimension 3)", bound.index),
-                    ));
-                }
-            }
-            for (k, bound) in b.bounds.iter().enumerate() {
-                if bound.index >= n_s {
-                    return Err(invalid(
-                        format!("{what} `{}`.bounds[{k}].index", b.name),
-                        format!("{} is outside the state (dimension {n_s})", bound.index),
-                    ));
-                }
-                if bound.min.iter().chain(&bound.max).any(|v| !v.is_finite()) {
-                    return Err(invalid(
-                        format!("{what} `{}`.bounds[{k}]", b.name),
-                        "bound is not finite".into(),
-                    ));
-                }
-                if let (Some(lo), Some(hi)) = (bound.min, bound.max)
-                    && lo > hi
-                {
-                    return Err(invalid(
-                        format!("{what} `{}`.bounds[{k}]", b.name),
-                        format!("min {lo} > max {hi}: the box is empty"),
-                    ));
-                }
-            }
-        }
-        if file.goal.bounds.is_empty() {
-            return Err(invalid(
-                "goal.bounds".into(),
-                "needs at least one bound".into(),
-            ));
-        }
-        let skill = file.skill.clone().unwrap_or_default();
-        SimParams {
-            skill: skill.clone(),
-            ..SimParams::default()
-        }
-        .check()
-        .map_err(|e| invalid("skill".into(), crate::error_chain(&e)))?;
-        for (field, dt) in [
-            ("timestep_s", file.timestep_s),
-            ("sawyer_timestep_s", file.sawyer_timestep_s),
-        ] {
-            if let Some(dt) = dt {
-                SimParams {
-                    timestep_s: dt,
-                    ..SimParams::default()
-                }
-                .check()
-                .map_err(|e| invalid(field.into(), crate::error_chain(&e)))?;
-            }
-        }
+        check_name_and_limit(&file).map_err(invalid)?;
+        check_demonstrations(&file).map_err(invalid)?;
+        check_object_scale(&file).map_err(invalid)?;
+        check_gripper_sense(&file).map_err(invalid)?;
+        check_boxes(&file).map_err(invalid)?;
+        check_sim_params(&file).map_err(invalid)?;
+        let noise_sigma_cm = file.skill.clone().unwrap_or_default().noise_sigma_cm;
         let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
         Ok(Self {
             file,
             dir,
             path: path.to_path_buf(),
-            noise_sigma_cm: skill.noise_sigma_cm,
+            noise_sigma_cm,
         })
     }
 

@@ -692,8 +692,8 @@ fn bad_inputs_are_clear_errors_not_panics() {
     );
     fails(
         &[
-            "run", "--task", "maze", "--robot", "sawyer", "--runs", "1", "--shard", "2/3",
-            "--out", &out,
+            "run", "--task", "maze", "--robot", "sawyer", "--runs", "1", "--shard", "2/3", "--out",
+            &out,
         ],
         "this shard has no runs",
     );
