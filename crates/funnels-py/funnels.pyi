@@ -143,7 +143,7 @@ class FunnelParams:
     successor_threshold: float
     p_gen: float
     greedy_prior_count: float
-    greedy_prior: str  # "Chain" or "Once"
+    greedy_prior: str  # "Chain", "Once" or "Returns"
     greedy_cap: str  # "None" or "RealisedReturns"
 
     def __init__(self, values: Mapping[str, Any] | FunnelParams | None = None, **kwargs: Any) -> None: ...

@@ -201,6 +201,8 @@ enum GreedyPriorArg {
     Chain,
     /// `GreedyPrior::Once`.
     Once,
+    /// `GreedyPrior::Returns`.
+    Returns,
 }
 
 /// `funnel.greedy_cap` on the command line.
@@ -226,6 +228,7 @@ impl From<GreedyPriorArg> for GreedyPrior {
         match a {
             GreedyPriorArg::Chain => Self::Chain,
             GreedyPriorArg::Once => Self::Once,
+            GreedyPriorArg::Returns => Self::Returns,
         }
     }
 }

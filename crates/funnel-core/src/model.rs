@@ -458,18 +458,9 @@ impl FunnelModel {
         q: Vec<f64>,
         experiences: &[Experience],
     ) -> Result<(), FunnelError> {
-        let cap = match self.config.greedy_cap {
-            GreedyCap::None => None,
-            GreedyCap::RealisedReturns => {
-                let continues: Vec<bool> = experiences
-                    .iter()
-                    .zip(experiences.iter().skip(1).map(Some).chain([None]))
-                    .map(|(e, next)| e.terminal.is_none() && next.is_some_and(|n| n.z == e.z_next))
-                    .collect();
-                Some(realised_returns(w, &q, self.config.gamma, &continues))
-            }
-        };
-        self.fit_pessimistic_values(w, q)?;
+        let cap = (self.config.greedy_cap == GreedyCap::RealisedReturns)
+            .then(|| realised_returns(w, &q, self.config.gamma, &continues(experiences)));
+        self.fit_pessimistic_values(w, q, experiences)?;
         if let Some(cap) = cap {
             for (f, c) in self.funnels.iter_mut().zip(cap) {
                 f.q_greedy = Some(f.q_greedy.unwrap_or(f.q).min(c));
@@ -483,6 +474,7 @@ impl FunnelModel {
         &mut self,
         w: &WeightMatrix,
         mut q: Vec<f64>,
+        experiences: &[Experience],
     ) -> Result<(), FunnelError> {
         let cfg = &self.config;
         if cfg.greedy_prior_count == 0.0 {
@@ -494,12 +486,18 @@ impl FunnelModel {
             count: cfg.greedy_prior_count,
             value: r_min / (1.0 - cfg.gamma),
         };
+        let shrink = |means: Vec<f64>| -> Vec<f64> {
+            let weight = total_weights(w, means.len(), None);
+            means
+                .iter()
+                .zip(weight)
+                .map(|(m, wi)| (wi * m + prior.count * prior.value) / (wi + prior.count))
+                .collect()
+        };
         match cfg.greedy_prior {
-            GreedyPrior::Once => {
-                let weight = total_weights(w, q.len(), None);
-                for (v, wi) in q.iter_mut().zip(weight) {
-                    *v = (wi * *v + prior.count * prior.value) / (wi + prior.count);
-                }
+            GreedyPrior::Once => q = shrink(q),
+            GreedyPrior::Returns => {
+                q = shrink(realised_returns(w, &q, cfg.gamma, &continues(experiences)));
             }
             GreedyPrior::Chain => {
                 for (v, f) in q.iter_mut().zip(&self.funnels) {
@@ -1007,4 +1005,14 @@ fn argmax(v: &[f64]) -> usize {
         }
     }
     best
+}
+
+/// Per experience, whether the next one continues its episode: it is not terminal and the
+/// next experience starts where it ended.
+fn continues(experiences: &[Experience]) -> Vec<bool> {
+    experiences
+        .iter()
+        .zip(experiences.iter().skip(1).map(Some).chain([None]))
+        .map(|(e, next)| e.terminal.is_none() && next.is_some_and(|n| n.z == e.z_next))
+        .collect()
 }

@@ -55,6 +55,12 @@ pub enum GreedyPrior {
     /// the funnel's total input weight, `c` the count and `v` the lowest possible value. The
     /// successors' values stay the means.
     Once,
+    /// Each funnel's greedy value is the input-weighted mean of the discounted returns its
+    /// experiences realised (as in [`GreedyCap::RealisedReturns`]), shrunk once:
+    /// `(W_i g_i + c v) / (W_i + c)`. What followed a skill in its episodes replaces the
+    /// bootstrap from its successors, so a long path is charged once, not at every step, and
+    /// thinly sampled lucky successors cannot lift it (no max over successor values).
+    Returns,
 }
 
 /// A bound on the greedy values from what the experiences realised

@@ -744,3 +744,89 @@ fn realised_returns_bound_a_skill_whose_successor_only_looks_good() {
             .contains("greedy_cap")
     );
 }
+
+/// Twenty episodes along five skills of reward -1 each, from (0, 0) through (10, 0), ...,
+/// (40, 0) to the goal at (50, 0), and twenty of one skill straight to the goal at -6.
+fn long_chain() -> Vec<Experience> {
+    let mut v = Vec::new();
+    for k in 0..20 {
+        for i in 0..5u32 {
+            let at = |j: u32| st(near([10.0 * f64::from(j), 0.0], k), FREE);
+            let end = (i == 4).then_some(Terminal::Goal);
+            v.push(exp(at(i), i, -1.0, at(i + 1), end));
+        }
+        let (a, g) = (st(near([0.0, 0.0], k + 7), FREE), near([50.0, 0.0], k + 7));
+        v.push(exp(a, 5, -6.0, st(g, FREE), Some(Terminal::Goal)));
+    }
+    v
+}
+
+/// From A (0, 0), skill 0 leads to B (10, 0) in 20 episodes. In 3 of them skill 2 then reached
+/// the goal (-1); in 17 skill 1 led to C (0, 20), where skill 3 ran out the time (-3). Skill 4
+/// goes from A straight to the goal (-3.5) in 20 episodes.
+fn lucky_successor() -> Vec<Experience> {
+    let (a, b, c, g) = ([0.0, 0.0], [10.0, 0.0], [0.0, 20.0], [20.0, 0.0]);
+    let mut v = Vec::new();
+    for k in 0..20 {
+        let (za, zb) = (st(near(a, k), FREE), st(near(b, k), FREE));
+        v.push(exp(za, 0, -1.0, zb.clone(), None));
+        if k < 3 {
+            v.push(exp(zb, 2, -1.0, st(near(g, k), FREE), Some(Terminal::Goal)));
+        } else {
+            let zc = st(near(c, k), FREE);
+            v.push(exp(zb, 1, -1.0, zc.clone(), None));
+            let end = st(near(c, k + 20), FREE);
+            v.push(exp(zc, 3, -3.0, end, Some(Terminal::Timeout)));
+        }
+        let za = st(near(a, k + 7), FREE);
+        v.push(exp(
+            za,
+            4,
+            -3.5,
+            st(near(g, k + 7), FREE),
+            Some(Terminal::Goal),
+        ));
+    }
+    v
+}
+
+/// `Returns` values a skill by what followed it in its episodes, shrunk once: a long
+/// well-sampled chain is charged once (where `Chain` charges it at every step and takes the
+/// worse direct skill), and a successor that three lucky episodes make look good does not
+/// lift its way in (where `Once` follows it).
+#[test]
+fn the_returns_prior_charges_a_long_chain_once_and_sees_what_followed_a_skill() {
+    let z = st([0.0, 0.0], FREE);
+    let pick = |rule: GreedyPrior, log: &[Experience]| {
+        let cfg = FunnelParams::default().greedy_prior(rule).check().unwrap();
+        let (m, _) = FunnelModel::fit(log, &cfg).unwrap();
+        m.greedy(&z, &mut QueryScratch::default()).unwrap()
+    };
+    // Floor -6 / 0.05 = -120. Chain: about -18 along the chain against (20 * -6 - 120) / 21
+    // = -11.4 direct; Returns: (20 * -4.52 - 120) / 21 = -10.0 along the chain.
+    let chain = long_chain();
+    assert_eq!(pick(GreedyPrior::Chain, &chain), Some(SkillId(5)));
+    assert_eq!(pick(GreedyPrior::Returns, &chain), Some(SkillId(0)));
+    // Floor -70. Once: (20 * (-1 - 0.95) - 70) / 21 = -5.2 through B against -6.7 direct;
+    // Returns: 17 of the 20 returns through B are about -56.
+    let lucky = lucky_successor();
+    assert_eq!(pick(GreedyPrior::Once, &lucky), Some(SkillId(0)));
+    assert_eq!(pick(GreedyPrior::Chain, &lucky), Some(SkillId(4)));
+    assert_eq!(pick(GreedyPrior::Returns, &lucky), Some(SkillId(4)));
+    // Refitting a model's greedy values gives the model fitted with them.
+    let fit = |rule: GreedyPrior| {
+        let cfg = FunnelParams::default().greedy_prior(rule).check().unwrap();
+        FunnelModel::fit(&chain, &cfg).unwrap().0
+    };
+    let refit = fit(GreedyPrior::Chain)
+        .with_greedy_prior(1.0, GreedyPrior::Returns, &chain)
+        .unwrap();
+    for (a, b) in refit
+        .funnels()
+        .iter()
+        .zip(fit(GreedyPrior::Returns).funnels())
+    {
+        let (qa, qb) = (a.q_greedy.unwrap(), b.q_greedy.unwrap());
+        assert!((qa - qb).abs() < 1e-4, "{qa} vs {qb}");
+    }
+}

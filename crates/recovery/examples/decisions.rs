@@ -121,6 +121,9 @@ fn conditions() -> Vec<Condition> {
         ("greedy_prior=Once", |p| {
             funnel(p, |f| f.greedy_prior(GreedyPrior::Once))
         }),
+        ("greedy_prior=Returns", |p| {
+            funnel(p, |f| f.greedy_prior(GreedyPrior::Returns))
+        }),
         ("greedy_cap=RealisedReturns", |p| {
             funnel(p, |f| f.greedy_cap(GreedyCap::RealisedReturns))
         }),
