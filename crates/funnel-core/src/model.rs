@@ -7,7 +7,9 @@ use serde::{Deserialize, Serialize};
 use crate::algorithm1::{ClusterReport, algorithm1};
 use crate::chi2::chi2_quantile;
 use crate::features::regulariser;
-use crate::qfit::{Prior, QFitReport, WeightMatrix, fit_q, realised_returns, total_weights};
+use crate::qfit::{
+    Prior, QFitReport, WeightMatrix, fit_q, realised_returns, shrunk_returns, total_weights,
+};
 use crate::{
     AugmentedState, Experience, FunnelConfig, FunnelError, FunnelParams, Gaussian, GreedyCap,
     GreedyPrior, QUpdate, SkillGate, SkillId, StateLayout, Terminal, validate_experiences,
@@ -497,7 +499,8 @@ impl FunnelModel {
         match cfg.greedy_prior {
             GreedyPrior::Once => q = shrink(q),
             GreedyPrior::Returns => {
-                q = shrink(realised_returns(w, &q, cfg.gamma, &continues(experiences)));
+                let sweeps = (cfg.gamma, cfg.tolerance, cfg.max_sweeps);
+                q = shrunk_returns(w, &q, sweeps, &continues(experiences), prior);
             }
             GreedyPrior::Chain => {
                 for (v, f) in q.iter_mut().zip(&self.funnels) {

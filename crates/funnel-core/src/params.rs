@@ -57,9 +57,11 @@ pub enum GreedyPrior {
     Once,
     /// Each funnel's greedy value is the input-weighted mean of the discounted returns its
     /// experiences realised (as in [`GreedyCap::RealisedReturns`]), shrunk once:
-    /// `(W_i g_i + c v) / (W_i + c)`. What followed a skill in its episodes replaces the
-    /// bootstrap from its successors, so a long path is charged once, not at every step, and
-    /// thinly sampled lucky successors cannot lift it (no max over successor values).
+    /// `(W_i g_i + c v) / (W_i + c)`, where an episode that ended without the goal or was cut
+    /// off bootstraps from these greedy values themselves (a fixed point). What followed a
+    /// skill in its episodes replaces the bootstrap from its successors, so a long path is
+    /// charged once per episode, not at every step, and thinly sampled lucky successors
+    /// cannot lift it (no max over successor values inside an episode).
     Returns,
 }
 

@@ -210,7 +210,32 @@ pub(crate) fn realised_returns(
     gamma: f64,
     continues: &[bool],
 ) -> Vec<f64> {
-    let mut g = vec![0.0; w.len()];
+    let mut out = vec![0.0; q.len()];
+    let mut scratch = ReturnsScratch::default();
+    realised_returns_into(w, q, gamma, continues, &mut scratch, &mut out);
+    out
+}
+
+/// Buffers of [`realised_returns_into`]: per experience its return, per funnel the sums.
+#[derive(Default)]
+pub(crate) struct ReturnsScratch {
+    g: Vec<f64>,
+    num: Vec<f64>,
+    den: Vec<f64>,
+}
+
+/// [`realised_returns`] into `out` (one entry per funnel), reusing `scratch`.
+pub(crate) fn realised_returns_into(
+    w: &WeightMatrix,
+    q: &[f64],
+    gamma: f64,
+    continues: &[bool],
+    scratch: &mut ReturnsScratch,
+    out: &mut [f64],
+) {
+    let ReturnsScratch { g, num, den } = scratch;
+    g.clear();
+    g.resize(w.len(), 0.0);
     let mut next = 0.0;
     for t in (0..w.len()).rev() {
         g[t] = if continues[t] {
@@ -220,17 +245,49 @@ pub(crate) fn realised_returns(
         };
         next = g[t];
     }
-    let (mut num, mut den) = (vec![0.0; q.len()], vec![0.0; q.len()]);
+    num.clear();
+    num.resize(q.len(), 0.0);
+    den.clear();
+    den.resize(q.len(), 0.0);
     for (t, gt) in g.iter().enumerate() {
         for (i, wt) in w.inputs(t) {
             num[i] += wt * gt;
             den[i] += wt;
         }
     }
-    q.iter()
-        .enumerate()
-        .map(|(i, &v)| if den[i] > 0.0 { num[i] / den[i] } else { v })
-        .collect()
+    for (i, o) in out.iter_mut().enumerate() {
+        *o = if den[i] > 0.0 { num[i] / den[i] } else { q[i] };
+    }
+}
+
+/// The fixed point of `v_i = (W_i g_i(v) + c u) / (W_i + c)`: each funnel's realised return
+/// `g_i` (as in [`realised_returns`], its episodes' cut-off ends bootstrapped from `v`
+/// itself), shrunk once by the prior (`c` pseudo-experiences of value `u`). Starts from `q`,
+/// iterates until no value moves by `tolerance` or `max_sweeps` is reached.
+pub(crate) fn shrunk_returns(
+    w: &WeightMatrix,
+    q: &[f64],
+    (gamma, tolerance, max_sweeps): (f64, f64, usize),
+    continues: &[bool],
+    prior: Prior,
+) -> Vec<f64> {
+    let weight = total_weights(w, q.len(), None);
+    let mut v = q.to_vec();
+    let mut g = vec![0.0; q.len()];
+    let mut scratch = ReturnsScratch::default();
+    for _ in 0..max_sweeps {
+        realised_returns_into(w, &v, gamma, continues, &mut scratch, &mut g);
+        let mut change: f64 = 0.0;
+        for ((vi, gi), wi) in v.iter_mut().zip(&g).zip(&weight) {
+            let next = (wi * gi + prior.count * prior.value) / (wi + prior.count);
+            change = change.max((next - *vi).abs());
+            *vi = next;
+        }
+        if change < tolerance {
+            break;
+        }
+    }
+    v
 }
 
 /// Per funnel, the prior's count plus the total input weight of the experiences (the same
