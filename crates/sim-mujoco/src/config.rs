@@ -226,96 +226,121 @@ fn non_negative(field: &'static str, value: f64) -> Result<f64, ConfigError> {
 }
 
 impl SimParams {
-    /// Validates every field; the error names the first offending one.
+    /// Validates every field; the error names the first offending one (timestep, then
+    /// impedance, skill, probe and gripper, each in field order).
     pub fn check(&self) -> Result<SimConfig, ConfigError> {
-        let dt = positive("timestep_s", self.timestep_s)?;
-        if dt > 0.01 {
-            return Err(ConfigError::OutOfRange {
-                field: "timestep_s",
-                value: dt,
-                expected: "<= 0.01 s (contacts need small steps)",
-            });
-        }
-        let i = &self.impedance;
-        for (field, omega) in [
-            ("impedance.omega", i.omega),
-            ("impedance.omega_rot", i.omega_rot),
-        ] {
-            positive(field, omega)?;
-            if omega * dt > 0.5 {
-                return Err(ConfigError::Unstable {
-                    field,
-                    omega,
-                    timestep_s: dt,
-                });
-            }
-        }
-        for (field, zeta) in [
-            ("impedance.zeta", i.zeta),
-            ("impedance.zeta_rot", i.zeta_rot),
-        ] {
-            positive(field, zeta)?;
-            if zeta > 5.0 {
-                return Err(ConfigError::OutOfRange {
-                    field,
-                    value: zeta,
-                    expected: "<= 5",
-                });
-            }
-        }
-        positive("impedance.max_force_n", i.max_force_n)?;
-        positive("impedance.max_moment_nm", i.max_moment_nm)?;
-        non_negative("impedance.posture_stiffness", i.posture_stiffness)?;
-        non_negative("impedance.posture_damping", i.posture_damping)?;
-        if i.inertia_update_steps == 0 || i.inertia_update_steps > 100 {
-            return Err(ConfigError::OutOfRange {
-                field: "impedance.inertia_update_steps",
-                value: f64::from(i.inertia_update_steps),
-                expected: "1 ..= 100 steps",
-            });
-        }
-
-        let s = &self.skill;
-        positive("skill.speed_cm_s", s.speed_cm_s)?;
-        positive("skill.yaw_speed_rad_s", s.yaw_speed_rad_s)?;
-        non_negative("skill.noise_sigma_cm", s.noise_sigma_cm)?;
-        non_negative("skill.noise_sigma_yaw_rad", s.noise_sigma_yaw_rad)?;
-        positive("skill.settle_speed_cm_s", s.settle_speed_cm_s)?;
-        non_negative("skill.settle_window_s", s.settle_window_s)?;
-        positive("skill.settle_timeout_s", s.settle_timeout_s)?;
-        positive("skill.stall_speed_cm_s", s.stall_speed_cm_s)?;
-        positive("skill.stall_window_s", s.stall_window_s)?;
-        non_negative("skill.stall_lag_cm", s.stall_lag_cm)?;
-        non_negative("skill.stall_press_cm", s.stall_press_cm)?;
-        if s.settle_window_s >= s.settle_timeout_s {
-            return Err(ConfigError::OutOfRange {
-                field: "skill.settle_window_s",
-                value: s.settle_window_s,
-                expected: "< skill.settle_timeout_s",
-            });
-        }
+        let dt = check_timestep(self.timestep_s)?;
+        check_impedance(&self.impedance, dt)?;
+        check_skill(&self.skill)?;
         let probe = self.probe.check().map_err(ConfigError::Probe)?;
         if let Some(g) = &self.gripper {
-            if g.actuators.is_empty() {
-                return Err(ConfigError::Empty {
-                    field: "gripper.actuators",
-                });
-            }
-            for (field, v) in [("gripper.open", g.open), ("gripper.closed", g.closed)] {
-                if !v.is_finite() {
-                    return Err(ConfigError::OutOfRange {
-                        field,
-                        value: v,
-                        expected: "finite",
-                    });
-                }
-            }
+            check_gripper(g)?;
         }
         Ok(SimConfig {
             params: self.clone(),
             probe,
         })
     }
+}
+
+/// The timestep: positive and at most 10 ms.
+fn check_timestep(timestep_s: f64) -> Result<f64, ConfigError> {
+    let dt = positive("timestep_s", timestep_s)?;
+    if dt > 0.01 {
+        return Err(ConfigError::OutOfRange {
+            field: "timestep_s",
+            value: dt,
+            expected: "<= 0.01 s (contacts need small steps)",
+        });
+    }
+    Ok(dt)
+}
+
+/// The gains: natural frequencies positive and stable with timestep `dt`, damping ratios in
+/// `(0, 5]`, force and moment limits positive, posture gains non-negative, the inertia
+/// update period 1 to 100 steps.
+fn check_impedance(i: &ImpedanceParams, dt: f64) -> Result<(), ConfigError> {
+    for (field, omega) in [
+        ("impedance.omega", i.omega),
+        ("impedance.omega_rot", i.omega_rot),
+    ] {
+        positive(field, omega)?;
+        if omega * dt > 0.5 {
+            return Err(ConfigError::Unstable {
+                field,
+                omega,
+                timestep_s: dt,
+            });
+        }
+    }
+    for (field, zeta) in [
+        ("impedance.zeta", i.zeta),
+        ("impedance.zeta_rot", i.zeta_rot),
+    ] {
+        positive(field, zeta)?;
+        if zeta > 5.0 {
+            return Err(ConfigError::OutOfRange {
+                field,
+                value: zeta,
+                expected: "<= 5",
+            });
+        }
+    }
+    positive("impedance.max_force_n", i.max_force_n)?;
+    positive("impedance.max_moment_nm", i.max_moment_nm)?;
+    non_negative("impedance.posture_stiffness", i.posture_stiffness)?;
+    non_negative("impedance.posture_damping", i.posture_damping)?;
+    if i.inertia_update_steps == 0 || i.inertia_update_steps > 100 {
+        return Err(ConfigError::OutOfRange {
+            field: "impedance.inertia_update_steps",
+            value: f64::from(i.inertia_update_steps),
+            expected: "1 ..= 100 steps",
+        });
+    }
+    Ok(())
+}
+
+/// The skill settings: speeds, timeouts and windows positive or non-negative as each needs,
+/// and the settle window shorter than the settle timeout.
+fn check_skill(s: &SkillParams) -> Result<(), ConfigError> {
+    positive("skill.speed_cm_s", s.speed_cm_s)?;
+    positive("skill.yaw_speed_rad_s", s.yaw_speed_rad_s)?;
+    non_negative("skill.noise_sigma_cm", s.noise_sigma_cm)?;
+    non_negative("skill.noise_sigma_yaw_rad", s.noise_sigma_yaw_rad)?;
+    positive("skill.settle_speed_cm_s", s.settle_speed_cm_s)?;
+    non_negative("skill.settle_window_s", s.settle_window_s)?;
+    positive("skill.settle_timeout_s", s.settle_timeout_s)?;
+    positive("skill.stall_speed_cm_s", s.stall_speed_cm_s)?;
+    positive("skill.stall_window_s", s.stall_window_s)?;
+    non_negative("skill.stall_lag_cm", s.stall_lag_cm)?;
+    non_negative("skill.stall_press_cm", s.stall_press_cm)?;
+    if s.settle_window_s >= s.settle_timeout_s {
+        return Err(ConfigError::OutOfRange {
+            field: "skill.settle_window_s",
+            value: s.settle_window_s,
+            expected: "< skill.settle_timeout_s",
+        });
+    }
+    Ok(())
+}
+
+/// The gripper: at least one actuator, finite control values.
+fn check_gripper(g: &GripperParams) -> Result<(), ConfigError> {
+    if g.actuators.is_empty() {
+        return Err(ConfigError::Empty {
+            field: "gripper.actuators",
+        });
+    }
+    for (field, v) in [("gripper.open", g.open), ("gripper.closed", g.closed)] {
+        if !v.is_finite() {
+            return Err(ConfigError::OutOfRange {
+                field,
+                value: v,
+                expected: "finite",
+            });
+        }
+    }
+    Ok(())
 }
 
 /// Validated simulation settings (only from [`SimParams::check`]).

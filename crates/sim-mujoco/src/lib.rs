@@ -9,6 +9,7 @@ mod linalg;
 pub mod render;
 pub mod reward;
 pub mod robot;
+mod walls;
 pub mod world;
 
 pub use config::{GripperParams, ImpedanceParams, Integrator, SimConfig, SimParams, SkillParams};
@@ -17,6 +18,7 @@ pub use error::{ConfigError, Divergence, LoadError, SimError};
 pub use frame::TaskFrame;
 pub use reward::{DistanceUnit, TimeBudget, reward};
 pub use robot::{FloatingEe, FloatingParams, Robot, Sawyer, SawyerParams};
+pub use walls::WallBox;
 pub use world::{
     GripperCommand, GripperReading, Health, Observation, Pose, ProbeOutcome, Skill, SkillOutcome,
     State, StepTally, Stop, World,

@@ -75,6 +75,17 @@ pub(crate) fn mat_mul_bt(a: &[f64; 9], b: &[f64; 9]) -> [f64; 9] {
     c
 }
 
+/// `a^T b`.
+pub(crate) fn mat_t_mul(a: &[f64; 9], b: &[f64; 9]) -> [f64; 9] {
+    let mut c = [0.0; 9];
+    for i in 0..3 {
+        for j in 0..3 {
+            c[3 * i + j] = (0..3).map(|k| a[3 * k + i] * b[3 * k + j]).sum();
+        }
+    }
+    c
+}
+
 /// Rotation by `angle` about unit `axis` (Rodrigues), row-major.
 pub(crate) fn axis_angle(axis: &[f64; 3], angle: f64) -> [f64; 9] {
     let (s, c) = angle.sin_cos();

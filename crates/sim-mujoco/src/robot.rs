@@ -242,19 +242,37 @@ impl Impedance {
         self.state(data, true)
     }
 
+    /// One step of the law: reads the end-effector, writes `qfrc_applied` on the robot's
+    /// dofs. The Jacobian and the inertia are refreshed every `inertia_update_steps` steps;
+    /// position and orientation are read fresh every step.
     fn control(&mut self, data: &mut Data, target: &Target) -> EeState {
-        // The Jacobian is refreshed with the inertia (below); position and orientation are
-        // read fresh every step.
         let refresh = self.age >= self.gains.inertia_update_steps;
         if refresh {
             self.jacobian(data);
         }
         let ee = self.state(data, false);
-        let nv = self.nv;
-        let k = self.k();
-        let g = &self.gains;
+        let mut acc = self.translation_rows(target, &ee, refresh);
+        if self.rotation != Rotation::None {
+            self.rotation_rows(data, target, refresh, &mut acc);
+        }
+        if refresh {
+            self.refresh_inertia(data);
+        }
+        self.age += 1;
+        let force = self.wrench(acc);
+        self.task_torques(&force);
+        if !self.posture.is_empty() && self.chol_ok {
+            self.null_space_posture(data);
+        }
+        self.apply_torques(data);
+        ee
+    }
 
-        // Task Jacobian rows and the desired task-space acceleration.
+    /// The translational task Jacobian rows (copied on `refresh`) and the desired
+    /// translational acceleration `w^2 (x_d - x) + 2 zeta w (v_d - v)`.
+    fn translation_rows(&mut self, target: &Target, ee: &EeState, refresh: bool) -> [f64; 6] {
+        let nv = self.nv;
+        let g = &self.gains;
         let mut acc = [0.0; 6];
         if refresh {
             self.j[..3 * nv].copy_from_slice(&self.jacp);
@@ -263,83 +281,96 @@ impl Impedance {
             *a = g.omega * g.omega * (target.pos[i] - ee.pos[i])
                 + 2.0 * g.zeta * g.omega * (target.vel[i] - ee.vel[i]);
         }
-        if self.rotation != Rotation::None {
-            let r = data.site_xmat()[self.site];
-            if target.yaw != self.rd_yaw {
-                self.rd = mat_mul(&axis_angle(&self.yaw_axis, target.yaw), &self.r_ref);
-                self.rd_yaw = target.yaw;
-            }
-            let e = rotation_error(&self.rd, &r);
-            let mut omega = [0.0; 3];
-            let qvel = data.qvel();
-            for (i, w) in omega.iter_mut().enumerate() {
-                let row = &self.jacr[i * nv..(i + 1) * nv];
-                *w = row.iter().zip(qvel).map(|(a, b)| a * b).sum();
-            }
-            let (wr, zr) = (g.omega_rot, g.zeta_rot);
-            match self.rotation {
-                Rotation::Yaw => {
-                    let u = self.yaw_axis;
-                    if refresh {
-                        for c in 0..nv {
-                            self.j[3 * nv + c] = u[0] * self.jacr[c]
-                                + u[1] * self.jacr[nv + c]
-                                + u[2] * self.jacr[2 * nv + c];
-                        }
-                    }
-                    acc[3] = wr * wr * dot(&u, &e) - 2.0 * zr * wr * dot(&u, &omega);
-                }
-                Rotation::Full => {
-                    if refresh {
-                        self.j[3 * nv..6 * nv].copy_from_slice(&self.jacr);
-                    }
-                    for i in 0..3 {
-                        acc[3 + i] = wr * wr * e[i] - 2.0 * zr * wr * omega[i];
-                    }
-                }
-                Rotation::None => {}
-            }
-        }
+        acc
+    }
 
-        // X = M^-1 J^T (as rows), Lambda^-1 = J X^T, factored; refreshed every
-        // `inertia_update_steps` steps (the inertia changes with the configuration only).
-        if refresh {
-            // SAFETY: `x` and `j` hold k * nv values; mj_step1 has factored M for this state.
-            unsafe {
-                mj_solveM(
-                    data.model().ffi(),
-                    data.ffi_mut(),
-                    self.x.as_mut_ptr(),
-                    self.j.as_ptr(),
-                    k as i32,
-                );
-            }
-            for a in 0..k {
-                for b in 0..=a {
-                    let ja = &self.j[a * nv..(a + 1) * nv];
-                    let xb = &self.x[b * nv..(b + 1) * nv];
-                    let v: f64 = ja.iter().zip(xb).map(|(p, q)| p * q).sum();
-                    self.lam_inv[a * 6 + b] = v;
-                    self.lam_inv[b * 6 + a] = v;
-                }
-                // Tiny regularisation against singular poses.
-                self.lam_inv[a * 6 + a] += 1e-9;
-            }
-            self.chol_ok = cholesky(&mut self.lam_inv, k);
-            self.age = 0;
+    /// The rotational task Jacobian rows (on `refresh`) and the desired rotational
+    /// acceleration `w_r^2 e_r - 2 zeta_r w_r omega` in `acc[3..]`: the yaw component only,
+    /// or all three.
+    fn rotation_rows(&mut self, data: &Data, target: &Target, refresh: bool, acc: &mut [f64; 6]) {
+        let nv = self.nv;
+        let r = data.site_xmat()[self.site];
+        if target.yaw != self.rd_yaw {
+            self.rd = mat_mul(&axis_angle(&self.yaw_axis, target.yaw), &self.r_ref);
+            self.rd_yaw = target.yaw;
         }
-        self.age += 1;
-        let chol_ok = self.chol_ok;
+        let e = rotation_error(&self.rd, &r);
+        let mut omega = [0.0; 3];
+        let qvel = data.qvel();
+        for (i, w) in omega.iter_mut().enumerate() {
+            let row = &self.jacr[i * nv..(i + 1) * nv];
+            *w = row.iter().zip(qvel).map(|(a, b)| a * b).sum();
+        }
+        let (wr, zr) = (self.gains.omega_rot, self.gains.zeta_rot);
+        match self.rotation {
+            Rotation::Yaw => {
+                let u = self.yaw_axis;
+                if refresh {
+                    for c in 0..nv {
+                        self.j[3 * nv + c] = u[0] * self.jacr[c]
+                            + u[1] * self.jacr[nv + c]
+                            + u[2] * self.jacr[2 * nv + c];
+                    }
+                }
+                acc[3] = wr * wr * dot(&u, &e) - 2.0 * zr * wr * dot(&u, &omega);
+            }
+            Rotation::Full => {
+                if refresh {
+                    self.j[3 * nv..6 * nv].copy_from_slice(&self.jacr);
+                }
+                for i in 0..3 {
+                    acc[3 + i] = wr * wr * e[i] - 2.0 * zr * wr * omega[i];
+                }
+            }
+            Rotation::None => {}
+        }
+    }
 
+    /// `X = M^-1 J^T` (as rows) and `Lambda^-1 = J X^T`, factored (the inertia changes with
+    /// the configuration only, so this runs every `inertia_update_steps` steps).
+    fn refresh_inertia(&mut self, data: &mut Data) {
+        let nv = self.nv;
+        let k = self.k();
+        // SAFETY: `x` and `j` hold k * nv values; mj_step1 has factored M for this state.
+        unsafe {
+            mj_solveM(
+                data.model().ffi(),
+                data.ffi_mut(),
+                self.x.as_mut_ptr(),
+                self.j.as_ptr(),
+                k as i32,
+            );
+        }
+        for a in 0..k {
+            for b in 0..=a {
+                let ja = &self.j[a * nv..(a + 1) * nv];
+                let xb = &self.x[b * nv..(b + 1) * nv];
+                let v: f64 = ja.iter().zip(xb).map(|(p, q)| p * q).sum();
+                self.lam_inv[a * 6 + b] = v;
+                self.lam_inv[b * 6 + a] = v;
+            }
+            // Tiny regularisation against singular poses.
+            self.lam_inv[a * 6 + a] += 1e-9;
+        }
+        self.chol_ok = cholesky(&mut self.lam_inv, k);
+        self.age = 0;
+    }
+
+    /// The task-space wrench `F = Lambda a` (zero when `Lambda^-1` could not be factored),
+    /// saturated.
+    ///
+    /// Saturation scales the whole wrench (not each part), so the achieved task-space
+    /// acceleration keeps the commanded direction (`s F = Lambda (s a)`); clamping the force
+    /// alone breaks the translation-rotation decoupling and destabilised the arm.
+    fn wrench(&self, acc: [f64; 6]) -> [f64; 6] {
+        let k = self.k();
+        let g = &self.gains;
         let mut force = acc;
-        if chol_ok {
+        if self.chol_ok {
             chol_solve(&self.lam_inv, k, &mut force);
         } else {
             force = [0.0; 6];
         }
-        // Saturation: scale the whole wrench (not each part), so the achieved task-space
-        // acceleration keeps the commanded direction (`s F = Lambda (s a)`); clamping the
-        // force alone breaks the translation-rotation decoupling and destabilised the arm.
         let fn2 = force[0] * force[0] + force[1] * force[1] + force[2] * force[2];
         let mn2: f64 = force[3..k].iter().map(|m| m * m).sum();
         let mut scale: f64 = 1.0;
@@ -354,7 +385,13 @@ impl Impedance {
                 *f *= scale;
             }
         }
-        // tau = J^T F.
+        force
+    }
+
+    /// `tau = J^T F`, over all dofs.
+    fn task_torques(&mut self, force: &[f64; 6]) {
+        let nv = self.nv;
+        let k = self.k();
         self.tau.fill(0.0);
         for (r, f) in force.iter().take(k).enumerate() {
             let row = &self.j[r * nv..(r + 1) * nv];
@@ -362,33 +399,39 @@ impl Impedance {
                 *t += jv * f;
             }
         }
+    }
 
-        // Null-space posture: y - J^T Lambda (X y).
-        if !self.posture.is_empty() && chol_ok {
-            self.y.fill(0.0);
-            let qpos = data.qpos();
-            let qvel = data.qvel();
-            for (i, (&d, &a)) in self.dofs.iter().zip(&self.qpos_adr).enumerate() {
-                self.y[d] =
-                    g.posture_stiffness * (self.posture[i] - qpos[a]) - g.posture_damping * qvel[d];
-            }
-            let mut w = [0.0; 6];
-            for (r, wr) in w.iter_mut().take(k).enumerate() {
-                let xr = &self.x[r * nv..(r + 1) * nv];
-                *wr = xr.iter().zip(&self.y).map(|(p, q)| p * q).sum();
-            }
-            chol_solve(&self.lam_inv, k, &mut w);
-            for (d, t) in self.tau.iter_mut().enumerate() {
-                let mut jt = 0.0;
-                for (r, wr) in w.iter().take(k).enumerate() {
-                    jt += self.j[r * nv + d] * wr;
-                }
-                *t += self.y[d] - jt;
-            }
+    /// Adds the null-space posture term `y - J^T Lambda (X y)` to `tau`, with
+    /// `y = K_n (q_0 - q) - D_n qdot` on the robot's dofs.
+    fn null_space_posture(&mut self, data: &Data) {
+        let nv = self.nv;
+        let k = self.k();
+        let g = &self.gains;
+        self.y.fill(0.0);
+        let qpos = data.qpos();
+        let qvel = data.qvel();
+        for (i, (&d, &a)) in self.dofs.iter().zip(&self.qpos_adr).enumerate() {
+            self.y[d] =
+                g.posture_stiffness * (self.posture[i] - qpos[a]) - g.posture_damping * qvel[d];
         }
+        let mut w = [0.0; 6];
+        for (r, wr) in w.iter_mut().take(k).enumerate() {
+            let xr = &self.x[r * nv..(r + 1) * nv];
+            *wr = xr.iter().zip(&self.y).map(|(p, q)| p * q).sum();
+        }
+        chol_solve(&self.lam_inv, k, &mut w);
+        for (d, t) in self.tau.iter_mut().enumerate() {
+            let mut jt = 0.0;
+            for (r, wr) in w.iter().take(k).enumerate() {
+                jt += self.j[r * nv + d] * wr;
+            }
+            *t += self.y[d] - jt;
+        }
+    }
 
-        // Only the robot's own dofs get torques (and bias compensation): the task's objects
-        // keep their physics.
+    /// Adds the bias forces, clamps to the torque limits and writes `qfrc_applied`, on the
+    /// robot's own dofs only: the task's objects keep their physics.
+    fn apply_torques(&mut self, data: &mut Data) {
         let bias = data.qfrc_bias();
         for &d in &self.dofs {
             self.tau[d] += bias[d];
@@ -400,7 +443,6 @@ impl Impedance {
         for &d in &self.dofs {
             applied[d] = self.tau[d];
         }
-        ee
     }
 }
 

@@ -4,16 +4,18 @@ use std::path::Path;
 
 use contact_probe::{Perturb, ProbeError, ProbeResult, Vec3};
 use mujoco_rs::mujoco_c::{mjtIntegrator, mjtJoint, mjtWarning};
-use mujoco_rs::prelude::{MjModel, MjModelError, MjtObjBase};
+use mujoco_rs::prelude::{MjModel, MjModelError, MjSpec, MjtObjBase};
+use mujoco_rs::wrappers::mj_auxiliary::MjVfs;
 use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
-use crate::config::{Integrator, SimConfig};
+use crate::config::{GripperParams, Integrator, SimConfig, SkillParams};
 use crate::error::{Divergence, LoadError, SimError};
 use crate::frame::TaskFrame;
-use crate::linalg::{dist, dist2};
+use crate::linalg::{add, dist, dist2, dot, mat_t_mul, sub};
 use crate::robot::{Data, EeState, Robot, Target, find_id};
+use crate::walls::{WallBox, wall_geoms};
 
 /// An end-effector pose in the task frame.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -218,6 +220,59 @@ enum StepKind {
     Probe,
 }
 
+/// A skill's straight line in the world frame: the desired position moves from `start` by
+/// `delta` and the yaw from `yaw0` by `dyaw`, in `steps` equal steps at velocity `vel`.
+#[derive(Clone, Copy, Debug)]
+struct Line {
+    start: [f64; 3],
+    delta: [f64; 3],
+    yaw0: f64,
+    dyaw: f64,
+    steps: u64,
+    vel: [f64; 3],
+}
+
+/// The stall rule in SI units and steps (from the skill settings): speed below `speed`
+/// (m/s) and lag above `lag` (m) in contact, for `steps` steps in a row.
+#[derive(Clone, Copy, Debug)]
+struct Stall {
+    speed: f64,
+    lag: f64,
+    steps: u64,
+}
+
+impl Stall {
+    fn new(s: &SkillParams, dt: f64) -> Self {
+        Self {
+            speed: TaskFrame::cm_to_m(s.stall_speed_cm_s),
+            lag: TaskFrame::cm_to_m(s.stall_lag_cm),
+            steps: ((s.stall_window_s / dt).round() as u64).max(1),
+        }
+    }
+}
+
+/// How the motion along a line ended: why, after how many steps, the end-effector's path
+/// length so far (m) and its position at the last step.
+#[derive(Clone, Copy, Debug)]
+struct Motion {
+    stop: Stop,
+    taken: u64,
+    distance: f64,
+    prev: [f64; 3],
+}
+
+/// The whole steps that fit in `budget_s`: none for a budget that is not positive, no
+/// limit for an infinite one.
+fn budget_steps(budget_s: f64, dt: f64) -> u64 {
+    if budget_s.is_finite() && budget_s > 0.0 {
+        (budget_s / dt).floor() as u64
+    } else if budget_s > 0.0 {
+        u64::MAX
+    } else {
+        0
+    }
+}
+
 /// A MuJoCo model and data, one robot under impedance control, and the skill machinery.
 ///
 /// Every random draw comes from the generator passed to [`World::execute`]; the world holds
@@ -231,6 +286,8 @@ pub struct World<R: Robot> {
     frame_site: Option<usize>,
     keyframe: Option<usize>,
     robot_geom: Vec<bool>,
+    /// Geom ids and names of the scene's walls ([`World::wall_boxes_cm`]).
+    walls: Vec<(usize, String)>,
     objects: Vec<(usize, bool)>,
     gripper: Option<GripperBinding>,
     target: Target,
@@ -276,8 +333,130 @@ fn load_error(source_name: String, e: MjModelError) -> LoadError {
     }
 }
 
+fn spec_error(source_name: String, message: String) -> LoadError {
+    LoadError::Mujoco {
+        source_name,
+        message,
+    }
+}
+
+/// Parses MJCF text into a spec the way [`MjModel::from_xml_string`] reads it: as a file
+/// in a virtual file system (so any byte of the text, NUL included, is MuJoCo's to judge).
+fn spec_from_str(xml: &str) -> Result<MjSpec, LoadError> {
+    const NAME: &str = "model.xml";
+    let fail = |message: String| spec_error("<string>".into(), message);
+    let mut vfs = MjVfs::new();
+    vfs.add_from_buffer(NAME, xml.as_bytes())
+        .map_err(|e| fail(e.to_string()))?;
+    MjSpec::from_xml_vfs(NAME, &vfs).map_err(|e| fail(e.to_string()))
+}
+
+/// The configuration's timestep and integrator, written into the model's options.
+fn set_options(model: &mut MjModel, config: &SimConfig) {
+    let opt = model.opt_mut();
+    opt.timestep = config.timestep_s();
+    opt.integrator = match config.params().integrator {
+        Integrator::Euler => mjtIntegrator::mjINT_EULER,
+        Integrator::ImplicitFast => mjtIntegrator::mjINT_IMPLICITFAST,
+        Integrator::Implicit => mjtIntegrator::mjINT_IMPLICIT,
+    } as i32;
+}
+
+/// The id of an optional named object (`None` when no name is configured).
+fn optional_id(
+    model: &MjModel,
+    kind: MjtObjBase,
+    name: Option<&str>,
+    needed_by: &'static str,
+) -> Result<Option<usize>, LoadError> {
+    name.map(|name| find_id(model, kind, name, needed_by))
+        .transpose()
+}
+
+/// The qpos address of each object joint and whether it slides (`false`: a hinge).
+fn bind_objects(model: &MjModel, names: &[String]) -> Result<Vec<(usize, bool)>, LoadError> {
+    let mut objects = Vec::with_capacity(names.len());
+    for name in names {
+        let j = find_id(
+            model,
+            MjtObjBase::mjOBJ_JOINT,
+            name,
+            "SimParams.object_joints",
+        )?;
+        let slide = match model.jnt_type()[j] {
+            mjtJoint::mjJNT_SLIDE => true,
+            mjtJoint::mjJNT_HINGE => false,
+            _ => {
+                return Err(LoadError::JointType {
+                    name: name.clone(),
+                    expected: "slide or hinge",
+                    needed_by: "SimParams.object_joints",
+                });
+            }
+        };
+        objects.push((model.jnt_qposadr()[j] as usize, slide));
+    }
+    Ok(objects)
+}
+
+impl GripperBinding {
+    /// Resolves the gripper's actuators in `model`.
+    fn bind(model: &MjModel, g: &GripperParams) -> Result<Self, LoadError> {
+        let mut ids = Vec::with_capacity(g.actuators.len());
+        for a in &g.actuators {
+            ids.push(find_id(
+                model,
+                MjtObjBase::mjOBJ_ACTUATOR,
+                a,
+                "SimParams.gripper.actuators",
+            )?);
+        }
+        let out = ids
+            .iter()
+            .map(|&a| model.actuator_outadr()[a] as usize)
+            .collect();
+        Ok(Self {
+            ctrl: ids,
+            out,
+            open: g.open,
+            closed: g.closed,
+        })
+    }
+}
+
+/// Per geom, whether it belongs to the robot: its body is at or below a body that carries
+/// one of the robot's `joints`.
+fn robot_geoms(model: &MjModel, joints: &[usize]) -> Vec<bool> {
+    let nbody = model.ffi().nbody as usize;
+    let parent = model.body_parentid();
+    let jnt_body = model.jnt_bodyid();
+    let mut carries = vec![false; nbody];
+    for &j in joints {
+        carries[jnt_body[j] as usize] = true;
+    }
+    let robot_body: Vec<bool> = (0..nbody)
+        .map(|mut b| {
+            loop {
+                if carries[b] {
+                    break true;
+                }
+                if b == 0 {
+                    break false;
+                }
+                b = parent[b] as usize;
+            }
+        })
+        .collect();
+    model
+        .geom_bodyid()
+        .iter()
+        .map(|&b| robot_body[b as usize])
+        .collect()
+}
+
 impl<R: Robot> World<R> {
-    /// Loads an MJCF file (relative includes resolve against its directory).
+    /// Loads an MJCF file (relative includes resolve against its directory). The file is
+    /// parsed once more for its walls ([`World::wall_boxes_cm`]).
     pub fn from_xml_path(
         path: impl AsRef<Path>,
         robot: &R::Params,
@@ -288,129 +467,60 @@ impl<R: Robot> World<R> {
         if path.to_str().is_none_or(|p| p.contains('\0')) {
             return Err(LoadError::Path(path.to_path_buf()));
         }
-        let model =
-            MjModel::from_xml(path).map_err(|e| load_error(path.display().to_string(), e))?;
-        Self::from_model(model, robot, config)
+        let source_name = || path.display().to_string();
+        let model = MjModel::from_xml(path).map_err(|e| load_error(source_name(), e))?;
+        let spec = MjSpec::from_xml(path).map_err(|e| spec_error(source_name(), e.to_string()))?;
+        let walls = wall_geoms(&spec, &model);
+        let mut world = Self::from_model(model, robot, config)?;
+        world.walls = walls;
+        Ok(world)
     }
 
-    /// Loads MJCF from a string (it cannot include files).
+    /// Loads MJCF from a string (it cannot include files). The text is parsed once more for
+    /// its walls ([`World::wall_boxes_cm`]).
     pub fn from_xml_str(
         xml: &str,
         robot: &R::Params,
         config: SimConfig,
     ) -> Result<Self, LoadError> {
         let model = MjModel::from_xml_string(xml).map_err(|e| load_error("<string>".into(), e))?;
-        Self::from_model(model, robot, config)
+        let spec = spec_from_str(xml)?;
+        let walls = wall_geoms(&spec, &model);
+        let mut world = Self::from_model(model, robot, config)?;
+        world.walls = walls;
+        Ok(world)
     }
 
     /// Wraps a loaded model; the configuration's timestep and integrator replace the
-    /// model's. The world starts reset.
+    /// model's. The world starts reset. A compiled model keeps no default classes, so this
+    /// world reports no walls ([`World::wall_boxes_cm`]); load the MJCF with
+    /// [`World::from_xml_path`] or [`World::from_xml_str`] for them.
     pub fn from_model(
         mut model: MjModel,
         robot: &R::Params,
         config: SimConfig,
     ) -> Result<Self, LoadError> {
-        {
-            let opt = model.opt_mut();
-            opt.timestep = config.timestep_s();
-            opt.integrator = match config.params().integrator {
-                Integrator::Euler => mjtIntegrator::mjINT_EULER,
-                Integrator::ImplicitFast => mjtIntegrator::mjINT_IMPLICITFAST,
-                Integrator::Implicit => mjtIntegrator::mjINT_IMPLICIT,
-            } as i32;
-        }
+        set_options(&mut model, &config);
         let robot = R::bind(&model, robot, config.impedance())?;
         let p = config.params();
-        let frame_site = match &p.task_frame_site {
-            Some(name) => Some(find_id(
-                &model,
-                MjtObjBase::mjOBJ_SITE,
-                name,
-                "SimParams.task_frame_site",
-            )?),
-            None => None,
-        };
-        let keyframe = match &p.keyframe {
-            Some(name) => Some(find_id(
-                &model,
-                MjtObjBase::mjOBJ_KEY,
-                name,
-                "SimParams.keyframe",
-            )?),
-            None => None,
-        };
-        let mut objects = Vec::with_capacity(p.object_joints.len());
-        for name in &p.object_joints {
-            let j = find_id(
-                &model,
-                MjtObjBase::mjOBJ_JOINT,
-                name,
-                "SimParams.object_joints",
-            )?;
-            let ty = model.jnt_type()[j];
-            let slide = match ty {
-                mjtJoint::mjJNT_SLIDE => true,
-                mjtJoint::mjJNT_HINGE => false,
-                _ => {
-                    return Err(LoadError::JointType {
-                        name: name.clone(),
-                        expected: "slide or hinge",
-                        needed_by: "SimParams.object_joints",
-                    });
-                }
-            };
-            objects.push((model.jnt_qposadr()[j] as usize, slide));
-        }
+        let frame_site = optional_id(
+            &model,
+            MjtObjBase::mjOBJ_SITE,
+            p.task_frame_site.as_deref(),
+            "SimParams.task_frame_site",
+        )?;
+        let keyframe = optional_id(
+            &model,
+            MjtObjBase::mjOBJ_KEY,
+            p.keyframe.as_deref(),
+            "SimParams.keyframe",
+        )?;
+        let objects = bind_objects(&model, &p.object_joints)?;
         let gripper = match &p.gripper {
-            Some(g) => {
-                let mut ids = Vec::with_capacity(g.actuators.len());
-                for a in &g.actuators {
-                    ids.push(find_id(
-                        &model,
-                        MjtObjBase::mjOBJ_ACTUATOR,
-                        a,
-                        "SimParams.gripper.actuators",
-                    )?);
-                }
-                let out = ids
-                    .iter()
-                    .map(|&a| model.actuator_outadr()[a] as usize)
-                    .collect();
-                Some(GripperBinding {
-                    ctrl: ids,
-                    out,
-                    open: g.open,
-                    closed: g.closed,
-                })
-            }
+            Some(g) => Some(GripperBinding::bind(&model, g)?),
             None => None,
         };
-        // Robot bodies: every body at or below a body that carries a robot joint.
-        let nbody = model.ffi().nbody as usize;
-        let parent = model.body_parentid();
-        let jnt_body = model.jnt_bodyid();
-        let mut carries = vec![false; nbody];
-        for &j in robot.joints() {
-            carries[jnt_body[j] as usize] = true;
-        }
-        let robot_body: Vec<bool> = (0..nbody)
-            .map(|mut b| {
-                loop {
-                    if carries[b] {
-                        break true;
-                    }
-                    if b == 0 {
-                        break false;
-                    }
-                    b = parent[b] as usize;
-                }
-            })
-            .collect();
-        let robot_geom = model
-            .geom_bodyid()
-            .iter()
-            .map(|&b| robot_body[b as usize])
-            .collect();
+        let robot_geom = robot_geoms(&model, robot.joints());
 
         let data = Data::try_new(Box::new(model)).map_err(|_| LoadError::Allocation)?;
         let mut world = Self {
@@ -421,6 +531,7 @@ impl<R: Robot> World<R> {
             frame_site,
             keyframe,
             robot_geom,
+            walls: Vec::new(),
             objects,
             gripper,
             target: Target {
@@ -507,6 +618,27 @@ impl<R: Robot> World<R> {
             }
         }
         (lo, hi)
+    }
+
+    /// The scene's walls in the task frame, cm, in the MJCF's order: every box geom of
+    /// default class `wall` placed directly in `<worldbody>` (so fixed in the world) and
+    /// named. Each comes with its centre, half-sizes and orientation in the task frame (the
+    /// frame fixed at the last reset); [`WallBox::bounds_cm`] gives its extent. Not
+    /// reported: class-`wall` geoms inside a `<body>`, of another type, or without a name,
+    /// and every wall of a world built by [`World::from_model`] (a compiled model keeps no
+    /// default classes).
+    pub fn wall_boxes_cm(&self) -> Vec<WallBox> {
+        let size = self.data.model().geom_size();
+        let (xpos, xmat) = (self.data.geom_xpos(), self.data.geom_xmat());
+        self.walls
+            .iter()
+            .map(|(g, name)| WallBox {
+                name: name.clone(),
+                centre_cm: self.frame.point_to_task_cm(&xpos[*g]),
+                half_size_cm: size[*g].map(TaskFrame::m_to_cm),
+                rotation: mat_t_mul(self.frame.rotation(), &xmat[*g]),
+            })
+            .collect()
     }
 
     /// MuJoCo's data (read access for tasks: object poses, contacts).
@@ -664,8 +796,7 @@ impl<R: Robot> World<R> {
 
     /// Squared end-effector speed, (m/s)^2.
     fn speed2(&self) -> f64 {
-        let v = self.ee.vel;
-        v[0] * v[0] + v[1] * v[1] + v[2] * v[2]
+        dot(&self.ee.vel, &self.ee.vel)
     }
 
     /// Largest squared speed of a gripper actuator, (m/s)^2; 0 without a gripper or when
@@ -751,12 +882,47 @@ impl<R: Robot> World<R> {
         self.run(skill.goal, skill.gripper, budget_s)
     }
 
+    /// A skill to `goal`: the gripper command, the straight line, then the settle or the
+    /// hold after a stall or a timeout.
     fn run(
         &mut self,
         goal: Pose,
         gripper: Option<GripperCommand>,
         budget_s: f64,
     ) -> Result<SkillOutcome, SimError> {
+        self.start_skill(&goal, gripper)?;
+        let s = self.config.skill().clone();
+        let dt = self.config.timestep_s();
+        let budget_steps = budget_steps(budget_s, dt);
+        let line = self.plan_line(&goal, &s, dt);
+        let stall = Stall::new(&s, dt);
+
+        let t0 = self.data.time();
+        let steps0 = self.steps;
+        self.kind = StepKind::Motion;
+        let motion = self.follow_line(&line, &stall, budget_steps)?;
+        self.kind = StepKind::Settle;
+        let (stop, taken) = self.end_line(&motion, budget_steps, &s, &stall, dt)?;
+        let distance = motion.distance + dist(&motion.prev, &self.ee.pos);
+        debug_assert_eq!(taken, self.steps - steps0);
+        Ok(SkillOutcome {
+            state: self.state(),
+            noisy_goal: goal,
+            duration_s: self.data.time() - t0,
+            distance_cm: TaskFrame::m_to_cm(distance),
+            stop,
+            health: self.health(),
+            steps: self.steps - steps0,
+        })
+    }
+
+    /// Refuses a diverged world, a non-finite goal or a gripper command without a gripper;
+    /// applies the gripper command.
+    fn start_skill(
+        &mut self,
+        goal: &Pose,
+        gripper: Option<GripperCommand>,
+    ) -> Result<(), SimError> {
         if self.diverged {
             return Err(SimError::NeedsReset);
         }
@@ -782,68 +948,98 @@ impl<R: Robot> World<R> {
                 ctrl[a] = value;
             }
         }
-        let s = self.config.skill().clone();
-        let dt = self.config.timestep_s();
-        let has_yaw = self.robot.has_yaw();
-        let budget_steps = if budget_s.is_finite() && budget_s > 0.0 {
-            (budget_s / dt).floor() as u64
-        } else if budget_s > 0.0 {
-            u64::MAX
-        } else {
-            0
-        };
+        Ok(())
+    }
+
+    /// The straight line from the current end-effector pose to `goal`, at `skill.speed_cm_s`
+    /// (or slower, when the yaw at `skill.yaw_speed_rad_s` takes longer), in whole steps.
+    fn plan_line(&self, goal: &Pose, s: &SkillParams, dt: f64) -> Line {
         let start = self.ee.pos;
         let yaw0 = self.ee.yaw;
         let end = self.frame.point_to_world_m(&goal.position_cm);
-        let dyaw = if has_yaw { goal.yaw_rad - yaw0 } else { 0.0 };
-        let delta = [end[0] - start[0], end[1] - start[1], end[2] - start[2]];
-        let len = (delta[0] * delta[0] + delta[1] * delta[1] + delta[2] * delta[2]).sqrt();
+        let dyaw = if self.robot.has_yaw() {
+            goal.yaw_rad - yaw0
+        } else {
+            0.0
+        };
+        let delta = sub(&end, &start);
+        let len = dot(&delta, &delta).sqrt();
         let t_line = (len / TaskFrame::cm_to_m(s.speed_cm_s)).max(dyaw.abs() / s.yaw_speed_rad_s);
-        let line_steps = ((t_line / dt).ceil() as u64).max(1);
-        let t_line = line_steps as f64 * dt;
-        let vel = [delta[0] / t_line, delta[1] / t_line, delta[2] / t_line];
-        let stall_v = TaskFrame::cm_to_m(s.stall_speed_cm_s);
-        let stall_lag = TaskFrame::cm_to_m(s.stall_lag_cm);
-        let stall_steps = ((s.stall_window_s / dt).round() as u64).max(1);
+        let steps = ((t_line / dt).ceil() as u64).max(1);
+        let t_line = steps as f64 * dt;
+        Line {
+            start,
+            delta,
+            yaw0,
+            dyaw,
+            steps,
+            vel: [delta[0] / t_line, delta[1] / t_line, delta[2] / t_line],
+        }
+    }
 
-        let t0 = self.data.time();
-        let steps0 = self.steps;
-        let mut distance = 0.0;
-        let mut prev = self.ee.pos;
-        let mut stop = Stop::Settled;
+    /// Moves the desired pose along `line` until its end, a stall or the step budget.
+    fn follow_line(
+        &mut self,
+        line: &Line,
+        stall: &Stall,
+        budget_steps: u64,
+    ) -> Result<Motion, SimError> {
+        let mut m = Motion {
+            stop: Stop::Settled,
+            taken: 0,
+            distance: 0.0,
+            prev: self.ee.pos,
+        };
         let mut stalled_for = 0;
-        let mut taken = 0u64;
-
-        self.kind = StepKind::Motion;
-        for i in 1..=line_steps {
-            if taken >= budget_steps {
-                stop = Stop::TimedOut;
+        for i in 1..=line.steps {
+            if m.taken >= budget_steps {
+                m.stop = Stop::TimedOut;
                 break;
             }
-            let f = i as f64 / line_steps as f64;
+            let f = i as f64 / line.steps as f64;
             for k in 0..3 {
-                self.target.pos[k] = start[k] + f * delta[k];
+                self.target.pos[k] = line.start[k] + f * line.delta[k];
             }
-            self.target.vel = if i < line_steps { vel } else { [0.0; 3] };
-            self.target.yaw = yaw0 + f * dyaw;
+            self.target.vel = if i < line.steps { line.vel } else { [0.0; 3] };
+            self.target.yaw = line.yaw0 + f * line.dyaw;
             self.step()?;
-            taken += 1;
-            distance += dist(&prev, &self.ee.pos);
-            prev = self.ee.pos;
-            if self.speed2() < stall_v * stall_v
-                && dist2(&self.target.pos, &self.ee.pos) > stall_lag * stall_lag
-                && self.in_contact()
-            {
+            m.taken += 1;
+            m.distance += dist(&m.prev, &self.ee.pos);
+            m.prev = self.ee.pos;
+            if self.is_stalling(stall) {
                 stalled_for += 1;
-                if stalled_for >= stall_steps {
-                    stop = Stop::Stalled;
+                if stalled_for >= stall.steps {
+                    m.stop = Stop::Stalled;
                     break;
                 }
             } else {
                 stalled_for = 0;
             }
         }
-        self.kind = StepKind::Settle;
+        Ok(m)
+    }
+
+    /// Slow, lagging behind the desired position, and in contact.
+    fn is_stalling(&self, stall: &Stall) -> bool {
+        self.speed2() < stall.speed * stall.speed
+            && dist2(&self.target.pos, &self.ee.pos) > stall.lag * stall.lag
+            && self.in_contact()
+    }
+
+    /// After the line: a line run to its end settles (within the budget left), and an
+    /// end-effector still blocked short of the goal is held with the bounded push; a stall
+    /// is held with the push, a timeout where it is. Returns why the skill ended and the
+    /// steps of the whole skill.
+    fn end_line(
+        &mut self,
+        motion: &Motion,
+        budget_steps: u64,
+        s: &SkillParams,
+        stall: &Stall,
+        dt: f64,
+    ) -> Result<(Stop, u64), SimError> {
+        let mut stop = motion.stop;
+        let mut taken = motion.taken;
         if stop == Stop::Settled {
             let left = budget_steps.saturating_sub(taken);
             let (n, settled) = self.settle(left)?;
@@ -854,7 +1050,7 @@ impl<R: Robot> World<R> {
                 stop = Stop::TimedOut;
             }
             if s.press_when_settled_blocked
-                && dist2(&self.target.pos, &self.ee.pos) > stall_lag * stall_lag
+                && dist2(&self.target.pos, &self.ee.pos) > stall.lag * stall.lag
                 && self.in_contact()
             {
                 // Blocked short of the goal without a stall being detected (e.g. a slow
@@ -869,28 +1065,14 @@ impl<R: Robot> World<R> {
             self.target.vel = [0.0; 3];
             self.refresh();
         }
-        distance += dist(&prev, &self.ee.pos);
-        debug_assert_eq!(taken, self.steps - steps0);
-        Ok(SkillOutcome {
-            state: self.state(),
-            noisy_goal: goal,
-            duration_s: self.data.time() - t0,
-            distance_cm: TaskFrame::m_to_cm(distance),
-            stop,
-            health: self.health(),
-            steps: self.steps - steps0,
-        })
+        Ok((stop, taken))
     }
 
     /// Holds the contact with a bounded push: the hold target becomes the actual position
     /// moved `press_cm` (less if the lag is smaller) along the lag (`skill.stall_press_cm`).
     fn bounded_press(&mut self, press_cm: f64) {
-        let lag = [
-            self.target.pos[0] - self.ee.pos[0],
-            self.target.pos[1] - self.ee.pos[1],
-            self.target.pos[2] - self.ee.pos[2],
-        ];
-        let n = (lag[0] * lag[0] + lag[1] * lag[1] + lag[2] * lag[2]).sqrt();
+        let lag = sub(&self.target.pos, &self.ee.pos);
+        let n = dot(&lag, &lag).sqrt();
         let press = TaskFrame::cm_to_m(press_cm).min(n);
         if n > 0.0 {
             for (k, l) in lag.iter().enumerate() {
@@ -950,12 +1132,12 @@ impl<R: Robot> Perturb for Prober<'_, R> {
         let hold = w.target;
         let x0 = w.ee.pos;
         let d = w.frame.vector_to_world_m(&dx_d);
-        w.target.pos = [hold.pos[0] + d[0], hold.pos[1] + d[1], hold.pos[2] + d[2]];
+        w.target.pos = add(&hold.pos, &d);
         w.settle(u64::MAX)?;
         let x1 = w.ee.pos;
         w.target = hold;
         w.settle(u64::MAX)?;
-        let dx = [x1[0] - x0[0], x1[1] - x0[1], x1[2] - x0[2]];
+        let dx = sub(&x1, &x0);
         Ok(w.frame.vector_to_task_cm(&dx))
     }
 }
