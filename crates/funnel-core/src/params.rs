@@ -46,10 +46,9 @@ pub enum SkillGate {
 /// (docs/DECISIONS.md, section 19).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
 pub enum GreedyPrior {
-    /// Default: the pseudo-experiences join every funnel's average of targets in a second
+    /// The pseudo-experiences join every funnel's average of targets in a second
     /// value iteration, so a funnel's pessimistic value bootstraps from its successors'
     /// pessimistic values and the pull towards failure compounds along a chain of funnels.
-    #[default]
     Chain,
     /// Each funnel's mean value `q_i` is shrunk once: `(W_i q_i + c v) / (W_i + c)`, with `W_i`
     /// the funnel's total input weight, `c` the count and `v` the lowest possible value. The
@@ -61,7 +60,9 @@ pub enum GreedyPrior {
     /// off bootstraps from these greedy values themselves (a fixed point). What followed a
     /// skill in its episodes replaces the bootstrap from its successors, so a long path is
     /// charged once per episode, not at every step, and thinly sampled lucky successors
-    /// cannot lift it (no max over successor values inside an episode).
+    /// cannot lift it (no max over successor values inside an episode). Default
+    /// (docs/DECISIONS.md, section 21).
+    #[default]
     Returns,
 }
 
@@ -149,7 +150,7 @@ pub struct FunnelParams {
     /// few lucky samples. 0 is the paper's greedy policy on `q`. Our choice: 1
     /// (docs/DECISIONS.md section 16).
     pub greedy_prior_count: f64,
-    /// How those pessimistic values are formed. Our choice: `Chain` (section 19).
+    /// How those pessimistic values are formed. Our choice: `Returns` (sections 19-21).
     pub greedy_prior: GreedyPrior,
     /// A bound on the greedy values from the returns the experiences realised. Our choice:
     /// `None` (section 20). Left out of a written model or configuration when `None`.
@@ -187,7 +188,7 @@ impl Default for FunnelParams {
             successor_threshold: 0.1,
             p_gen: 0.1,
             greedy_prior_count: 1.0,
-            greedy_prior: GreedyPrior::Chain,
+            greedy_prior: GreedyPrior::Returns,
             greedy_cap: GreedyCap::None,
         }
     }
