@@ -7,11 +7,15 @@
 //! with the code of commit 49f531a, before the clustering, the log-density and the value
 //! iteration were made faster, and recomputed once the parameters gained `greedy_prior`
 //! (which the RON text holds; with that line removed the new digests equal the old ones);
-//! the project's committed experiment results depend on these models staying the same.
+//! the project's committed experiment results depend on these models staying the same. The
+//! cases fit with `greedy_prior: Chain`, the rule of those digests; the default `Returns`
+//! has a case of its own.
 
 use funnel_core::algorithm1::algorithm1;
 use funnel_core::synthetic::ChainSpec;
-use funnel_core::{FunnelModel, FunnelParams, QUpdate, SkillGate, validate_experiences};
+use funnel_core::{
+    FunnelModel, FunnelParams, GreedyPrior, QUpdate, SkillGate, validate_experiences,
+};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -74,7 +78,7 @@ fn cases() -> Vec<(&'static str, ChainSpec, FunnelParams)> {
         error_rate: 0.1,
         noise: 1.5,
     };
-    let p = FunnelParams::default;
+    let p = || FunnelParams::default().greedy_prior(GreedyPrior::Chain);
     let gradient = p().q_update(QUpdate::BatchGradient);
     vec![
         ("paper", chain, p()),
@@ -159,6 +163,24 @@ fn every_case_at_800_experiences() {
             0x581b_3e50_4d0f_ffe9,
         ],
     );
+}
+
+/// The default greedy rule, `Returns`, on the paper's parameters; it changes only the greedy
+/// values (`q_greedy`), so its regions and `q` are those of the case "paper".
+#[test]
+fn the_default_greedy_rule_at_800_experiences() {
+    let got = digest(ChainSpec::default(), 800, FunnelParams::default());
+    assert_eq!(got, 0x3a57_d437_0e5e_88de, "{got:#018x}");
+    let data = ChainSpec::default().experiences(800, &mut ChaCha8Rng::seed_from_u64(800));
+    let fit = |p: FunnelParams| FunnelModel::fit(&data, &p.check().unwrap()).unwrap().0;
+    let (returns, chain) = (
+        fit(FunnelParams::default()),
+        fit(FunnelParams::default().greedy_prior(GreedyPrior::Chain)),
+    );
+    for (a, b) in returns.funnels().iter().zip(chain.funnels()) {
+        assert_eq!((a.skill, a.q), (b.skill, b.q));
+    }
+    assert_eq!(returns.regions().len(), chain.regions().len());
 }
 
 /// Ten thousand experiences a case, and the bench's largest size. Slow without

@@ -709,20 +709,29 @@ fn aliased_successor() -> Vec<Experience> {
     v
 }
 
-/// The fitted values rank the cheaper way into the aliased successor first (both share its
-/// value); bounded by the returns they realised, the greedy policy takes the way that works.
-/// Refitting a model's greedy values with the cap gives the model fitted with it.
+/// Under `Chain`, the fitted values rank the cheaper way into the aliased successor first
+/// (both share its value); bounded by the returns they realised, the greedy policy takes the
+/// way that works, as it does under `Returns`. Refitting a model's greedy values with the cap
+/// gives the model fitted with it.
 #[test]
 fn realised_returns_bound_a_skill_whose_successor_only_looks_good() {
     let z = st([0.0, 0.0], FREE);
     let fit = |cap: GreedyCap| {
-        let cfg = FunnelParams::default().greedy_cap(cap).check().unwrap();
+        let cfg = FunnelParams::default()
+            .greedy_prior(GreedyPrior::Chain)
+            .greedy_cap(cap)
+            .check()
+            .unwrap();
         FunnelModel::fit(&aliased_successor(), &cfg).unwrap().0
     };
     let pick = |m: &FunnelModel| m.greedy(&z, &mut QueryScratch::default()).unwrap();
     assert_eq!(pick(&fit(GreedyCap::None)), Some(SkillId(2)));
     let capped = fit(GreedyCap::RealisedReturns);
     assert_eq!(pick(&capped), Some(SkillId(0)));
+    // The default rule values each way by what followed it, without a cap.
+    let cfg = FunnelParams::default().check().unwrap();
+    let returns = FunnelModel::fit(&aliased_successor(), &cfg).unwrap().0;
+    assert_eq!(pick(&returns), Some(SkillId(0)));
     // The mean values are the same either way: only the greedy ones are bounded.
     for (a, b) in capped.funnels().iter().zip(fit(GreedyCap::None).funnels()) {
         assert_eq!(a.q, b.q);
