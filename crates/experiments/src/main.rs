@@ -4,10 +4,11 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
-use experiments::protocol::{self, Condition, Experiment};
-use experiments::sweep::{self, SweepParam};
-use experiments::task::{RobotKind, Task};
-use experiments::{calibrate, inspect, log};
+use experiments::command::{BoxError, check_threads, load_task, read, read_ron, warn_far_goals};
+use experiments::filmstrip::FilmstripRequest;
+use experiments::run::RunOptions;
+use experiments::task::RobotKind;
+use experiments::{calibrate, filmstrip, inspect, log, pictures, run as grid};
 use funnel_core::{FunnelConfig, FunnelModel, FunnelParams, GreedyCap, GreedyPrior};
 
 #[derive(Parser)]
@@ -163,25 +164,6 @@ struct RunArgs {
     threads: usize,
 }
 
-type BoxError = Box<dyn std::error::Error>;
-
-fn read(path: &std::path::Path) -> Result<String, BoxError> {
-    std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()).into())
-}
-
-fn read_ron<T: serde::de::DeserializeOwned>(path: &std::path::Path) -> Result<T, BoxError> {
-    ron::from_str::<T>(&read(path)?).map_err(|e| {
-        format!(
-            "{}:{}:{}: {}",
-            path.display(),
-            e.span.start.line,
-            e.span.start.col,
-            e.code
-        )
-        .into()
-    })
-}
-
 fn load_config(path: Option<&PathBuf>, no_modes: bool) -> Result<FunnelConfig, BoxError> {
     let mut params = match path {
         Some(p) => read_ron::<FunnelParams>(p)?,
@@ -244,57 +226,6 @@ fn parse_repeat_limit(s: &str) -> Result<Option<usize>, BoxError> {
             Err(format!("--greedy-repeat-limit {s}: expected `none` or a whole number >= 1").into())
         }
     }
-}
-
-/// The most worker threads `--threads` accepts.
-const MAX_THREADS: usize = 256;
-
-/// The worker threads `--threads N` gives (0: one per core).
-fn worker_threads(threads: usize) -> usize {
-    if threads == 0 {
-        std::thread::available_parallelism().map_or(1, |n| n.get())
-    } else {
-        threads
-    }
-}
-
-fn check_threads(threads: usize) -> Result<(), BoxError> {
-    if threads > MAX_THREADS {
-        return Err(format!(
-            "--threads {threads}: at most {MAX_THREADS} (0 = one per core; results do not \
-             depend on it)"
-        )
-        .into());
-    }
-    Ok(())
-}
-
-/// The shipped tasks, in the paper's order.
-const TASKS: [&str; 3] = ["maze", "keyhole", "drawer"];
-
-#[cfg(feature = "renderer")]
-fn pictures(task: &str, out: &std::path::Path) -> Result<(), BoxError> {
-    let names: Vec<&str> = if task == "all" {
-        TASKS.to_vec()
-    } else {
-        vec![task]
-    };
-    for name in names {
-        let t = load_task(name)?;
-        for path in experiments::picture::task_pictures(&t, out)? {
-            println!("wrote {}", path.display());
-        }
-    }
-    Ok(())
-}
-
-#[cfg(not(feature = "renderer"))]
-fn pictures(_task: &str, _out: &std::path::Path) -> Result<(), BoxError> {
-    Err(
-        "this build has no renderer: rebuild with `--features renderer` (after \
-         scripts/install-system-deps)"
-            .into(),
-    )
 }
 
 /// The `calibrate` subcommand's arguments.
@@ -376,7 +307,6 @@ struct EvaluateArgs {
 
 /// The `filmstrip` subcommand's arguments.
 #[derive(clap::Args)]
-#[cfg_attr(not(feature = "renderer"), allow(dead_code))]
 struct FilmstripArgs {
     /// The run folder, `DIR/runs/TASK-ROBOT-CONDITION-runK`.
     run: PathBuf,
@@ -414,352 +344,41 @@ struct FilmstripArgs {
     out: Option<PathBuf>,
 }
 
-#[cfg(feature = "renderer")]
-fn filmstrip(a: FilmstripArgs) -> Result<(), BoxError> {
-    use experiments::picture::{FilmstripOptions, filmstrip_from_run};
-    use sim_mujoco::render::Camera;
-    let task = a.task.as_deref().map(load_task).transpose()?;
-    let view = |t: &Task| t.file().picture.clone().unwrap_or_default();
-    // The camera needs the task's view; without --task it is resolved from the run's name.
-    let base = match &task {
-        Some(t) => Some(view(t)),
-        None => a
-            .run
-            .file_name()
-            .and_then(|n| n.to_str())
-            .and_then(|n| n.split('-').next())
-            .and_then(|t| Task::named(t).ok())
-            .map(|t| view(&t)),
-    };
-    let lookat = match a.lookat.as_deref() {
-        Some(&[x, y, z]) => Some([x, y, z]),
-        Some(_) => return Err("--lookat: expected X,Y,Z".into()),
-        None => None,
-    };
-    let camera = base.map(|v| Camera {
-        lookat_cm: lookat.unwrap_or(v.lookat_cm),
-        distance_m: a.distance.unwrap_or(v.distance_m),
-        azimuth_deg: a.azimuth,
-        elevation_deg: a.elevation,
-    });
-    let frame_size = a
-        .frame
-        .split_once('x')
-        .and_then(|(w, h)| Some((w.trim().parse().ok()?, h.trim().parse().ok()?)))
-        .ok_or_else(|| format!("--frame {}: expected WxH, e.g. 240x420", a.frame))?;
-    let opts = FilmstripOptions {
-        checkpoint: a.checkpoint,
-        frame_size,
-        episode: a.episode,
-        max_search: a.max_search,
-        camera,
-        task,
-    };
-    let (picture, ep) = filmstrip_from_run(&a.run, &opts)?;
-    let out = a.out.unwrap_or_else(|| {
-        a.run
-            .join(format!("filmstrip-checkpoint-{}.png", ep.checkpoint))
-    });
-    picture.save_png(&out)?;
-    let skills: Vec<String> = ep
-        .steps
-        .iter()
-        .map(|s| {
-            let mut t = s.skill.0.to_string();
-            if s.is_generated() {
-                t.push('*');
-            }
-            if s.is_error() {
-                t.push('!');
-            }
-            if s.drifted() {
-                t.push('~');
-            }
-            t
-        })
-        .collect();
-    println!(
-        "checkpoint {}, evaluation episode {} (environment seed {}), {} after {} replays: \
-         skills {} (* generated, ! ended in an error state, ~ moved during the probe); {}",
-        ep.checkpoint,
-        ep.episode,
-        ep.env_seed,
-        if ep.success { "goal" } else { "no goal" },
-        ep.replayed,
-        skills.join(" "),
-        if ep.recovers_from_error {
-            "a generated skill ran right after an error state"
-        } else {
-            "no generated skill right after an error state in the episodes searched"
-        }
-    );
-    for (k, s) in ep.steps.iter().enumerate() {
-        let pose: Vec<String> = s.pose.iter().map(|v| format!("{v:.1}")).collect();
-        println!(
-            "  {}. skill {} ({:?}): reached ({}), {:.1} cm from its goal{}{}",
-            k + 1,
-            s.skill.0,
-            s.origin,
-            pose.join(", "),
-            s.miss_cm,
-            if s.is_error() { ": error state" } else { "" },
-            if s.drifted() {
-                format!(
-                    "; moved {:.1} cm during the contact probe, to ({:.1}, {:.1}, {:.1})",
-                    s.drift_cm,
-                    s.world_position_cm[0],
-                    s.world_position_cm[1],
-                    s.world_position_cm[2]
-                )
-            } else {
-                String::new()
-            }
-        );
-    }
-    println!("wrote {}", out.display());
-    Ok(())
-}
-
-#[cfg(not(feature = "renderer"))]
-fn filmstrip(_: FilmstripArgs) -> Result<(), BoxError> {
-    Err(
-        "this build has no renderer: rebuild with `--features renderer` (after \
-         scripts/install-system-deps)"
-            .into(),
-    )
-}
-
-fn run_protocol(args: RunArgs, sweep: Vec<SweepParam>) -> Result<Experiment, BoxError> {
-    if args.runs == Some(0) {
-        return Err("--runs 0: a grid needs at least one run".into());
-    }
-    check_threads(args.threads)?;
-    let (exp, loaded) = grid(&args, sweep)?;
-    let cells = shard_cells(&exp, args.shard.as_deref())?;
-    exp.claim(&args.out)?;
-    run_cells(&exp, &cells, &loaded, &args.out, args.threads)?;
-    Ok(exp)
-}
-
-/// The experiment `args` describe, with its tasks loaded; the sweep and every cell's
-/// parameters are checked (and far goals warned about) before anything runs.
-fn grid(args: &RunArgs, sweep: Vec<SweepParam>) -> Result<(Experiment, Vec<Task>), BoxError> {
-    let names: Vec<String> = if args.task == "all" {
-        TASKS.iter().map(|s| s.to_string()).collect()
-    } else {
-        vec![args.task.clone()]
-    };
-    let loaded = names
-        .iter()
-        .map(|t| load_task(t))
-        .collect::<Result<Vec<_>, _>>()?;
-    // A task given as a file path is named by its file's `name` (results folders, figures).
-    let tasks: Vec<String> = loaded.iter().map(|t| t.name().to_string()).collect();
-    let mut params = match &args.config {
-        Some(p) => read_ron::<recovery::TrainerParams>(p)?,
-        None => recovery::TrainerParams::default(),
-    };
-    if args.quick {
-        params.evaluation_episodes = 30;
-    }
-    let conditions = if args.both_conditions {
-        vec![Condition::ContactModes, Condition::NoContactModes]
-    } else if args.no_contact_modes {
-        vec![Condition::NoContactModes]
-    } else {
-        vec![Condition::ContactModes]
-    };
-    let exp = Experiment {
-        training_episodes: tasks
-            .iter()
-            .map(|t| {
-                args.training
-                    .unwrap_or_else(|| protocol::paper_training_episodes(t))
-            })
-            .collect(),
-        tasks,
-        robot: args.robot,
-        conditions,
-        runs: args.runs.unwrap_or(if args.quick { 2 } else { 10 }),
-        seed: args.seed,
-        params,
-        sweep,
-        task_fingerprints: loaded
-            .iter()
-            .map(|t| t.fingerprint(args.robot))
-            .collect::<Result<_, _>>()?,
-    };
-    for t in &loaded {
-        sweep::validate(&exp.sweep, &exp.params, &t.skill_params())?;
-    }
-    for c in exp.cells() {
-        exp.cell_params(&c)?.check().map_err(|e| {
-            let where_ = args
-                .config
-                .as_ref()
-                .map_or("parameters".to_string(), |p| p.display().to_string());
-            format!("{where_}: {}", experiments::error_chain(&e))
-        })?;
-    }
-    warn_far_goals(&loaded, args.robot)?;
-    Ok((exp, loaded))
-}
-
-/// The cells of `shard` (`I/N`), or all of them; a shard with none is an error.
-fn shard_cells(exp: &Experiment, shard: Option<&str>) -> Result<Vec<protocol::Cell>, BoxError> {
-    let Some(s) = shard else {
-        return Ok(exp.cells());
-    };
-    let (i, n) = protocol::parse_shard(s)?;
-    let cells = exp.shard(i, n);
-    if cells.is_empty() {
-        return Err(format!(
-            "--shard {s}: this shard has no runs (the grid has {}; use N <= {0})",
-            exp.cells().len()
-        )
-        .into());
-    }
-    Ok(cells)
-}
-
-/// Runs `cells` longest first on `threads` workers with a progress bar, then writes the
-/// summary and says what this process did.
-fn run_cells(
-    exp: &Experiment,
-    cells: &[protocol::Cell],
-    loaded: &[Task],
-    out: &std::path::Path,
-    threads: usize,
-) -> Result<(), BoxError> {
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()?;
-    let bar = indicatif::ProgressBar::new(0);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{elapsed_precise} [{bar:40}] {pos}/{len} steps {msg}",
-        )
-        .map_err(|e| e.to_string())?,
-    );
-    let mut total = 0;
-    for c in cells {
-        total += exp.cell_params(c)?.check()?.total_steps();
-    }
-    bar.set_length(total as u64);
-    bar.set_message(format!("{} runs", cells.len()));
-    let started = std::time::Instant::now();
-    let cpu0 = experiments::report::process_cpu_s();
-    let order = protocol::longest_first(exp, cells, loaded)?;
-    let results: Vec<Result<protocol::CellOutcome, protocol::ProtocolError>> = pool.install(|| {
-        protocol::run_in_order(&order, |i| {
-            let c = &cells[i];
-            let task = exp.cell_task(c, &loaded[c.task])?;
-            protocol::run_cell(exp, c, &task, out, &|_, _| bar.inc(1))
-        })
-    });
-    bar.finish_and_clear();
-    let mut locked = Vec::new();
-    for (c, r) in cells.iter().zip(results) {
-        if r? == protocol::CellOutcome::Locked {
-            locked.push(exp.cell_name(c));
+impl From<RunArgs> for RunOptions {
+    fn from(a: RunArgs) -> Self {
+        Self {
+            task: a.task,
+            robot: a.robot,
+            no_contact_modes: a.no_contact_modes,
+            both_conditions: a.both_conditions,
+            runs: a.runs,
+            seed: a.seed,
+            config: a.config,
+            training: a.training,
+            out: a.out,
+            quick: a.quick,
+            shard: a.shard,
+            threads: a.threads,
         }
     }
-    if !locked.is_empty() {
-        eprintln!(
-            "left alone, another process is writing them (runs/NAME/run.lock): {}",
-            locked.join(", ")
-        );
-    }
-    let finished = protocol::write_summary(exp, out)?;
-    let wall_s = started.elapsed().as_secs_f64();
-    let busy = cpu0
-        .zip(experiments::report::process_cpu_s())
-        .map_or(String::new(), |(a, b)| {
-            let t = experiments::report::CommandTime {
-                wall_s,
-                cpu_s: b - a,
-                threads: pool.current_num_threads(),
-            };
-            format!(
-                " (CPU {:.0} % of {} threads)",
-                100.0 * t.utilisation(),
-                t.threads
-            )
-        });
-    println!(
-        "{} runs of this shard done in {wall_s:.0} s{busy}; {finished} finished runs in {}",
-        cells.len(),
-        out.join(experiments::layout::SUMMARY).display()
-    );
-    Ok(())
 }
 
-/// Writes `DIR/report.md` from `DIR/summary.csv` and returns it: a sweep's paired
-/// differences, or the report beside the paper's figures with where the time went
-/// (`time`: what the command cost, when it ran the grid).
-fn write_report(
-    exp: &Experiment,
-    dir: &std::path::Path,
-    time: Option<experiments::report::CommandTime>,
-) -> Result<String, BoxError> {
-    let summary = dir.join(experiments::layout::SUMMARY);
-    let text = read(&summary)?;
-    let report = if exp.sweep.is_empty() {
-        let rows = experiments::report::parse_summary(&text)
-            .map_err(|e| format!("{}: {e}", dir.display()))?;
-        let mut report = experiments::report::report(&rows, time);
-        report.push_str(&experiments::report::timing_report(dir)?);
-        report
-    } else {
-        sweep::report(exp, &text).map_err(|e| format!("{}: {e}", dir.display()))?
-    };
-    log::write_atomic(&dir.join(experiments::layout::REPORT), &report)?;
-    Ok(report)
-}
-
-fn figures(dir: &std::path::Path) -> Result<Vec<PathBuf>, BoxError> {
-    // Not a results folder: say so before making DIR/figures in it.
-    experiments::protocol::Experiment::read(dir)?;
-    let out = dir.join(experiments::layout::FIGURES);
-    std::fs::create_dir_all(&out).map_err(|e| format!("{}: {e}", out.display()))?;
-    // A sweep's folder gets the sweep figure; Fig. 5 and 6 would mix its settings.
-    let swept = experiments::figures::fig_sweep(dir, &out)?;
-    if !swept.is_empty() {
-        return Ok(swept);
-    }
-    let mut written = experiments::figures::fig5(dir, &out)?;
-    written.extend(experiments::figures::fig6(dir, &out)?);
-    written.extend(experiments::figures::fig3_results(dir, &out)?);
-    Ok(written)
-}
-
-/// Prints a warning for every demonstrated goal far outside its task's scene.
-fn warn_far_goals(tasks: &[Task], robot: RobotKind) -> Result<(), BoxError> {
-    for t in tasks {
-        for w in t.far_goals(robot)? {
-            eprintln!("warning: {w}");
+impl From<FilmstripArgs> for FilmstripRequest {
+    fn from(a: FilmstripArgs) -> Self {
+        Self {
+            run: a.run,
+            checkpoint: a.checkpoint,
+            episode: a.episode,
+            max_search: a.max_search,
+            task: a.task,
+            elevation: a.elevation,
+            azimuth: a.azimuth,
+            distance: a.distance,
+            lookat: a.lookat,
+            frame: a.frame,
+            out: a.out,
         }
     }
-    Ok(())
-}
-
-fn load_task(name: &str) -> Result<Task, BoxError> {
-    let as_path = std::path::Path::new(name);
-    Ok(if as_path.extension().is_some_and(|e| e == "ron") {
-        Task::load(as_path)?
-    } else if experiments::task::tasks_dir()
-        .join(format!("{name}.ron"))
-        .exists()
-    {
-        Task::named(name)?
-    } else {
-        return Err(format!(
-            "unknown task `{name}`: the shipped tasks are {} (or `all`, or a path to a task \
-             file ending in .ron)",
-            TASKS.join(", ")
-        )
-        .into());
-    })
 }
 
 fn run(cli: Cli) -> Result<(), BoxError> {
@@ -772,33 +391,19 @@ fn run(cli: Cli) -> Result<(), BoxError> {
         } => fit(&experiences, &out, config.as_ref(), no_contact_modes),
         Command::Calibrate(args) => calibrate_cmd(args),
         Command::Evaluate(args) => evaluate(args),
-        Command::Pictures { task, out } => pictures(&task, &out),
-        Command::Filmstrip(args) => filmstrip(args),
-        Command::Figures { dir } => {
-            for path in figures(&dir)? {
-                println!("wrote {}", path.display());
-            }
-            Ok(())
-        }
-        Command::Run(args) => run_protocol(args, Vec::new()).map(drop),
-        Command::Summarize { dir } => summarize(&dir),
-        Command::Sweep { run, set } => {
-            let out = run.out.clone();
-            let sweep = set
-                .iter()
-                .map(|a| sweep::parse_set(a))
-                .collect::<Result<Vec<_>, _>>()?;
-            let exp = run_protocol(run, sweep)?;
-            print!("{}", write_report(&exp, &out, None)?);
-            Ok(())
-        }
+        Command::Pictures { task, out } => pictures::pictures(&task, &out),
+        Command::Filmstrip(args) => filmstrip::filmstrip(args.into()),
+        Command::Figures { dir } => grid::draw_figures(&dir),
+        Command::Run(args) => grid::run_protocol(args.into(), Vec::new()).map(drop),
+        Command::Summarize { dir } => grid::summarize(&dir),
+        Command::Sweep { run, set } => grid::sweep(run.into(), &set),
         Command::Paper {
             robot,
             quick,
             runs,
             out,
             threads,
-        } => paper(robot, quick, runs, &out, threads),
+        } => grid::paper(robot, quick, runs, &out, threads),
         Command::Inspect {
             model,
             dot,
@@ -885,81 +490,6 @@ fn evaluate(a: EvaluateArgs) -> Result<(), BoxError> {
         log::write_atomic(&path, &experiments::replay::states_csv(&evals))?;
     }
     print!("{}", experiments::replay::evaluations_summary(&evals));
-    Ok(())
-}
-
-/// `experiments summarize`: the summary and report of the finished runs, and the others named.
-fn summarize(dir: &std::path::Path) -> Result<(), BoxError> {
-    let exp = Experiment::read(dir)?;
-    let cells = exp.cells();
-    let done = |c: &protocol::Cell| {
-        let run = dir.join(experiments::layout::RUNS).join(exp.cell_name(c));
-        run.join(experiments::layout::DONE).exists()
-    };
-    if !cells.iter().any(done) {
-        return Err(format!(
-            "{}: none of the {} runs is finished yet (no runs/*/done)",
-            dir.display(),
-            cells.len()
-        )
-        .into());
-    }
-    let finished = protocol::write_summary(&exp, dir)?;
-    write_report(&exp, dir, None)?;
-    println!(
-        "{finished} of {} runs finished; wrote {} and {}",
-        cells.len(),
-        dir.join(experiments::layout::SUMMARY).display(),
-        dir.join(experiments::layout::REPORT).display()
-    );
-    let missing: Vec<String> = cells
-        .iter()
-        .filter(|c| !done(c))
-        .map(|c| exp.cell_name(c))
-        .collect();
-    if !missing.is_empty() {
-        println!("not finished (rerun their shards): {}", missing.join(" "));
-    }
-    Ok(())
-}
-
-/// `experiments paper`: every task, both conditions, then the report (with the command's own
-/// wall and CPU time) and the figures.
-fn paper(
-    robot: RobotKind,
-    quick: bool,
-    runs: Option<usize>,
-    out: &std::path::Path,
-    threads: usize,
-) -> Result<(), BoxError> {
-    let started = std::time::Instant::now();
-    let cpu0 = experiments::report::process_cpu_s();
-    let args = RunArgs {
-        task: "all".into(),
-        robot,
-        no_contact_modes: false,
-        both_conditions: true,
-        runs,
-        seed: 0,
-        config: None,
-        training: None,
-        out: out.to_path_buf(),
-        quick,
-        shard: None,
-        threads,
-    };
-    let exp = run_protocol(args, Vec::new())?;
-    let time = cpu0
-        .zip(experiments::report::process_cpu_s())
-        .map(|(a, b)| experiments::report::CommandTime {
-            wall_s: started.elapsed().as_secs_f64(),
-            cpu_s: b - a,
-            threads: worker_threads(threads),
-        });
-    print!("{}", write_report(&exp, out, time)?);
-    for path in figures(out)? {
-        println!("wrote {}", path.display());
-    }
     Ok(())
 }
 

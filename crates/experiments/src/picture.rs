@@ -470,45 +470,16 @@ fn default_camera(task: &Task) -> Camera {
     }
 }
 
+/// The filmstrip of the run's episode: the one `opts.episode` names or the best candidate
+/// found by [`search`], replayed once more with pictures and checked against its record.
 fn search_and_draw<R: Robot>(
     run: &RunFiles,
     mut env: TaskEnv<R>,
     opts: &FilmstripOptions,
 ) -> Result<(Picture, FilmstripEpisode), FilmstripError> {
-    let cp = &run.trainer.checkpoints()[run.checkpoint];
-    let records = &cp.evaluation.episodes;
-    let seed = run.trainer.config().seed;
-    let phase = Phase::Evaluation {
-        checkpoint: run.checkpoint,
-    };
-    let replay_err = |episode: usize, message: String| FilmstripError::Replay {
-        run: run.dir.clone(),
-        checkpoint: run.checkpoint,
-        episode,
-        message,
-    };
-    let check = |r: &recovery::EpisodeRecord, got: &Replayed| -> Result<(), FilmstripError> {
-        if got.skills != r.skills || got.success != r.success() {
-            let ids = |v: &[SkillId]| {
-                v.iter()
-                    .map(|s| s.0.to_string())
-                    .collect::<Vec<_>>()
-                    .join(" ")
-            };
-            return Err(replay_err(
-                r.episode,
-                format!(
-                    "recorded skills [{}] ({:?}), replayed [{}] ({})",
-                    ids(&r.skills),
-                    r.end,
-                    ids(&got.skills),
-                    if got.success { "goal" } else { "no goal" }
-                ),
-            ));
-        }
-        Ok(())
-    };
-    // Candidates: recorded successes that used a generated skill, in episode order.
+    let records = &run.trainer.checkpoints()[run.checkpoint]
+        .evaluation
+        .episodes;
     let (chosen, replayed_count) = match opts.episode {
         Some(e) => {
             let r = records
@@ -524,58 +495,17 @@ fn search_and_draw<R: Robot>(
                 })?;
             (r, 1)
         }
-        None => {
-            let generated = |id: &SkillId| {
-                run.library
-                    .get(*id)
-                    .is_some_and(|s| !matches!(s.origin, SkillOrigin::Demonstration { .. }))
-            };
-            let candidates: Vec<&recovery::EpisodeRecord> = records
-                .iter()
-                .filter(|r| r.success() && r.skills.iter().any(generated))
-                .collect();
-            if candidates.is_empty() {
-                return Err(FilmstripError::NotFound {
-                    run: run.dir.clone(),
-                    checkpoint: run.checkpoint,
-                    episodes: records.len(),
-                    successes: records.iter().filter(|r| r.success()).count(),
-                });
-            }
-            let mut best: Option<(u8, &recovery::EpisodeRecord)> = None;
-            let mut count = 0;
-            for r in candidates.into_iter().take(opts.max_search) {
-                count += 1;
-                let got =
-                    replay(&mut env, run, r.episode, None).map_err(|m| replay_err(r.episode, m))?;
-                check(r, &got)?;
-                // Pictures that show the recorded states first.
-                let clean = !got.steps.iter().any(FilmStep::drifted);
-                let rank = 2 * recovery_rank(&got.steps) + u8::from(clean);
-                if best.is_none_or(|(b, _)| rank > b) {
-                    best = Some((rank, r));
-                }
-                if rank == 7 {
-                    break;
-                }
-            }
-            let Some((_, r)) = best else {
-                return Err(FilmstripError::NotFound {
-                    run: run.dir.clone(),
-                    checkpoint: run.checkpoint,
-                    episodes: records.len(),
-                    successes: records.iter().filter(|r| r.success()).count(),
-                });
-            };
-            (r, count)
-        }
+        None => search(run, &mut env, records, opts.max_search)?,
     };
-    let env_seed = recovery::environment_seed(seed, phase, chosen.episode);
+    let phase = Phase::Evaluation {
+        checkpoint: run.checkpoint,
+    };
+    let env_seed = recovery::environment_seed(run.trainer.config().seed, phase, chosen.episode);
     let camera = opts.camera.unwrap_or_else(|| default_camera(&run.task));
     let mut snap = Snapshotter::new(env.world(), opts.frame_size.0, opts.frame_size.1)?;
     let got = replay(&mut env, run, chosen.episode, Some((&mut snap, &camera)))
-        .map_err(|m| replay_err(chosen.episode, m))?;
-    check(chosen, &got)?;
+        .map_err(|m| replay_error(run, chosen.episode, m))?;
+    check_replay(run, chosen, &got)?;
     let frames = caption_frames(&got).map_err(|message| {
         FilmstripError::Render(RenderError::Renderer(format!("captions: {message}")))
     })?;
@@ -592,6 +522,93 @@ fn search_and_draw<R: Robot>(
         replayed: replayed_count,
     };
     Ok((strip, episode))
+}
+
+/// The best episode to show among the recorded successes that used a generated skill, in
+/// episode order: at most `max_search` are replayed (without pictures), ranked by
+/// [`recovery_rank`] and then by whether the pictures would show the recorded states; the
+/// first of the highest rank wins, and a perfect one ends the search. Returns it and how many
+/// episodes were replayed.
+fn search<'r, R: Robot>(
+    run: &RunFiles,
+    env: &mut TaskEnv<R>,
+    records: &'r [recovery::EpisodeRecord],
+    max_search: usize,
+) -> Result<(&'r recovery::EpisodeRecord, usize), FilmstripError> {
+    let not_found = || FilmstripError::NotFound {
+        run: run.dir.clone(),
+        checkpoint: run.checkpoint,
+        episodes: records.len(),
+        successes: records.iter().filter(|r| r.success()).count(),
+    };
+    let generated = |id: &SkillId| {
+        run.library
+            .get(*id)
+            .is_some_and(|s| !matches!(s.origin, SkillOrigin::Demonstration { .. }))
+    };
+    let candidates: Vec<&recovery::EpisodeRecord> = records
+        .iter()
+        .filter(|r| r.success() && r.skills.iter().any(generated))
+        .collect();
+    if candidates.is_empty() {
+        return Err(not_found());
+    }
+    let mut best: Option<(u8, &recovery::EpisodeRecord)> = None;
+    let mut count = 0;
+    for r in candidates.into_iter().take(max_search) {
+        count += 1;
+        let got = replay(env, run, r.episode, None).map_err(|m| replay_error(run, r.episode, m))?;
+        check_replay(run, r, &got)?;
+        // Pictures that show the recorded states first.
+        let clean = !got.steps.iter().any(FilmStep::drifted);
+        let rank = 2 * recovery_rank(&got.steps) + u8::from(clean);
+        if best.is_none_or(|(b, _)| rank > b) {
+            best = Some((rank, r));
+        }
+        if rank == 7 {
+            break;
+        }
+    }
+    let (_, r) = best.ok_or_else(not_found)?;
+    Ok((r, count))
+}
+
+/// [`FilmstripError::Replay`] for `episode` of the run's checkpoint.
+fn replay_error(run: &RunFiles, episode: usize, message: String) -> FilmstripError {
+    FilmstripError::Replay {
+        run: run.dir.clone(),
+        checkpoint: run.checkpoint,
+        episode,
+        message,
+    }
+}
+
+/// An error unless the replay `got` executed the recorded skills of `r` with its outcome.
+fn check_replay(
+    run: &RunFiles,
+    r: &recovery::EpisodeRecord,
+    got: &Replayed,
+) -> Result<(), FilmstripError> {
+    if got.skills == r.skills && got.success == r.success() {
+        return Ok(());
+    }
+    let ids = |v: &[SkillId]| {
+        v.iter()
+            .map(|s| s.0.to_string())
+            .collect::<Vec<_>>()
+            .join(" ")
+    };
+    Err(replay_error(
+        run,
+        r.episode,
+        format!(
+            "recorded skills [{}] ({:?}), replayed [{}] ({})",
+            ids(&r.skills),
+            r.end,
+            ids(&got.skills),
+            if got.success { "goal" } else { "no goal" }
+        ),
+    ))
 }
 
 /// A filmstrip (the paper's Fig. 7) of one evaluation episode of the run in `run_dir`

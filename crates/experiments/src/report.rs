@@ -127,6 +127,9 @@ pub fn process_cpu_s() -> Option<f64> {
     Some(secs(usage.ru_utime) + secs(usage.ru_stime))
 }
 
+/// (task, robot, condition) of a group of rows.
+type Key = (String, String, String);
+
 /// The report: per task and condition, the demonstration, the initial model and the final
 /// model with recovery skills (mean ± sd over runs, in %), the paper's figures beside them,
 /// the paired effect of contact modes, and the mean failure rates; with `time`, what
@@ -135,7 +138,44 @@ pub fn report(rows: &[Row], time: Option<CommandTime>) -> String {
     let mut s = String::from("# Results: ours beside the paper's\n\n");
     s.push_str("Success rates in %, mean ± sd over runs; each evaluation has the number of episodes shown.\n\n");
     s.push_str("| task | robot | condition | runs | eval episodes | demo | initial MDP | MDP + recovery (final) | paper demo | paper MDP + recovery |\n|---|---|---|---|---|---|---|---|---|---|\n");
-    type Key = (String, String, String);
+    let mut finals: BTreeMap<Key, BTreeMap<usize, f64>> = BTreeMap::new();
+    let mut fail = (Vec::new(), Vec::new());
+    for (key, rs) in &group_rows(rows) {
+        let g = GroupRates::of(rs);
+        s.push_str(&g.table_row(key, rs));
+        if key.2 == "contact_modes" && !g.demo.is_empty() && !g.final_rates.is_empty() {
+            fail.0.push(1.0 - mean_sd(&g.demo).0);
+            fail.1.push(1.0 - mean_sd(&g.final_rates).0);
+        }
+        finals.insert(key.clone(), g.finals);
+    }
+    if !fail.0.is_empty() {
+        s.push_str(&format!(
+            "\nMean failure rate over the tasks with contact modes: demonstration {:.1} % → with recovery skills {:.1} % (paper: 30.0 % → 4.7 %).\n",
+            100.0 * mean_sd(&fail.0).0,
+            100.0 * mean_sd(&fail.1).0
+        ));
+    }
+    s.push_str(&paired_section(&finals));
+    let episodes: usize = rows.iter().map(|r| r.episodes).sum();
+    s.push_str(&format!(
+        "\nEvaluation episodes in this summary: {episodes}.\n"
+    ));
+    if let Some(t) = time {
+        s.push_str(&format!(
+            "Wall time of the command that wrote this report: {:.0} s; CPU time {:.0} s on {} \
+             worker threads, {:.0} % of wall time x threads.\n",
+            t.wall_s,
+            t.cpu_s,
+            t.threads,
+            100.0 * t.utilisation()
+        ));
+    }
+    s
+}
+
+/// The rows by (task, robot, condition), in key order.
+fn group_rows(rows: &[Row]) -> BTreeMap<Key, Vec<&Row>> {
     let mut groups: BTreeMap<Key, Vec<&Row>> = BTreeMap::new();
     for r in rows {
         groups
@@ -143,12 +183,26 @@ pub fn report(rows: &[Row], time: Option<CommandTime>) -> String {
             .or_default()
             .push(r);
     }
-    let mut finals: BTreeMap<Key, BTreeMap<usize, f64>> = BTreeMap::new();
-    let mut fail = (Vec::new(), Vec::new());
-    for ((task, robot, cond), rs) in &groups {
-        let pick = |policy: &str, checkpoint: Option<usize>| -> Vec<f64> {
+    groups
+}
+
+/// The success rates of one group of rows.
+struct GroupRates {
+    /// The demonstration's, one per row.
+    demo: Vec<f64>,
+    /// The initial model's (policy `mdp`), one per row.
+    mdp: Vec<f64>,
+    /// The model with recovery skills at the group's last checkpoint, by run.
+    finals: BTreeMap<usize, f64>,
+    /// The values of `finals`, in run order.
+    final_rates: Vec<f64>,
+}
+
+impl GroupRates {
+    fn of(rs: &[&Row]) -> Self {
+        let pick = |policy: &str| -> Vec<f64> {
             rs.iter()
-                .filter(|r| r.policy == policy && checkpoint.is_none_or(|c| r.checkpoint == c))
+                .filter(|r| r.policy == policy)
                 .map(|r| r.success_rate)
                 .collect()
         };
@@ -157,14 +211,21 @@ pub fn report(rows: &[Row], time: Option<CommandTime>) -> String {
             .filter(|r| r.policy == "mdp_recovery")
             .map(|r| r.checkpoint)
             .max();
-        let fin: BTreeMap<usize, f64> = rs
+        let finals: BTreeMap<usize, f64> = rs
             .iter()
             .filter(|r| r.policy == "mdp_recovery" && Some(r.checkpoint) == last)
             .map(|r| (r.run, r.success_rate))
             .collect();
-        let f: Vec<f64> = fin.values().copied().collect();
-        let d = pick("demo", None);
-        let m = pick("mdp", None);
+        Self {
+            demo: pick("demo"),
+            mdp: pick("mdp"),
+            final_rates: finals.values().copied().collect(),
+            finals,
+        }
+    }
+
+    /// The group's line of the results table, the paper's figures beside ours.
+    fn table_row(&self, (task, robot, cond): &Key, rs: &[&Row]) -> String {
         let fmt = |v: &[f64]| {
             if v.is_empty() {
                 "-".to_string()
@@ -175,34 +236,29 @@ pub fn report(rows: &[Row], time: Option<CommandTime>) -> String {
         };
         let paper = PAPER.iter().find(|p| p.0 == task);
         let eval = rs.first().map_or(0, |r| r.episodes);
-        s.push_str(&format!(
+        format!(
             "| {task} | {robot} | {cond} | {} | {eval} | {} | {} | {} | {} | {} |\n",
-            d.len(),
-            fmt(&d),
-            fmt(&m),
-            fmt(&f),
+            self.demo.len(),
+            fmt(&self.demo),
+            fmt(&self.mdp),
+            fmt(&self.final_rates),
             paper.map_or("-".into(), |p| format!("{:.1}", p.1)),
             paper.map_or("-".into(), |p| if cond == "contact_modes" {
                 format!("{:.1}", p.2)
             } else {
                 "-".into()
             }),
-        ));
-        if cond == "contact_modes" && !d.is_empty() && !f.is_empty() {
-            fail.0.push(1.0 - mean_sd(&d).0);
-            fail.1.push(1.0 - mean_sd(&f).0);
-        }
-        finals.insert((task.clone(), robot.clone(), cond.clone()), fin);
+        )
     }
-    if !fail.0.is_empty() {
-        s.push_str(&format!(
-            "\nMean failure rate over the tasks with contact modes: demonstration {:.1} % → with recovery skills {:.1} % (paper: 30.0 % → 4.7 %).\n",
-            100.0 * mean_sd(&fail.0).0,
-            100.0 * mean_sd(&fail.1).0
-        ));
-    }
-    s.push_str("\n## Contact modes: paired difference (with − without), final checkpoint\n\nSame run seeds, hence the same exploration data and evaluation episodes, in both conditions.\n\n| task | robot | runs | mean difference (points) | sd | standard error |\n|---|---|---|---|---|---|\n");
-    for ((task, robot, cond), with) in &finals {
+}
+
+/// The section on the paired effect of contact modes: per (task, robot) with both
+/// conditions, the final success rates' differences over the runs in both.
+fn paired_section(finals: &BTreeMap<Key, BTreeMap<usize, f64>>) -> String {
+    let mut s = String::from(
+        "\n## Contact modes: paired difference (with − without), final checkpoint\n\nSame run seeds, hence the same exploration data and evaluation episodes, in both conditions.\n\n| task | robot | runs | mean difference (points) | sd | standard error |\n|---|---|---|---|---|---|\n",
+    );
+    for ((task, robot, cond), with) in finals {
         if cond != "contact_modes" {
             continue;
         }
@@ -222,20 +278,6 @@ pub fn report(rows: &[Row], time: Option<CommandTime>) -> String {
             "| {task} | {robot} | {} | {m:+.1} | {sd:.1} | {:.1} |\n",
             diffs.len(),
             sd / (diffs.len() as f64).sqrt()
-        ));
-    }
-    let episodes: usize = rows.iter().map(|r| r.episodes).sum();
-    s.push_str(&format!(
-        "\nEvaluation episodes in this summary: {episodes}.\n"
-    ));
-    if let Some(t) = time {
-        s.push_str(&format!(
-            "Wall time of the command that wrote this report: {:.0} s; CPU time {:.0} s on {} \
-             worker threads, {:.0} % of wall time x threads.\n",
-            t.wall_s,
-            t.cpu_s,
-            t.threads,
-            100.0 * t.utilisation()
         ));
     }
     s

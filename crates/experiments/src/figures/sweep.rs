@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use super::{BLUE, FigureError};
+use super::{BLUE, Chart, FigureError};
 use crate::protocol::Experiment;
 use crate::sweep::{finals, label, paired};
 
@@ -29,6 +29,8 @@ fn effects(exp: &Experiment, summary: &str, task: &str) -> Result<Vec<Point>, St
         .collect())
 }
 
+/// The sweep figure: a chart with a setting per x position, a zero line, and every
+/// setting's effect as a point with ± 2 standard error bars.
 fn draw<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     title: &str,
@@ -50,10 +52,34 @@ where
         .y_label_area_size(56)
         .build_cartesian_2d(-0.5..(n as f64 - 0.5), -reach..reach)
         .map_err(|e| e.to_string())?;
+    draw_axes(&mut chart, points)?;
+    chart
+        .draw_series(std::iter::once(PathElement::new(
+            vec![(-0.5, 0.0), (n as f64 - 0.5, 0.0)],
+            BLACK.stroke_width(1),
+        )))
+        .map_err(|e| e.to_string())?;
+    draw_error_bars(&mut chart, points)?;
+    chart
+        .draw_series(
+            points
+                .iter()
+                .enumerate()
+                .map(|(i, (_, m, _))| Circle::new((i as f64, *m), 4, BLUE.filled())),
+        )
+        .map_err(|e| e.to_string())?;
+    Ok(())
+}
+
+/// The axes, each setting's label under its whole-number x position.
+fn draw_axes<DB: DrawingBackend>(chart: &mut Chart<'_, DB>, points: &[Point]) -> Result<(), String>
+where
+    DB::ErrorType: 'static,
+{
     let labels: Vec<String> = points.iter().map(|p| p.0.clone()).collect();
     chart
         .configure_mesh()
-        .x_labels(n)
+        .x_labels(points.len())
         .x_label_formatter(&|x| {
             let i = x.round();
             if (x - i).abs() < 1e-6 && i >= 0.0 {
@@ -66,14 +92,17 @@ where
         .y_desc("with − without contact modes (points)")
         .light_line_style(WHITE.mix(0.0))
         .draw()
-        .map_err(|e| e.to_string())?;
-    chart
-        .draw_series(std::iter::once(PathElement::new(
-            vec![(-0.5, 0.0), (n as f64 - 0.5, 0.0)],
-            BLACK.stroke_width(1),
-        )))
-        .map_err(|e| e.to_string())?;
-    // Error bars: a vertical line with caps 0.1 wide, from -2 to +2 standard errors.
+        .map_err(|e| e.to_string())
+}
+
+/// Error bars: a vertical line with caps 0.1 wide, from -2 to +2 standard errors.
+fn draw_error_bars<DB: DrawingBackend>(
+    chart: &mut Chart<'_, DB>,
+    points: &[Point],
+) -> Result<(), String>
+where
+    DB::ErrorType: 'static,
+{
     for (i, (_, m, se)) in points.iter().enumerate() {
         let x = i as f64;
         let (lo, hi) = (m - 2.0 * se, m + 2.0 * se);
@@ -90,14 +119,6 @@ where
             )
             .map_err(|e| e.to_string())?;
     }
-    chart
-        .draw_series(
-            points
-                .iter()
-                .enumerate()
-                .map(|(i, (_, m, _))| Circle::new((i as f64, *m), 4, BLUE.filled())),
-        )
-        .map_err(|e| e.to_string())?;
     Ok(())
 }
 

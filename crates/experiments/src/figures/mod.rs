@@ -1,0 +1,183 @@
+//! The paper's figures from a results folder (`experiments figures DIR`): Fig. 3 (the Maze's
+//! experience poses coloured by contact mode, and the learned regions), Fig. 5 (success rate
+//! per checkpoint, with and without contact modes) and Fig. 6 (cumulative success over time),
+//! as PNG and SVG.
+//!
+//! One submodule per figure; this module holds what they share: the error type, the colours,
+//! the line panel of Fig. 5 and Fig. 6, and the macro that draws a figure as PNG and SVG.
+
+use std::path::PathBuf;
+
+use plotters::coord::Shift;
+use plotters::coord::types::RangedCoordf64;
+use plotters::prelude::*;
+
+/// What can go wrong drawing figures.
+#[derive(Debug, thiserror::Error)]
+pub enum FigureError {
+    /// A results file is missing or malformed.
+    #[error("{0}")]
+    Input(String),
+    /// A file is missing, unreadable or malformed.
+    #[error("{path}: {message}")]
+    File {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong with it.
+        message: String,
+    },
+    /// Drawing failed (e.g. no usable font for the labels).
+    #[error("drawing {path}: {message}")]
+    Draw {
+        /// The figure.
+        path: PathBuf,
+        /// The backend's message.
+        message: String,
+    },
+}
+
+const RED: RGBColor = RGBColor(214, 39, 40);
+const GREEN: RGBColor = RGBColor(44, 160, 44);
+const BLUE: RGBColor = RGBColor(31, 119, 180);
+
+/// A chart with `f64` axes, as every figure draws.
+type Chart<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// One line of a panel: points (x, mean, sd).
+struct Series {
+    label: &'static str,
+    color: RGBColor,
+    points: Vec<(f64, f64, f64)>,
+    markers: bool,
+}
+
+/// A panel of Fig. 5 or Fig. 6: `series` as lines with ±1 sd bands on axes from 0 to `x_max`
+/// and 0 to 1, with a legend at `legend`.
+fn panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    title: &str,
+    x_max: f64,
+    x_label: &str,
+    y_label: &str,
+    series: &[Series],
+    legend: SeriesLabelPosition,
+) -> Result<(), String>
+where
+    DB::ErrorType: 'static,
+{
+    let mut chart = ChartBuilder::on(area)
+        .caption(title, ("sans-serif", 18))
+        .margin(12)
+        .x_label_area_size(36)
+        .y_label_area_size(48)
+        .build_cartesian_2d(0.0..x_max.max(1.0), 0.0..1.02)
+        .map_err(|e| e.to_string())?;
+    chart
+        .configure_mesh()
+        .x_desc(x_label)
+        .y_desc(y_label)
+        .light_line_style(WHITE.mix(0.0))
+        .draw()
+        .map_err(|e| e.to_string())?;
+    for s in series {
+        draw_series(&mut chart, s)?;
+    }
+    chart
+        .configure_series_labels()
+        .position(legend)
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| e.to_string())?;
+    Ok(())
+}
+
+/// The mean ± sd band of `points` as a closed outline, clamped to [0, 1]: the upper edge
+/// left to right, then the lower edge back.
+fn sd_band(points: &[(f64, f64, f64)]) -> Vec<(f64, f64)> {
+    points
+        .iter()
+        .map(|&(x, m, sd)| (x, (m + sd).min(1.0)))
+        .chain(
+            points
+                .iter()
+                .rev()
+                .map(|&(x, m, sd)| (x, (m - sd).max(0.0))),
+        )
+        .collect()
+}
+
+/// One series of a panel: its band, its line (with a legend entry) and, if asked, a marker
+/// at every point.
+fn draw_series<DB: DrawingBackend>(chart: &mut Chart<'_, DB>, s: &Series) -> Result<(), String>
+where
+    DB::ErrorType: 'static,
+{
+    let color = s.color;
+    chart
+        .draw_series(std::iter::once(Polygon::new(
+            sd_band(&s.points),
+            color.mix(0.15),
+        )))
+        .map_err(|e| e.to_string())?;
+    chart
+        .draw_series(LineSeries::new(
+            s.points.iter().map(|&(x, m, _)| (x, m)),
+            color.stroke_width(2),
+        ))
+        .map_err(|e| e.to_string())?
+        .label(s.label)
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], color.stroke_width(2)));
+    if s.markers {
+        chart
+            .draw_series(
+                s.points
+                    .iter()
+                    .map(|&(x, m, _)| Circle::new((x, m), 3, color.filled())),
+            )
+            .map_err(|e| e.to_string())?;
+    }
+    Ok(())
+}
+
+/// Draws one figure twice, as `stem.png` and `stem.svg`, with `draw` generic over the backend.
+macro_rules! png_and_svg {
+    ($stem:expr, $size:expr, $draw:ident ( $($arg:expr),* )) => {{
+        let stem: &std::path::Path = $stem;
+        let png = stem.with_extension("png");
+        let svg = stem.with_extension("svg");
+        let err = |path: &std::path::Path, message: String| $crate::figures::FigureError::Draw {
+            path: path.to_path_buf(),
+            message,
+        };
+        {
+            let root = BitMapBackend::new(&png, $size).into_drawing_area();
+            root.fill(&WHITE).map_err(|e| err(&png, e.to_string()))?;
+            $draw(&root, $($arg),*).map_err(|m| err(&png, m))?;
+            root.present().map_err(|e| err(&png, e.to_string()))?;
+        }
+        {
+            let root = SVGBackend::new(&svg, $size).into_drawing_area();
+            root.fill(&WHITE).map_err(|e| err(&svg, e.to_string()))?;
+            $draw(&root, $($arg),*).map_err(|m| err(&svg, m))?;
+            root.present().map_err(|e| err(&svg, e.to_string()))?;
+        }
+        vec![png, svg]
+    }};
+}
+
+mod fig3;
+mod fig3_plot;
+mod fig5;
+mod fig6;
+mod sweep;
+mod walls;
+
+pub use crate::layout::last_checkpoint;
+pub use fig3::{
+    BLOCKED_BELOW, FIG3_SIZE, contact_class, contact_class_label, fig3, fig3_draw, fig3_results,
+};
+pub use fig5::fig5;
+pub use fig6::fig6;
+pub use sweep::fig_sweep;
+pub use walls::{Wall, mjcf_walls};
