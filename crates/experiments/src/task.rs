@@ -755,6 +755,26 @@ pub trait OnRobot {
 }
 
 impl Task {
+    /// The scene's walls for `robot` in the task frame, cm, as the loaded model has them
+    /// (`sim_mujoco::World::wall_boxes_cm`: the named box geoms of class `wall` in the world
+    /// body). Empty for a task without walls.
+    ///
+    /// # Errors
+    /// The task's world cannot be built for `robot`.
+    pub fn walls_cm(&self, robot: RobotKind) -> Result<Vec<sim_mujoco::WallBox>, TaskError> {
+        struct Walls;
+        impl OnRobot for Walls {
+            type Output = Result<Vec<sim_mujoco::WallBox>, TaskError>;
+            fn run<R: Robot>(
+                self,
+                make: &(dyn Fn() -> Result<TaskEnv<R>, TaskError> + Sync),
+            ) -> Self::Output {
+                Ok(make()?.world().wall_boxes_cm())
+            }
+        }
+        self.on_robot(robot, Walls)
+    }
+
     /// The demonstrated skills on `robot` whose goal lies farther outside the scene (the box
     /// of the fixtures and the start pose, [`World::scene_box_cm`]) than the scene's own
     /// largest side, on some axis: more likely a typo or a wrong unit than a motion the task

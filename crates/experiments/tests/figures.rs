@@ -2,9 +2,7 @@
 
 use std::path::{Path, PathBuf};
 
-use experiments::figures::{
-    FigureError, Wall, contact_class, contact_class_label, fig3, mjcf_walls,
-};
+use experiments::figures::{FigureError, Wall, contact_class, contact_class_label, fig3};
 use experiments::log::{to_csv, write_atomic};
 use funnel_core::synthetic::ChainSpec;
 use funnel_core::{FunnelModel, FunnelParams};
@@ -123,30 +121,31 @@ fn fig3_errors_name_the_bad_file() {
 }
 
 #[test]
-fn the_maze_walls_come_from_its_mjcf_in_the_task_frame() {
-    let path = experiments::task::tasks_dir().join("maze_floating.xml");
-    let walls = mjcf_walls(&path).unwrap();
+fn the_maze_walls_come_from_its_loaded_model_in_the_task_frame() {
+    use experiments::task::{RobotKind, Task};
+    let maze = Task::named("maze").unwrap();
+    let walls = maze.walls_cm(RobotKind::Floating).unwrap();
     assert_eq!(walls.len(), 7);
     // outer_bottom: x -3.5..18, y -4..-3 cm (scripts/gen-maze-mjcf).
-    let w = walls[0];
+    let (lo, hi) = walls[0].bounds_cm();
+    assert_eq!(walls[0].name, "outer_bottom");
     assert!(
-        (w.x_cm.0 + 3.5).abs() < 1e-6 && (w.x_cm.1 - 18.0).abs() < 1e-6,
-        "{w:?}"
+        (lo[0] + 3.5).abs() < 1e-6 && (hi[0] - 18.0).abs() < 1e-6,
+        "{lo:?} {hi:?}"
     );
     assert!(
-        (w.y_cm.0 + 4.0).abs() < 1e-6 && (w.y_cm.1 + 3.0).abs() < 1e-6,
-        "{w:?}"
+        (lo[1] + 4.0).abs() < 1e-6 && (hi[1] + 3.0).abs() < 1e-6,
+        "{lo:?} {hi:?}"
     );
     // The Sawyer scene places the maze elsewhere in the world, the same in the task frame.
-    let sawyer = mjcf_walls(&experiments::task::tasks_dir().join("maze_sawyer.xml")).unwrap();
+    let sawyer = maze.walls_cm(RobotKind::Sawyer).unwrap();
+    assert_eq!(sawyer.len(), walls.len());
     for (a, b) in walls.iter().zip(&sawyer) {
-        assert!((a.x_cm.0 - b.x_cm.0).abs() < 1e-3 && (a.y_cm.1 - b.y_cm.1).abs() < 1e-3);
+        let ((la, ha), (lb, hb)) = (a.bounds_cm(), b.bounds_cm());
+        assert!((la[0] - lb[0]).abs() < 1e-3 && (ha[1] - hb[1]).abs() < 1e-3);
     }
-    let dir = tmp("walls");
-    let bad = dir.join("no_task.xml");
-    std::fs::write(&bad, "<mujoco><worldbody><geom class=\"wall\" pos=\"0 0 0\" size=\"1 1 1\"/></worldbody></mujoco>").unwrap();
-    let e = mjcf_walls(&bad).unwrap_err().to_string();
-    assert!(e.contains("no_task.xml") && e.contains("task"), "{e}");
+    let drawer = Task::named("drawer").unwrap();
+    assert!(drawer.walls_cm(RobotKind::Floating).unwrap().is_empty());
 }
 
 #[test]

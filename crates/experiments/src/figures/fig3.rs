@@ -8,9 +8,10 @@ use plotters::prelude::*;
 use funnel_core::{Experience, FunnelModel};
 
 use super::FigureError;
+use super::Wall;
 use super::fig3_plot::draw_fig3;
-use super::walls::{Wall, mjcf_walls};
 use crate::layout::last_checkpoint;
+use crate::task::{RobotKind, Task};
 
 /// `o_m` entries below this count as a blocked axis in Fig. 3's contact classes: the robot
 /// moved less than half of the probe's commanded displacement.
@@ -290,19 +291,24 @@ fn maze_run_name(name: &str) -> Option<(&str, usize)> {
     (task == "maze" && condition == "contact_modes").then_some((robot, k))
 }
 
-/// The walls of the shipped Maze's MJCF for `robot`; none if it cannot be read.
+/// The walls of the shipped Maze for `robot`, from its loaded model; none if it cannot be
+/// loaded.
 fn maze_walls(robot: &str) -> Vec<Wall> {
-    crate::task::Task::named("maze")
-        .ok()
-        .and_then(|t| {
-            let rel = if robot == "sawyer" {
-                t.file().sawyer_mjcf.clone()?
-            } else {
-                t.file().floating_mjcf.clone()
-            };
-            mjcf_walls(&crate::task::tasks_dir().join(rel)).ok()
-        })
+    let kind = [RobotKind::Floating, RobotKind::Sawyer]
+        .into_iter()
+        .find(|k| k.name() == robot);
+    let walls = kind.and_then(|k| Task::named("maze").ok()?.walls_cm(k).ok());
+    walls
         .unwrap_or_default()
+        .iter()
+        .map(|w| {
+            let (lo, hi) = w.bounds_cm();
+            Wall {
+                x_cm: (lo[0], hi[0]),
+                y_cm: (lo[1], hi[1]),
+            }
+        })
+        .collect()
 }
 
 /// Fig. 3 of run `k` of `robot` in `run` at checkpoint `c`, as `out/fig3_maze_ROBOT.png` and

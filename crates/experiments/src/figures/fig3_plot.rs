@@ -8,8 +8,8 @@ use plotters::element::DashedPathElement;
 use plotters::prelude::*;
 
 use super::Chart;
+use super::Wall;
 use super::fig3::{Ellipse, Fig3Data, contact_class_label};
-use super::walls::Wall;
 
 fn class_color(class: u32) -> RGBColor {
     const PALETTE: [RGBColor; 8] = [

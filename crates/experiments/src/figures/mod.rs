@@ -166,12 +166,20 @@ macro_rules! png_and_svg {
     }};
 }
 
+/// The task-aligned extent of a wall of a task in the task frame's x-y plane (cm), drawn in Fig. 3.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Wall {
+    /// Extent along x (min, max), cm.
+    pub x_cm: (f64, f64),
+    /// Extent along y (min, max), cm.
+    pub y_cm: (f64, f64),
+}
+
 mod fig3;
 mod fig3_plot;
 mod fig5;
 mod fig6;
 mod sweep;
-mod walls;
 
 pub use crate::layout::last_checkpoint;
 pub use fig3::{
@@ -180,4 +188,3 @@ pub use fig3::{
 pub use fig5::fig5;
 pub use fig6::fig6;
 pub use sweep::fig_sweep;
-pub use walls::{Wall, mjcf_walls};
