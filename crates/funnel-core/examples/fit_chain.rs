@@ -1,13 +1,14 @@
 //! Fits the bench's synthetic chain (`ChainSpec::default()`, seed = number of experiences,
 //! paper parameters) once and prints the wall time of Algorithm 1 and of the whole fit: a
 //! fixed amount of work for instruction counts, e.g.
-//! `valgrind --tool=callgrind target/release/examples/fit_chain 100000`.
+//! `valgrind --tool=callgrind target/release/examples/fit_chain 100000`. A second argument
+//! names the greedy rule (`returns`, the default, `chain` or `once`).
 
 use std::time::Instant;
 
 use funnel_core::algorithm1::algorithm1;
 use funnel_core::synthetic::ChainSpec;
-use funnel_core::{FunnelModel, FunnelParams, validate_experiences};
+use funnel_core::{FunnelModel, FunnelParams, GreedyPrior, validate_experiences};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -17,7 +18,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         None => 100_000,
     };
     let data = ChainSpec::default().experiences(n, &mut ChaCha8Rng::seed_from_u64(n as u64));
-    let cfg = FunnelParams::default().check()?;
+    let rule = match std::env::args().nth(2).as_deref() {
+        None | Some("returns") => GreedyPrior::Returns,
+        Some("chain") => GreedyPrior::Chain,
+        Some("once") => GreedyPrior::Once,
+        Some(other) => return Err(format!("unknown greedy rule `{other}`").into()),
+    };
+    let cfg = FunnelParams::default().greedy_prior(rule).check()?;
     let layout = validate_experiences(&data, None)?;
     let t = Instant::now();
     let a1 = algorithm1(&data, layout, &cfg)?;
