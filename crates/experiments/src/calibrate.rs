@@ -8,7 +8,7 @@ use rayon::prelude::*;
 use recovery::{EpisodeEnd, EpisodeHook, HookError, Phase, environment_seed, run_demonstration};
 use sim_mujoco::Robot;
 
-use crate::task::{OnRobot, RobotKind, Task, TaskEnv, TaskError};
+use crate::task::{OnRobot, RobotKind, StateBox, Task, TaskEnv, TaskError};
 
 /// One executed skill of a calibration episode.
 #[derive(Clone, Debug, PartialEq)]
@@ -287,53 +287,13 @@ pub fn contact_analysis(task: &Task, outcomes: &[EpisodeOutcome]) -> String {
     }
     s.push_str("\nfailure modes: entered after skill, n, mean o_m; nearest nominal set; median pose distance to its nearest state; median |o_m - its mean o_m|\n");
     for m in &task.file().failure_modes {
-        let entered: Vec<(usize, &AugmentedState)> = outcomes
-            .iter()
-            .filter(|o| o.label == m.name)
-            .filter_map(|o| {
-                // The step after which the episode stayed in the failure mode to the end.
-                let inside = |st: &&StepRecord| {
-                    let mut sv = st.z.pose.clone();
-                    sv.extend_from_slice(&st.z.object);
-                    m.contains(&sv, &st.z.mode)
-                };
-                let stay = o.steps.iter().rev().take_while(inside).count();
-                (stay > 0).then(|| &o.steps[o.steps.len() - stay])
-            })
-            .map(|st| (st.skill, &st.z))
-            .collect();
+        let entered = entered_states(m, outcomes);
         if entered.is_empty() {
             continue;
         }
         let mode = mean_of(entered.iter().map(|(_, z)| &z.mode[..]));
-        let mut best: Option<(usize, f64, f64)> = None;
-        for (k, set) in nominal.iter().enumerate() {
-            if set.is_empty() {
-                continue;
-            }
-            let nn = median(
-                entered
-                    .iter()
-                    .map(|(_, z)| {
-                        set.iter()
-                            .map(|n| dist(&z.pose, &n.pose))
-                            .fold(f64::INFINITY, f64::min)
-                    })
-                    .collect(),
-            );
-            let nominal_mode = mean_of(set.iter().map(|z| &z.mode[..]));
-            let dm = median(
-                entered
-                    .iter()
-                    .map(|(_, z)| dist(&z.mode, &nominal_mode))
-                    .collect(),
-            );
-            if best.is_none_or(|(_, d, _)| nn < d) {
-                best = Some((k, nn, dm));
-            }
-        }
         let after = median(entered.iter().map(|(k, _)| *k as f64 + 1.0).collect());
-        if let Some((k, nn, dm)) = best {
+        if let Some((k, nn, dm)) = nearest_nominal(&entered, &nominal) {
             s.push_str(&format!(
                 "  {:<32} after skill {after:.0}, n {:>4}, o_m {}; nearest: after skill {}; pose {nn:.2} cm; o_m {dm:.2}\n",
                 m.name,
@@ -344,4 +304,58 @@ pub fn contact_analysis(task: &Task, outcomes: &[EpisodeOutcome]) -> String {
         }
     }
     s
+}
+
+/// For each episode labelled with failure mode `m`, the skill and state after which it stayed
+/// in the mode to the end.
+fn entered_states<'o>(
+    m: &StateBox,
+    outcomes: &'o [EpisodeOutcome],
+) -> Vec<(usize, &'o AugmentedState)> {
+    outcomes
+        .iter()
+        .filter(|o| o.label == m.name)
+        .filter_map(|o| {
+            let inside = |st: &&StepRecord| {
+                let mut sv = st.z.pose.clone();
+                sv.extend_from_slice(&st.z.object);
+                m.contains(&sv, &st.z.mode)
+            };
+            let stay = o.steps.iter().rev().take_while(inside).count();
+            (stay > 0).then(|| &o.steps[o.steps.len() - stay])
+        })
+        .map(|st| (st.skill, &st.z))
+        .collect()
+}
+
+/// The nominal set nearest to the `entered` states (by the median pose distance to its
+/// nearest state, the first on ties): its skill index, that median, and the median
+/// `|o_m - its mean o_m|`. `None` if every set is empty.
+fn nearest_nominal(
+    entered: &[(usize, &AugmentedState)],
+    nominal: &[Vec<&AugmentedState>],
+) -> Option<(usize, f64, f64)> {
+    let mut best: Option<(usize, f64, f64)> = None;
+    for (k, set) in nominal.iter().enumerate() {
+        if set.is_empty() {
+            continue;
+        }
+        let nearest = |z: &AugmentedState| {
+            set.iter()
+                .map(|n| dist(&z.pose, &n.pose))
+                .fold(f64::INFINITY, f64::min)
+        };
+        let nn = median(entered.iter().map(|(_, z)| nearest(z)).collect());
+        let nominal_mode = mean_of(set.iter().map(|z| &z.mode[..]));
+        let dm = median(
+            entered
+                .iter()
+                .map(|(_, z)| dist(&z.mode, &nominal_mode))
+                .collect(),
+        );
+        if best.is_none_or(|(_, d, _)| nn < d) {
+            best = Some((k, nn, dm));
+        }
+    }
+    best
 }

@@ -84,54 +84,69 @@ pub fn dot(
         let _ = writeln!(s, "  R{} -> F{i};", f.region);
     }
     if let Some(exps) = experiences {
-        let mut scratch = QueryScratch::default();
-        let nf = model.funnels().len();
-        let nr = model.regions().len();
-        // counts[funnel][region or goal]
-        let mut counts = vec![vec![0usize; nr + 1]; nf];
-        // Every state must have the model's layout (the queries below assume it).
-        funnel_core::validate_experiences(exps, Some(model.layout()))?;
-        for e in exps {
-            let r = model.current_region(&e.z, &mut scratch)?;
-            let Some(i) = model
-                .funnels()
-                .iter()
-                .position(|f| f.region == r && f.skill == e.skill)
-            else {
-                continue;
-            };
-            let to = if e.terminal == Some(funnel_core::Terminal::Goal) {
-                nr
-            } else {
-                model.current_region(&e.z_next, &mut scratch)?
-            };
-            counts[i][to] += 1;
-        }
-        let mut goal = false;
-        for (i, row) in counts.iter().enumerate() {
-            let total: usize = row.iter().sum();
-            for (to, &c) in row.iter().enumerate() {
-                if c == 0 {
-                    continue;
-                }
-                let p = c as f64 / total as f64;
-                let target = if to == nr {
-                    goal = true;
-                    "goal".to_string()
-                } else {
-                    format!("R{to}")
-                };
-                let _ = writeln!(
-                    s,
-                    "  F{i} -> {target} [label=\"{p:.2}\", penwidth={:.1}];",
-                    0.5 + 3.0 * p
-                );
-            }
-        }
-        if goal {
-            s.push_str("  goal [shape=doublecircle];\n");
-        }
+        let counts = transition_counts(model, exps)?;
+        write_transitions(&mut s, &counts);
     }
     s.push_str("}\n");
     Ok(s)
+}
+
+/// Per funnel, how many of its experiences ended in each region (argmax region of the next
+/// state) and, in the last entry, in the goal.
+fn transition_counts(
+    model: &FunnelModel,
+    exps: &[Experience],
+) -> Result<Vec<Vec<usize>>, funnel_core::FunnelError> {
+    let mut scratch = QueryScratch::default();
+    let nr = model.regions().len();
+    let mut counts = vec![vec![0usize; nr + 1]; model.funnels().len()];
+    // Every state must have the model's layout (the queries below assume it).
+    funnel_core::validate_experiences(exps, Some(model.layout()))?;
+    for e in exps {
+        let r = model.current_region(&e.z, &mut scratch)?;
+        let Some(i) = model
+            .funnels()
+            .iter()
+            .position(|f| f.region == r && f.skill == e.skill)
+        else {
+            continue;
+        };
+        let to = if e.terminal == Some(funnel_core::Terminal::Goal) {
+            nr
+        } else {
+            model.current_region(&e.z_next, &mut scratch)?
+        };
+        counts[i][to] += 1;
+    }
+    Ok(counts)
+}
+
+/// The DOT edges from each funnel to the regions (and the goal) its experiences ended in,
+/// labelled with their shares, and the goal node if any edge reaches it.
+fn write_transitions(s: &mut String, counts: &[Vec<usize>]) {
+    let mut goal = false;
+    for (i, row) in counts.iter().enumerate() {
+        let nr = row.len() - 1;
+        let total: usize = row.iter().sum();
+        for (to, &c) in row.iter().enumerate() {
+            if c == 0 {
+                continue;
+            }
+            let p = c as f64 / total as f64;
+            let target = if to == nr {
+                goal = true;
+                "goal".to_string()
+            } else {
+                format!("R{to}")
+            };
+            let _ = writeln!(
+                s,
+                "  F{i} -> {target} [label=\"{p:.2}\", penwidth={:.1}];",
+                0.5 + 3.0 * p
+            );
+        }
+    }
+    if goal {
+        s.push_str("  goal [shape=doublecircle];\n");
+    }
 }

@@ -99,92 +99,86 @@ fn parse_header(path: &Path, header: &str) -> Result<(Vec<Col>, [usize; 3]), Log
     let mut seen = HashMap::new();
     let mut width = [[0usize; 3]; 2];
     for (i, name) in header.split(',').map(str::trim).enumerate() {
-        let col = match name {
-            "skill" => Col::Skill,
-            "reward" => Col::Reward,
-            "duration" => Col::Duration,
-            "terminal" => Col::Terminal,
-            _ => {
-                let mut it = name.split('.');
-                let (Some(which), Some(part), Some(k), None) =
-                    (it.next(), it.next(), it.next(), it.next())
-                else {
-                    return Err(err(format!(
-                        "column {} `{name}` is not a known column",
-                        i + 1
-                    )));
-                };
-                let next = match which {
-                    "z" => false,
-                    "z_next" => true,
-                    _ => {
-                        return Err(err(format!(
-                            "column {} `{name}`: expected `z.` or `z_next.`",
-                            i + 1
-                        )));
-                    }
-                };
-                let part = match part {
-                    "pose" => 0,
-                    "object" => 1,
-                    "mode" => 2,
-                    _ => {
-                        return Err(err(format!(
-                            "column {} `{name}`: part must be pose, object or mode",
-                            i + 1
-                        )));
-                    }
-                };
-                let k: usize = k.parse().map_err(|_| {
-                    err(format!("column {} `{name}`: index is not a number", i + 1))
-                })?;
-                if k >= MAX_PART_WIDTH {
-                    return Err(err(format!(
-                        "column {} `{name}`: index {k} is beyond the limit of {MAX_PART_WIDTH} \
-                         entries per state part",
-                        i + 1
-                    )));
-                }
-                let w = &mut width[next as usize][part as usize];
-                *w = (*w).max(k + 1);
-                Col::State { next, part, k }
-            }
-        };
+        let col = parse_column(name, &mut width)
+            .map_err(|m| err(format!("column {} `{name}`{m}", i + 1)))?;
         if seen.insert(col, i).is_some() {
             return Err(err(format!("column {} `{name}` appears twice", i + 1)));
         }
         cols.push(col);
     }
+    check_columns(&seen, &width).map_err(err)?;
+    Ok((cols, width[0]))
+}
+
+/// One header cell as a column, widening `width` (per `z`/`z_next` and part) for a state
+/// column; on error the message's tail after the column's number and name.
+fn parse_column(name: &str, width: &mut [[usize; 3]; 2]) -> Result<Col, String> {
+    match name {
+        "skill" => return Ok(Col::Skill),
+        "reward" => return Ok(Col::Reward),
+        "duration" => return Ok(Col::Duration),
+        "terminal" => return Ok(Col::Terminal),
+        _ => {}
+    }
+    let mut it = name.split('.');
+    let (Some(which), Some(part), Some(k), None) = (it.next(), it.next(), it.next(), it.next())
+    else {
+        return Err(" is not a known column".into());
+    };
+    let next = match which {
+        "z" => false,
+        "z_next" => true,
+        _ => return Err(": expected `z.` or `z_next.`".into()),
+    };
+    let part = match part {
+        "pose" => 0,
+        "object" => 1,
+        "mode" => 2,
+        _ => return Err(": part must be pose, object or mode".into()),
+    };
+    let k: usize = k
+        .parse()
+        .map_err(|_| ": index is not a number".to_string())?;
+    if k >= MAX_PART_WIDTH {
+        return Err(format!(
+            ": index {k} is beyond the limit of {MAX_PART_WIDTH} entries per state part"
+        ));
+    }
+    let w = &mut width[next as usize][part as usize];
+    *w = (*w).max(k + 1);
+    Ok(Col::State { next, part, k })
+}
+
+/// Every required column is there, and every state part has columns `0..width` in both `z`
+/// and `z_next`, at least one of `z.pose`.
+fn check_columns(seen: &HashMap<Col, usize>, width: &[[usize; 3]; 2]) -> Result<(), String> {
     for c in [Col::Skill, Col::Reward, Col::Duration, Col::Terminal] {
         if !seen.contains_key(&c) {
-            return Err(err(format!("missing column `{c:?}`").to_lowercase()));
+            return Err(format!("missing column `{c:?}`").to_lowercase());
         }
     }
     let names = ["pose", "object", "mode"];
     for part in 0..3 {
         if width[0][part] != width[1][part] {
-            return Err(err(format!(
+            return Err(format!(
                 "z.{0} has {1} columns but z_next.{0} has {2}",
                 names[part], width[0][part], width[1][part]
-            )));
+            ));
         }
         for next in [false, true] {
             for k in 0..width[next as usize][part] {
-                if !seen.contains_key(&Col::State {
-                    next,
-                    part: part as u8,
-                    k,
-                }) {
+                let part = part as u8;
+                if !seen.contains_key(&Col::State { next, part, k }) {
                     let w = if next { "z_next" } else { "z" };
-                    return Err(err(format!("missing column `{w}.{}.{k}`", names[part])));
+                    return Err(format!("missing column `{w}.{}.{k}`", names[part as usize]));
                 }
             }
         }
     }
     if width[0][0] == 0 {
-        return Err(err("no `z.pose.K` columns".into()));
+        return Err("no `z.pose.K` columns".into());
     }
-    Ok((cols, width[0]))
+    Ok(())
 }
 
 /// Parses CSV text (see the module docs); `path` is used in error messages.
@@ -219,70 +213,81 @@ pub fn parse_csv(path: &Path, text: &str) -> Result<Vec<Experience>, LogError> {
                 format!("{} cells, header has {}", cells.len(), cols.len()),
             ));
         }
-        let mut z = AugmentedState::new(
-            vec![0.0; width[0]],
-            vec![0.0; width[1]],
-            vec![0.0; width[2]],
-        );
-        let mut zn = z.clone();
-        let (mut skill, mut reward, mut duration, mut terminal) = (0u32, 0.0, 0.0, None);
-        for (i, (col, cell)) in cols.iter().zip(&cells).enumerate() {
-            let num = || -> Result<f64, LogError> {
-                let v: f64 = cell
-                    .parse()
-                    .map_err(|_| cell_err(i, format!("`{cell}` is not a number")))?;
-                if v.is_finite() {
-                    Ok(v)
-                } else {
-                    Err(cell_err(i, format!("`{cell}` is not finite")))
-                }
-            };
-            match *col {
-                Col::Skill => {
-                    skill = cell.parse().map_err(|_| {
-                        cell_err(i, format!("`{cell}` is not a skill id (0, 1, ...)"))
-                    })?
-                }
-                Col::Reward => reward = num()?,
-                Col::Duration => duration = num()?,
-                Col::Terminal => {
-                    terminal = match *cell {
-                        "" => None,
-                        "goal" => Some(Terminal::Goal),
-                        "timeout" => Some(Terminal::Timeout),
-                        _ => {
-                            return Err(cell_err(
-                                i,
-                                format!("`{cell}`: expected empty, `goal` or `timeout`"),
-                            ));
-                        }
-                    }
-                }
-                Col::State { next, part, k } => {
-                    let s = if next { &mut zn } else { &mut z };
-                    let v = num()?;
-                    match part {
-                        0 => s.pose[k] = v,
-                        1 => s.object[k] = v,
-                        _ => s.mode[k] = v,
-                    }
-                }
-            }
-        }
-        out.push(Experience {
-            z,
-            skill: SkillId(skill),
-            reward,
-            z_next: zn,
-            duration,
-            terminal,
-        });
+        let row = parse_row(&cols, &cells, width).map_err(|(i, m)| cell_err(i, m))?;
+        out.push(row);
     }
     validate_experiences(&out, None).map_err(|source| LogError::Invalid {
         path: path.to_path_buf(),
         source,
     })?;
     Ok(out)
+}
+
+/// One data row as an experience; on error the cell's index and the message.
+fn parse_row(
+    cols: &[Col],
+    cells: &[&str],
+    width: [usize; 3],
+) -> Result<Experience, (usize, String)> {
+    let mut z = AugmentedState::new(
+        vec![0.0; width[0]],
+        vec![0.0; width[1]],
+        vec![0.0; width[2]],
+    );
+    let mut zn = z.clone();
+    let (mut skill, mut reward, mut duration, mut terminal) = (0u32, 0.0, 0.0, None);
+    for (i, (col, &cell)) in cols.iter().zip(cells).enumerate() {
+        let at = |m: String| (i, m);
+        match *col {
+            Col::Skill => {
+                skill = cell
+                    .parse()
+                    .map_err(|_| at(format!("`{cell}` is not a skill id (0, 1, ...)")))?
+            }
+            Col::Reward => reward = parse_number(cell).map_err(at)?,
+            Col::Duration => duration = parse_number(cell).map_err(at)?,
+            Col::Terminal => terminal = parse_terminal(cell).map_err(at)?,
+            Col::State { next, part, k } => {
+                let s = if next { &mut zn } else { &mut z };
+                let v = parse_number(cell).map_err(at)?;
+                match part {
+                    0 => s.pose[k] = v,
+                    1 => s.object[k] = v,
+                    _ => s.mode[k] = v,
+                }
+            }
+        }
+    }
+    Ok(Experience {
+        z,
+        skill: SkillId(skill),
+        reward,
+        z_next: zn,
+        duration,
+        terminal,
+    })
+}
+
+/// A finite number.
+fn parse_number(cell: &str) -> Result<f64, String> {
+    let v: f64 = cell
+        .parse()
+        .map_err(|_| format!("`{cell}` is not a number"))?;
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err(format!("`{cell}` is not finite"))
+    }
+}
+
+/// An empty cell (the episode goes on), `goal` or `timeout`.
+fn parse_terminal(cell: &str) -> Result<Option<Terminal>, String> {
+    match cell {
+        "" => Ok(None),
+        "goal" => Ok(Some(Terminal::Goal)),
+        "timeout" => Ok(Some(Terminal::Timeout)),
+        _ => Err(format!("`{cell}`: expected empty, `goal` or `timeout`")),
+    }
 }
 
 /// Writes experiences as CSV text in the format [`parse_csv`] reads.
