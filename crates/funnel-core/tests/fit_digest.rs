@@ -212,7 +212,7 @@ fn every_case_at_10k_experiences_and_100k() {
             0x1bfa_be34_6bb7_c9e0,
         ],
     );
-    let p = FunnelParams::default();
+    let p = FunnelParams::default().greedy_prior(GreedyPrior::Chain);
     let got = digest(ChainSpec::default(), 100_000, p);
     assert_eq!(got, 0xd354_aa1e_f9bf_5891, "100k: {got:#018x}");
 }
