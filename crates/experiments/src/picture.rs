@@ -3,9 +3,9 @@
 
 use std::path::{Path, PathBuf};
 
-use funnel_core::{AugmentedState, Skill, SkillId, SkillOrigin, Transition};
+use funnel_core::{AugmentedState, Skill, SkillId, Transition};
 use plotters::prelude::*;
-use recovery::{EpisodeHook, HookError, Phase};
+use recovery::{EpisodeHook, HookError, Phase, SkillLibrary, SkillOrigin};
 use sim_mujoco::Robot;
 use sim_mujoco::render::{Camera, Picture, RenderError, Snapshotter};
 
@@ -245,6 +245,8 @@ struct Replayed {
 /// The filmstrip's hook: a [`FilmStep`] per skill and, with a camera, a picture after the
 /// reset and after every skill.
 struct Recorder<'a> {
+    /// The run's library, for the skills' origins.
+    library: &'a SkillLibrary,
     steps: Vec<FilmStep>,
     frames: Vec<Picture>,
     shots: Option<(&'a mut Snapshotter, &'a Camera)>,
@@ -281,9 +283,11 @@ impl<R: Robot> EpisodeHook<TaskEnv<R>> for Recorder<'_> {
         // The recorded state is measured before the contact probe; where the end effector is
         // once the probe is over (what the picture shows) can differ.
         let world_position_cm = env.world().state().position_cm;
+        let origin = self.library.origin(skill.id).cloned();
+        let origin = origin.ok_or_else(|| format!("skill {} is not in the library", skill.id))?;
         self.steps.push(FilmStep {
             skill: skill.id,
-            origin: skill.origin.clone(),
+            origin,
             pose: tr.next.pose.clone(),
             miss_cm: dist(&tr.next.pose, &skill.goal),
             world_position_cm,
@@ -303,6 +307,7 @@ fn replay<R: Robot>(
     shots: Option<(&mut Snapshotter, &Camera)>,
 ) -> Result<Replayed, String> {
     let mut recorder = Recorder {
+        library: &run.library,
         steps: Vec::new(),
         frames: Vec::new(),
         shots,
@@ -543,8 +548,8 @@ fn search<'r, R: Robot>(
     };
     let generated = |id: &SkillId| {
         run.library
-            .get(*id)
-            .is_some_and(|s| !matches!(s.origin, SkillOrigin::Demonstration { .. }))
+            .origin(*id)
+            .is_some_and(|o| !matches!(o, SkillOrigin::Demonstration { .. }))
     };
     let candidates: Vec<&recovery::EpisodeRecord> = records
         .iter()

@@ -65,7 +65,9 @@ pub struct Experiment {
     /// Base seed.
     pub seed: u64,
     /// Trainer parameters, except `seed`, `training_episodes` (per task, below) and
-    /// `funnel.use_contact_modes` (per condition).
+    /// `funnel.use_contact_modes` (per condition). A folder written before `successor_threshold`
+    /// and `p_gen` moved out of `funnel` is read with them where they are now.
+    #[serde(deserialize_with = "TrainerParams::deserialize_any_version")]
     pub params: TrainerParams,
     /// Training episodes per task, in the order of `tasks`.
     pub training_episodes: Vec<usize>,
@@ -314,6 +316,10 @@ impl Experiment {
             }
         }
         let (old_exp, old) = read_experiment_file(&path)?;
+        if old != text && old_exp == *self {
+            // The same experiment, written by an older build in its form: now in this one's.
+            return write_atomic(&path, &text).map_err(io);
+        }
         if old != text {
             let difference = self.changed_task(&old_exp).unwrap_or_else(|| {
                 old.lines()
@@ -363,7 +369,12 @@ fn read_experiment_file(path: &Path) -> Result<(Experiment, String), ProtocolErr
     let text = std::fs::read_to_string(path)
         .map_err(|e| ProtocolError::File(format!("{}: {e}", path.display())))?;
     match ron::from_str::<Experiment>(&text) {
-        Ok(exp) => Ok((exp, text)),
+        Ok(mut exp) => {
+            for p in &mut exp.sweep {
+                p.path = crate::sweep::current_path(&p.path).to_string();
+            }
+            Ok((exp, text))
+        }
         Err(e) => Err(ProtocolError::File(format!(
             "{}:{}:{}: unreadable ({}; truncated or edited?); it describes the results in {}: \
              restore it, or use another --out folder",

@@ -51,6 +51,17 @@ pub enum SweepError {
         /// The fields there.
         fields: String,
     },
+    /// The path names a field that moved out of `funnel` (see [`current_path`]).
+    #[error(
+        "--set {path}: `{field}` is no longer a funnel parameter; it is at the top level of \
+         the trainer parameters now: use --set {field}=..."
+    )]
+    Moved {
+        /// The path.
+        path: String,
+        /// The field, where it is now.
+        field: &'static str,
+    },
     /// The path names a field that the grid itself sets.
     #[error("--set {path}: {why}")]
     Reserved {
@@ -173,6 +184,21 @@ pub fn settings(sweep: &[SweepParam]) -> Vec<Setting> {
         .collect()
 }
 
+/// The path of a swept field today: `funnel.p_gen` and `funnel.successor_threshold` (where
+/// older builds kept them) are `p_gen` and `successor_threshold`; any other path is itself.
+pub fn current_path(path: &str) -> &str {
+    moved_field(path).unwrap_or(path)
+}
+
+/// The field a `funnel.FIELD` path names if it moved out of `funnel`.
+fn moved_field(path: &str) -> Option<&'static str> {
+    let field = path.strip_prefix("funnel.")?;
+    recovery::MOVED_FROM_FUNNEL
+        .iter()
+        .copied()
+        .find(|m| *m == field)
+}
+
 /// Sets `path` to `value` in the trainer's parameters or, for `skill.*`, in `skill`.
 pub fn apply(
     trainer: &mut TrainerParams,
@@ -194,6 +220,12 @@ pub fn apply(
         }
         "skill.noise_sigma_cm" => return reserved("the task's action noise is not swept here"),
         _ => {}
+    }
+    if let Some(field) = moved_field(path) {
+        return Err(SweepError::Moved {
+            path: path.into(),
+            field,
+        });
     }
     if let Some(rest) = path.strip_prefix("skill.") {
         *skill = set_field(skill, path, rest, "the skill parameters", value)?;
@@ -508,6 +540,13 @@ mod tests {
         assert!(err("funnel.novelty=yes").contains("true or false"));
         assert!(err("seed=1,2").contains("the grid sets it"));
         assert!(err("funnel.use_contact_modes=false").contains("--both-conditions"));
+        for field in recovery::MOVED_FROM_FUNNEL {
+            let e = err(&format!("funnel.{field}=0.5"));
+            assert!(e.contains(&format!("use --set {field}=...")), "{e}");
+            assert!(one(&format!("{field}=0.5")).is_ok());
+            assert_eq!(current_path(&format!("funnel.{field}")), *field);
+        }
+        assert_eq!(current_path("funnel.eps_s"), "funnel.eps_s");
         let twice = [
             parse_set("funnel.eps_s=1").unwrap(),
             parse_set("funnel.eps_s=2").unwrap(),

@@ -4,8 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use funnel_core::{
-    AugmentedState, Skill, SkillEnvironment, SkillId, SkillOrigin, StateLayout, Terminal,
-    Transition,
+    AugmentedState, Skill, SkillEnvironment, SkillId, StateLayout, Terminal, Transition,
 };
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -591,7 +590,6 @@ impl Task {
                         GripperCommand::Open => 0.0,
                         GripperCommand::Close => 1.0,
                     }),
-                    origin: SkillOrigin::Demonstration { index: i },
                 }
             })
             .collect()

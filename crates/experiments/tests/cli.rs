@@ -332,6 +332,17 @@ fn run_writes_a_summary_and_refuses_another_experiment_in_the_same_folder() {
         .unwrap();
     failed(out, &["tiny.ron", "gamma"]);
     assert!(!d.join("never").exists());
+    // A configuration that still gives `p_gen` inside `funnel` says where it is now.
+    std::fs::write(&cfg, "(funnel: (p_gen: 0))").unwrap();
+    let out = bin()
+        .args(["run", "--task", "maze", "--config"])
+        .arg(&cfg)
+        .arg("--out")
+        .arg(d.join("never"))
+        .output()
+        .unwrap();
+    failed(out, &["tiny.ron", "`funnel.p_gen`", "at the top level"]);
+    assert!(!d.join("never").exists());
 }
 
 #[test]
@@ -396,6 +407,7 @@ fn sweep_checks_every_set_before_anything_runs_and_writes_a_report() {
         ("funnel.eps_s=0", "eps_s"),
         ("funnel.eps_s", "expected PATH=V1"),
         ("seed=1,2", "the grid sets it"),
+        ("funnel.p_gen=0", "use --set p_gen=..."),
     ] {
         let out = sweep(&[set], "never");
         assert!(!out.status.success(), "{set}");
@@ -403,11 +415,11 @@ fn sweep_checks_every_set_before_anything_runs_and_writes_a_report() {
         assert!(err.contains(says), "{set}: {err}");
         assert!(!d.join("never").exists(), "{set}");
     }
-    let out = succeeded(sweep(&["funnel.p_gen=0.1,0"], "out"));
+    let out = succeeded(sweep(&["p_gen=0.1,0"], "out"));
     let report = String::from_utf8_lossy(&out.stdout);
     assert!(report.contains("| set1: p_gen=0 |"), "{report}");
     let summary = std::fs::read_to_string(d.join("out/summary.csv")).unwrap();
-    assert!(summary.lines().next().unwrap().ends_with(",funnel.p_gen"));
+    assert!(summary.lines().next().unwrap().ends_with(",p_gen"));
     assert!(d.join("out/report.md").exists());
     assert!(report.contains("contact-mode effect"), "{report}");
     // The figures of a sweep: the contact-mode effect per setting, PNG and SVG.

@@ -53,6 +53,48 @@ fn read(p: &Path) -> String {
     std::fs::read_to_string(p).unwrap()
 }
 
+/// A results folder of an older build (a copy of the committed paper results, whose
+/// `successor_threshold` and `p_gen` sit inside `funnel`) is read with their values where they
+/// are now; claiming it for the same experiment rewrites it in this build's form, claiming it
+/// for another is refused.
+#[test]
+fn an_older_builds_experiment_file_is_read_and_claimed() {
+    let committed = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../docs/results/paper-floating/experiment.ron"
+    );
+    let old = read(Path::new(committed));
+    let old = old.replacen("p_gen: 0.1,", "p_gen: 0.3,", 1).replacen(
+        "successor_threshold: 0.1,",
+        "successor_threshold: 0.2,",
+        1,
+    );
+    let d = tmp("older");
+    std::fs::create_dir_all(&d).unwrap();
+    std::fs::write(d.join("experiment.ron"), &old).unwrap();
+    let exp = Experiment::read(&d).unwrap();
+    assert_eq!(
+        (exp.params.p_gen, exp.params.successor_threshold),
+        (0.3, 0.2)
+    );
+    assert_eq!(
+        (exp.tasks.len(), exp.runs, exp.params.funnel.eps_s),
+        (3, 10, 2.0)
+    );
+    let mut other = exp.clone();
+    other.params.p_gen = 0.1;
+    assert!(matches!(
+        other.claim(&d),
+        Err(ProtocolError::Mismatch { .. })
+    ));
+    exp.claim(&d).unwrap();
+    let now = read(&d.join("experiment.ron"));
+    assert_ne!(now, old);
+    assert_eq!(Experiment::read(&d).unwrap(), exp);
+    exp.claim(&d).unwrap();
+    assert_eq!(read(&d.join("experiment.ron")), now);
+}
+
 #[test]
 fn summary_rerun_mismatch_resume_and_shards() {
     let exp = tiny();

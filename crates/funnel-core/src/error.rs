@@ -113,12 +113,15 @@ pub enum FunnelError {
         /// The parser's message.
         message: String,
     },
-    /// A model file was written by an incompatible version of this crate.
-    #[error("model file has format version {found}, this build reads version {expected}")]
+    /// A model file was written by an incompatible (newer) version of this crate.
+    #[error(
+        "model file has format version {found}, this build reads versions 1 to {expected}: \
+         written by a newer build, read it with that build"
+    )]
     UnsupportedVersion {
         /// Version found in the file.
         found: u32,
-        /// Version this build reads.
+        /// Newest version this build reads.
         expected: u32,
     },
     /// A model file parsed but its content is inconsistent.

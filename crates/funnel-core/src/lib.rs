@@ -8,6 +8,7 @@ mod env;
 mod error;
 pub mod features;
 mod gaussian;
+pub mod migrate;
 mod model;
 mod params;
 pub mod qfit;
@@ -23,6 +24,6 @@ pub use model::{
 };
 pub use params::{FunnelConfig, FunnelParams, GreedyCap, GreedyPrior, QUpdate, SkillGate};
 pub use state::{
-    AugmentedState, Experience, MAX_STATE_DIM, RecoveryRule, Skill, SkillId, SkillOrigin,
-    StateLayout, Terminal, validate_experiences,
+    AugmentedState, Experience, MAX_STATE_DIM, Skill, SkillId, StateLayout, Terminal,
+    validate_experiences,
 };

@@ -7,6 +7,7 @@ use serde::{Deserialize, Serialize};
 use crate::algorithm1::{ClusterReport, algorithm1};
 use crate::chi2::chi2_quantile;
 use crate::features::regulariser;
+use crate::migrate::{Taken, Within, take_fields};
 use crate::qfit::{
     Prior, QFitReport, WeightMatrix, fit_q, realised_returns, shrunk_returns, total_weights,
 };
@@ -86,7 +87,12 @@ pub struct QueryScratch {
 }
 
 /// Version of the model file format written by [`FunnelModel::to_ron`].
-pub const MODEL_FORMAT_VERSION: u32 = 1;
+/// [`FunnelModel::from_ron`] also reads version 1, whose parameters held the recovery
+/// heuristic's `successor_threshold` and `p_gen` (a model does not use them; they are dropped).
+pub const MODEL_FORMAT_VERSION: u32 = 2;
+
+/// The fields a version 1 model file's parameters held besides today's [`FunnelParams`].
+const VERSION_1_ONLY: &[&str] = &["successor_threshold", "p_gen"];
 
 /// The learned multimodal transition model with its values.
 ///
@@ -108,11 +114,33 @@ pub struct FunnelModel {
 #[derive(Serialize, Deserialize)]
 struct ModelFile {
     format_version: u32,
-    params: crate::FunnelParams,
+    params: StoredParams,
     layout: StateLayout,
     experiences_seen: usize,
     regions: Vec<Region>,
     funnels: Vec<Funnel>,
+}
+
+/// A model file's parameters, with the fields only version 1 held taken out.
+struct StoredParams {
+    params: FunnelParams,
+    version_1_only: Taken,
+}
+
+impl Serialize for StoredParams {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        self.params.serialize(s)
+    }
+}
+
+impl<'de> Deserialize<'de> for StoredParams {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let (params, version_1_only) = take_fields(d, "FunnelParams", Within::Top, VERSION_1_ONLY)?;
+        Ok(Self {
+            params,
+            version_1_only,
+        })
+    }
 }
 
 /// Normalised weights from log-weights (log-sum-exp), dropping those below `floor` and
@@ -896,7 +924,10 @@ impl FunnelModel {
     pub fn to_ron(&self) -> Result<String, FunnelError> {
         let file = ModelFile {
             format_version: MODEL_FORMAT_VERSION,
-            params: self.config.params().clone(),
+            params: StoredParams {
+                params: self.config.params().clone(),
+                version_1_only: Taken::new(),
+            },
             layout: self.layout,
             experiences_seen: self.experiences_seen,
             regions: self.regions.clone(),
@@ -917,13 +948,23 @@ impl FunnelModel {
             col: e.span.start.col,
             message: e.code.to_string(),
         })?;
-        if file.format_version != MODEL_FORMAT_VERSION {
-            return Err(FunnelError::UnsupportedVersion {
-                found: file.format_version,
-                expected: MODEL_FORMAT_VERSION,
-            });
+        match (file.format_version, file.params.version_1_only.first()) {
+            (1, _) | (MODEL_FORMAT_VERSION, None) => {}
+            (MODEL_FORMAT_VERSION, Some((field, _))) => {
+                return Err(FunnelError::InvalidModel {
+                    reason: format!(
+                        "`{field}` is not a model parameter (only version 1 files held it)"
+                    ),
+                });
+            }
+            (found, _) => {
+                return Err(FunnelError::UnsupportedVersion {
+                    found,
+                    expected: MODEL_FORMAT_VERSION,
+                });
+            }
         }
-        let config = file.params.check()?;
+        let config = file.params.params.check()?;
         let d = file.layout.feature_dim(config.use_contact_modes);
         let bad = |reason: String| FunnelError::InvalidModel { reason };
         for (r, region) in file.regions.iter().enumerate() {

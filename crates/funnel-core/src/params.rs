@@ -81,7 +81,7 @@ pub enum GreedyCap {
     RealisedReturns,
 }
 
-/// Hyperparameters of funnel learning, value fitting and skill generation.
+/// Hyperparameters of funnel learning and value fitting.
 ///
 /// Plain data with the paper's defaults (Sec. III-B, IV); deserialisable from RON with any
 /// subset of fields. Call [`FunnelParams::check`] to get a usable [`FunnelConfig`].
@@ -138,10 +138,6 @@ pub struct FunnelParams {
     pub weight_floor: f64,
     /// Softmax temperature of the policy. Paper: 1.
     pub temperature: f64,
-    /// Successor threshold `h`. Paper: 0.1.
-    pub successor_threshold: f64,
-    /// Probability per skill selection of generating a recovery skill. Paper: 0.1.
-    pub p_gen: f64,
     /// Pessimistic greedy values: the number of pseudo-experiences, each with the lowest
     /// possible value (the worst reward seen, forever), that join every funnel's average of
     /// targets in a second value iteration whose values only [`crate::FunnelModel::greedy`]
@@ -185,8 +181,6 @@ impl Default for FunnelParams {
             novelty_var_mode: 0.01,
             weight_floor: 1e-9,
             temperature: 1.0,
-            successor_threshold: 0.1,
-            p_gen: 0.1,
             greedy_prior_count: 1.0,
             greedy_prior: GreedyPrior::Returns,
             greedy_cap: GreedyCap::None,
@@ -254,10 +248,6 @@ builder_setters! { FunnelParams {
     weight_floor: f64,
     /// Sets `temperature`.
     temperature: f64,
-    /// Sets `successor_threshold`.
-    successor_threshold: f64,
-    /// Sets `p_gen`.
-    p_gen: f64,
     /// Sets `greedy_prior_count`.
     greedy_prior_count: f64,
     /// Sets `greedy_prior`.
@@ -332,10 +322,6 @@ impl FunnelParams {
             ));
         }
         positive("temperature", self.temperature)?;
-        open_unit("successor_threshold", self.successor_threshold)?;
-        if !(0.0..=1.0).contains(&self.p_gen) {
-            return Err(invalid("p_gen", self.p_gen, "must lie in [0, 1]"));
-        }
         if !(self.greedy_prior_count.is_finite() && self.greedy_prior_count >= 0.0) {
             return Err(invalid(
                 "greedy_prior_count",

@@ -365,6 +365,23 @@ fn fitting_is_deterministic_and_ron_round_trips() {
     assert_eq!(back.to_ron().unwrap(), text);
 }
 
+/// A version 1 file (written before `successor_threshold` and `p_gen` left the parameters)
+/// reads as the same model as its version 2 form, and is written back as version 2.
+#[test]
+fn version_1_model_files_are_read() {
+    let v1 = include_str!("data/model-v1.ron");
+    let old = FunnelModel::from_ron(v1).unwrap();
+    let v2: String = v1
+        .replacen("format_version: 1", "format_version: 2", 1)
+        .lines()
+        .filter(|l| !l.contains("successor_threshold: 0.1") && !l.contains("p_gen: 0.1"))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    assert_eq!(old, FunnelModel::from_ron(&v2).unwrap());
+    assert_eq!(old.config().greedy_prior, GreedyPrior::Chain);
+    assert_eq!(old.to_ron().unwrap().trim_end(), v2.trim_end());
+}
+
 #[test]
 fn malformed_model_files_are_rejected_with_position() {
     let data = chain();
@@ -375,14 +392,21 @@ fn malformed_model_files_are_rejected_with_position() {
         Err(FunnelError::ModelParse { line, .. }) => assert!(line > 1),
         other => panic!("{other:?}"),
     }
-    let wrong_version = text.replacen("format_version: 1", "format_version: 99", 1);
+    let wrong_version = text.replacen("format_version: 2", "format_version: 99", 1);
+    let refused = FunnelModel::from_ron(&wrong_version).unwrap_err();
     assert_eq!(
-        FunnelModel::from_ron(&wrong_version),
-        Err(FunnelError::UnsupportedVersion {
+        refused,
+        FunnelError::UnsupportedVersion {
             found: 99,
-            expected: 1
-        })
+            expected: 2
+        }
     );
+    assert!(refused.to_string().contains("read it with that build"));
+    let stray = text.replacen("temperature: 1.0,", "temperature: 1.0, p_gen: 0.1,", 1);
+    assert!(matches!(
+        FunnelModel::from_ron(&stray),
+        Err(FunnelError::InvalidModel { .. })
+    ));
     let bad_gamma = text.replacen("gamma: 0.95", "gamma: 1.5", 1);
     assert!(matches!(
         FunnelModel::from_ron(&bad_gamma),

@@ -12,16 +12,7 @@ fn field_of(p: FunnelParams) -> &'static str {
 #[test]
 fn defaults_are_the_papers_and_valid() {
     let c = FunnelParams::default().check().unwrap();
-    assert_eq!(
-        (
-            c.eps_s,
-            c.eps_phi,
-            c.successor_threshold,
-            c.p_gen,
-            c.temperature
-        ),
-        (2.0, 0.05, 0.1, 0.1, 1.0)
-    );
+    assert_eq!((c.eps_s, c.eps_phi, c.temperature), (2.0, 0.05, 1.0));
 }
 
 #[test]
@@ -51,16 +42,6 @@ fn each_rule_names_its_field() {
     assert_eq!(field_of(d().weight_floor(0.5)), "weight_floor");
     assert_eq!(field_of(d().temperature(0.0)), "temperature");
     assert_eq!(field_of(d().temperature(-1.0)), "temperature");
-    assert_eq!(
-        field_of(d().successor_threshold(0.0)),
-        "successor_threshold"
-    );
-    assert_eq!(
-        field_of(d().successor_threshold(1.0)),
-        "successor_threshold"
-    );
-    assert_eq!(field_of(d().p_gen(1.1)), "p_gen");
-    assert_eq!(field_of(d().p_gen(f64::NAN)), "p_gen");
     assert_eq!(field_of(d().greedy_prior_count(-1.0)), "greedy_prior_count");
     assert_eq!(
         field_of(d().greedy_prior_count(f64::INFINITY)),

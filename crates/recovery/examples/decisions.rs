@@ -93,16 +93,13 @@ fn conditions() -> Vec<Condition> {
             p.training_selection(TrainingSelection::AllSkills)
         }),
         ("training_selection=AllSkills,p_gen=0", |p| {
-            funnel(p.training_selection(TrainingSelection::AllSkills), |f| {
-                f.p_gen(0.0)
-            })
+            p.training_selection(TrainingSelection::AllSkills)
+                .p_gen(0.0)
         }),
         ("evaluation=Softmax", |p| {
             p.evaluation_policy(EvaluationPolicy::Softmax)
         }),
-        ("p_gen=0 (no recovery skills)", |p| {
-            funnel(p, |f| f.p_gen(0.0))
-        }),
+        ("p_gen=0 (no recovery skills)", |p| p.p_gen(0.0)),
         (
             "reuse_radius=None (literal: every proposal a new skill)",
             |p| p.reuse_radius(None),

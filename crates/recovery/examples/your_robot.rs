@@ -12,8 +12,7 @@
 //! task frame), computes the reward, keeps time and maps driver faults to errors.
 
 use funnel_core::{
-    AugmentedState, Skill, SkillEnvironment, SkillId, SkillOrigin, StateLayout, Terminal,
-    Transition,
+    AugmentedState, Skill, SkillEnvironment, SkillId, StateLayout, Terminal, Transition,
 };
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -180,7 +179,6 @@ fn demonstration() -> Vec<Skill> {
             id: SkillId(index as u32),
             goal: g.to_vec(),
             gripper: None,
-            origin: SkillOrigin::Demonstration { index },
         })
         .collect()
 }
@@ -200,8 +198,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut env = MyRobotEnv::new();
     while trainer.next_step() != Step::Done {
         let step = trainer.step(&mut env, &factory, &mut |e: &Event<'_>| match e {
-            Event::SkillGenerated { skill, .. } => {
-                println!("  new skill {}: {:?}", skill.id, skill.origin)
+            Event::SkillGenerated { skill, origin, .. } => {
+                println!("  new skill {}: {origin:?}", skill.id)
             }
             Event::CheckpointEvaluated { checkpoint } => println!(
                 "checkpoint {} after {} training episodes: success {:.2}",

@@ -1,8 +1,9 @@
 //! The run configuration: [`TrainerParams`] (plain data, serde, defaults) is checked into a
 //! [`TrainerConfig`], the only type the [`crate::Trainer`] accepts.
 
+use funnel_core::migrate::{Within, take_fields};
 use funnel_core::{FunnelConfig, FunnelParams};
-use serde::{Deserialize, Serialize};
+use serde::{Deserialize, Deserializer, Serialize};
 
 use crate::{CandidateFilter, RecoveryError, SuccessorWeighting};
 
@@ -34,8 +35,10 @@ pub enum TrainingSelection {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct TrainerParams {
-    /// Model, value and heuristic hyperparameters (`successor_threshold` h, `p_gen`,
-    /// `temperature`, `gamma`, `gate`, `novelty`, `q_update`, ...).
+    /// Model and value hyperparameters (`temperature`, `gamma`, `gate`, `novelty`,
+    /// `q_update`, ...). A configuration that still gives `successor_threshold` or `p_gen`
+    /// here is refused with an error that says they are trainer parameters now.
+    #[serde(deserialize_with = "funnel_without_moved")]
     pub funnel: FunnelParams,
     /// Seed of the run; every random stream is derived from it (per phase and episode).
     pub seed: u64,
@@ -59,6 +62,12 @@ pub struct TrainerParams {
     /// it first); an episode that reaches it ends as a failure, its last experience marked
     /// as a timeout.
     pub max_steps: usize,
+    /// Successor threshold `h` of the successor relation: skill `a` moves from region `i` to
+    /// `j` when `P(j | i, a) > h`. Paper: 0.1.
+    pub successor_threshold: f64,
+    /// Probability per skill selection in a training episode of generating a recovery skill.
+    /// Paper: 0.1.
+    pub p_gen: f64,
     /// The heuristic's value filter.
     pub candidate_filter: CandidateFilter,
     /// How experiences weigh in the successor relation.
@@ -90,6 +99,8 @@ impl Default for TrainerParams {
             training_selection: TrainingSelection::Gated,
             evaluate_demonstration: true,
             max_steps: 200,
+            successor_threshold: 0.1,
+            p_gen: 0.1,
             candidate_filter: CandidateFilter::Discounted,
             successor_weighting: SuccessorWeighting::Responsibility,
             reuse_radius: Some(0.5),
@@ -119,6 +130,10 @@ funnel_core::builder_setters! { TrainerParams {
     evaluate_demonstration: bool,
     /// Sets `max_steps`.
     max_steps: usize,
+    /// Sets `successor_threshold`.
+    successor_threshold: f64,
+    /// Sets `p_gen`.
+    p_gen: f64,
     /// Sets `candidate_filter`.
     candidate_filter: CandidateFilter,
     /// Sets `successor_weighting`.
@@ -129,13 +144,56 @@ funnel_core::builder_setters! { TrainerParams {
     greedy_repeat_limit: Option<usize>,
 }}
 
+/// The fields older builds kept in [`TrainerParams::funnel`] (as `FunnelParams` fields).
+pub const MOVED_FROM_FUNNEL: &[&str] = &["successor_threshold", "p_gen"];
+
+/// Reads [`TrainerParams::funnel`], refusing the fields that moved out of it.
+fn funnel_without_moved<'de, D: Deserializer<'de>>(d: D) -> Result<FunnelParams, D::Error> {
+    let (funnel, moved) = take_fields(d, "", Within::Top, MOVED_FROM_FUNNEL)?;
+    match moved.first() {
+        None => Ok(funnel),
+        Some((field, _)) => Err(serde::de::Error::custom(moved_message(field))),
+    }
+}
+
+/// What to do about `funnel.FIELD` for a field of [`MOVED_FROM_FUNNEL`].
+pub fn moved_message(field: &str) -> String {
+    format!(
+        "`funnel.{field}`: `{field}` is no longer a funnel parameter; it is at the top level \
+         of the trainer parameters now (write `{field}: ...` next to `funnel`, not inside it)"
+    )
+}
+
+impl TrainerParams {
+    /// Reads trainer parameters from a file this or an older build wrote: older builds kept
+    /// `successor_threshold` and `p_gen` inside `funnel`; their values are moved to the top
+    /// level. For files a program wrote (run states, results folders), as
+    /// `#[serde(deserialize_with = "TrainerParams::deserialize_any_version")]`; a
+    /// configuration a person writes is read with `Deserialize`, which refuses the old place.
+    pub fn deserialize_any_version<'de, D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let (mut params, moved): (Self, _) =
+            take_fields(d, "", Within::Field("funnel"), MOVED_FROM_FUNNEL)?;
+        for (field, value) in moved {
+            match field {
+                "p_gen" => params.p_gen = value,
+                _ => params.successor_threshold = value,
+            }
+        }
+        Ok(params)
+    }
+}
+
+fn invalid(field: &'static str, value: impl ToString, reason: &'static str) -> RecoveryError {
+    RecoveryError::InvalidParam {
+        field,
+        value: value.to_string(),
+        reason,
+    }
+}
+
 fn at_least_one(field: &'static str, v: usize) -> Result<(), RecoveryError> {
     if v == 0 {
-        Err(RecoveryError::InvalidParam {
-            field,
-            value: "0".into(),
-            reason: "must be >= 1",
-        })
+        Err(invalid(field, 0, "must be >= 1"))
     } else {
         Ok(())
     }
@@ -150,21 +208,21 @@ impl TrainerParams {
         at_least_one("checkpoint_every", self.checkpoint_every)?;
         at_least_one("evaluation_episodes", self.evaluation_episodes)?;
         at_least_one("max_steps", self.max_steps)?;
+        let h = self.successor_threshold;
+        if !(h > 0.0 && h < 1.0) {
+            return Err(invalid("successor_threshold", h, "must lie in (0, 1)"));
+        }
+        if !(0.0..=1.0).contains(&self.p_gen) {
+            return Err(invalid("p_gen", self.p_gen, "must lie in [0, 1]"));
+        }
         if let Some(r) = self.reuse_radius
             && !(r.is_finite() && r >= 0.0)
         {
-            return Err(RecoveryError::InvalidParam {
-                field: "reuse_radius",
-                value: r.to_string(),
-                reason: "must be finite and >= 0 (or None)",
-            });
+            let reason = "must be finite and >= 0 (or None)";
+            return Err(invalid("reuse_radius", r, reason));
         }
         if self.greedy_repeat_limit == Some(0) {
-            return Err(RecoveryError::InvalidParam {
-                field: "greedy_repeat_limit",
-                value: "0".into(),
-                reason: "must be >= 1 (or None)",
-            });
+            return Err(invalid("greedy_repeat_limit", 0, "must be >= 1 (or None)"));
         }
         Ok(TrainerConfig {
             params: self,
@@ -276,9 +334,19 @@ mod tests {
         assert_eq!(field_of(d().max_steps(0)), "max_steps");
         assert_eq!(field_of(d().reuse_radius(Some(-1.0))), "reuse_radius");
         assert_eq!(field_of(d().reuse_radius(Some(f64::NAN))), "reuse_radius");
+        assert_eq!(field_of(d().p_gen(1.5)), "p_gen");
+        assert_eq!(field_of(d().p_gen(f64::NAN)), "p_gen");
         assert_eq!(
-            field_of(d().funnel(FunnelParams::default().p_gen(1.5))),
-            "p_gen"
+            field_of(d().successor_threshold(0.0)),
+            "successor_threshold"
+        );
+        assert_eq!(
+            field_of(d().successor_threshold(1.0)),
+            "successor_threshold"
+        );
+        assert_eq!(
+            field_of(d().funnel(FunnelParams::default().gamma(1.5))),
+            "gamma"
         );
     }
 
@@ -290,6 +358,43 @@ mod tests {
         assert!(ron::from_str::<TrainerConfig>("(checkpoint_every: 0)").is_err());
         assert!(ron::from_str::<TrainerConfig>("(funnel: (gamma: 1.5))").is_err());
         assert!(ron::from_str::<TrainerConfig>("(no_such_field: 1)").is_err());
+    }
+
+    #[test]
+    fn defaults_are_the_papers() {
+        let d = TrainerParams::default();
+        assert_eq!((d.successor_threshold, d.p_gen), (0.1, 0.1));
+    }
+
+    #[test]
+    fn a_configuration_with_the_old_place_names_the_new_one() {
+        for field in MOVED_FROM_FUNNEL {
+            let text = format!("(funnel: (gamma: 0.9, {field}: 0.2))");
+            let err = ron::from_str::<TrainerParams>(&text)
+                .unwrap_err()
+                .to_string();
+            assert!(err.contains(&moved_message(field)), "{err}");
+        }
+        let p: TrainerParams = ron::from_str("(p_gen: 0, successor_threshold: 0.2)").unwrap();
+        assert_eq!((p.p_gen, p.successor_threshold), (0.0, 0.2));
+    }
+
+    #[test]
+    fn files_of_older_builds_move_the_fields() {
+        let read = |text: &str| {
+            let mut de = ron::Deserializer::from_str(text).unwrap();
+            TrainerParams::deserialize_any_version(&mut de).unwrap()
+        };
+        let old = read("(seed: 3, funnel: (p_gen: 0.0, gamma: 0.9, successor_threshold: 0.2))");
+        let want = TrainerParams::default()
+            .seed(3)
+            .funnel(FunnelParams::default().gamma(0.9))
+            .p_gen(0.0)
+            .successor_threshold(0.2);
+        assert_eq!(old, want);
+        let text = ron::ser::to_string(&want).unwrap();
+        assert_eq!(read(&text), want);
+        assert_eq!(ron::from_str::<TrainerParams>(&text).unwrap(), want);
     }
 
     #[test]

@@ -14,6 +14,8 @@
 use funnel_core::{Experience, FunnelError, FunnelModel, SkillId, Terminal};
 use serde::{Deserialize, Serialize};
 
+use crate::TrainerConfig;
+
 /// How the experiences are weighted in the successor probability.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum SuccessorWeighting {
@@ -114,7 +116,7 @@ pub struct SuccessorGraph {
 
 impl SuccessorGraph {
     /// Computes the relation over `experiences` (the whole log) for the regions of `model`,
-    /// with threshold `h = model.config().successor_threshold`.
+    /// with `config`'s threshold `h` (`successor_threshold`) and `successor_weighting`.
     ///
     /// # Errors
     /// If an experience holds a non-finite value.
@@ -124,8 +126,9 @@ impl SuccessorGraph {
     pub fn build(
         model: &FunnelModel,
         experiences: &[Experience],
-        weighting: SuccessorWeighting,
+        config: &TrainerConfig,
     ) -> Result<Self, FunnelError> {
+        let weighting = config.successor_weighting;
         let nr = model.regions().len();
         let nodes = nr + 1;
         let goal = nr;
@@ -214,7 +217,7 @@ impl SuccessorGraph {
             .collect();
         Ok(Self {
             regions: nr,
-            threshold: model.config().successor_threshold,
+            threshold: config.successor_threshold,
             prob,
             per_skill,
             entering,

@@ -1,10 +1,10 @@
 //! The skill-generation heuristic (Sec. IV-B): backtrack to a predecessor, or skip to a
 //! successor's successor.
 
-use funnel_core::{FunnelModel, RecoveryRule, SkillId};
+use funnel_core::{FunnelModel, SkillId};
 use serde::{Deserialize, Serialize};
 
-use crate::{Node, SkillLibrary, SuccessorGraph};
+use crate::{Node, RecoveryRule, SkillLibrary, SuccessorGraph};
 
 /// The value filter applied to candidates (docs/DECISIONS.md, section 6).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]

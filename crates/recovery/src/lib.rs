@@ -11,12 +11,15 @@ mod seed;
 pub mod toy;
 mod trainer;
 
-pub use config::{EvaluationPolicy, TrainerConfig, TrainerParams, TrainingSelection};
+pub use config::{
+    EvaluationPolicy, MOVED_FROM_FUNNEL, TrainerConfig, TrainerParams, TrainingSelection,
+    moved_message,
+};
 pub use episode::{EpisodeEnd, EpisodeHook, EpisodeRecord, HookError, run_demonstration};
 pub use error::RecoveryError;
 pub use graph::{Node, SuccessorGraph, SuccessorWeighting};
 pub use heuristic::{Candidate, CandidateFilter, CandidateReport, Proposal, Rejection};
-pub use library::{LIBRARY_FORMAT_VERSION, SkillLibrary};
+pub use library::{LIBRARY_FORMAT_VERSION, RecoveryRule, SkillLibrary, SkillOrigin};
 pub use seed::{Phase, environment_seed};
 pub use trainer::{
     Checkpoint, Evaluation, Event, NoObserver, Observer, RUN_FORMAT_VERSION, Step, Trainer,

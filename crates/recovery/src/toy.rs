@@ -38,8 +38,7 @@
 //! the episode ends after 30 s.
 
 use funnel_core::{
-    AugmentedState, Skill, SkillEnvironment, SkillId, SkillOrigin, StateLayout, Terminal,
-    Transition,
+    AugmentedState, Skill, SkillEnvironment, SkillId, StateLayout, Terminal, Transition,
 };
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -158,7 +157,6 @@ pub fn demonstration() -> Vec<Skill> {
             id: SkillId(k as u32),
             goal: g.to_vec(),
             gripper: None,
-            origin: SkillOrigin::Demonstration { index: k },
         })
         .collect()
 }
@@ -382,7 +380,6 @@ mod tests {
             id: SkillId(0),
             goal: g.to_vec(),
             gripper: None,
-            origin: SkillOrigin::Demonstration { index: 0 },
         };
         let t = env.execute(&go([40.0, -2.0])).unwrap();
         assert!((env.position()[0] - 24.95).abs() < 1e-12);

@@ -11,14 +11,17 @@ use crate::error::{parse_error, ser_error};
 use crate::heuristic::CandidateReport;
 use crate::seed::episode_streams;
 use crate::{
-    EpisodeHook, EpisodeRecord, EvaluationPolicy, Phase, RecoveryError, SkillLibrary,
+    EpisodeHook, EpisodeRecord, EvaluationPolicy, Phase, RecoveryError, SkillLibrary, SkillOrigin,
     SuccessorGraph, TrainerConfig, TrainingSelection, run_demonstration,
 };
 
 /// Version of the run file format written by [`Trainer::save`]. [`Trainer::load`] also reads
-/// version 1, which predates `greedy_repeat_limit`: its runs evaluated without the limit, and
-/// are resumed that way.
-pub const RUN_FORMAT_VERSION: u32 = 2;
+/// the older versions: version 1 predates `greedy_repeat_limit` (its runs evaluated without
+/// the limit, and are resumed that way); versions 1 and 2 hold `successor_threshold` and
+/// `p_gen` inside the parameters' `funnel`, read as the trainer parameters they are now.
+/// The model inside is a model file of its own version (see
+/// [`funnel_core::MODEL_FORMAT_VERSION`]).
+pub const RUN_FORMAT_VERSION: u32 = 3;
 
 /// The next unit of work of a run, in the order they happen.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -133,6 +136,8 @@ pub enum Event<'a> {
     SkillGenerated {
         /// The new skill.
         skill: &'a Skill,
+        /// Where it came from (always a [`crate::SkillOrigin::Recovery`]).
+        origin: &'a SkillOrigin,
         /// The candidates it was chosen from.
         report: &'a CandidateReport,
         /// The successor graph in use when it was generated.
@@ -205,6 +210,7 @@ pub struct Trainer {
 #[derive(Serialize, Deserialize)]
 struct RunFile {
     format_version: u32,
+    #[serde(deserialize_with = "crate::TrainerParams::deserialize_any_version")]
     params: crate::TrainerParams,
     layout: Option<StateLayout>,
     library: SkillLibrary,
@@ -410,11 +416,7 @@ impl Trainer {
                     return Err(RecoveryError::NoExperiences);
                 }
                 let (model, report) = FunnelModel::fit(&self.experiences, self.config.funnel())?;
-                let graph = SuccessorGraph::build(
-                    &model,
-                    &self.experiences,
-                    self.config.successor_weighting,
-                )?;
+                let graph = SuccessorGraph::build(&model, &self.experiences, &self.config)?;
                 observer.observe(&Event::ModelUpdated {
                     report: &report,
                     model: &model,
@@ -482,7 +484,7 @@ impl Trainer {
             Some(Generation {
                 graph,
                 filter: cfg.candidate_filter,
-                p_gen: cfg.funnel().p_gen,
+                p_gen: cfg.p_gen,
                 reuse_radius: cfg.reuse_radius,
                 reports: &mut reports,
             }),
@@ -507,9 +509,10 @@ impl Trainer {
             }
         };
         for (id, report) in record.generated.iter().zip(&reports) {
-            if let Some(skill) = self.library.get(*id) {
+            if let (Some(skill), Some(origin)) = (self.library.get(*id), self.library.origin(*id)) {
                 observer.observe(&Event::SkillGenerated {
                     skill,
+                    origin,
                     report,
                     graph,
                     model,
@@ -522,8 +525,7 @@ impl Trainer {
         self.experiences.extend(experiences);
         let mut model = model.clone();
         let updated = model.update(&self.experiences).and_then(|report| {
-            SuccessorGraph::build(&model, &self.experiences, self.config.successor_weighting)
-                .map(|g| (report, g))
+            SuccessorGraph::build(&model, &self.experiences, &self.config).map(|g| (report, g))
         });
         match updated {
             Ok((report, graph)) => {
@@ -644,10 +646,10 @@ impl Trainer {
         let mut file: RunFile = ron::from_str(text).map_err(|e| parse_error("run state", e))?;
         match file.format_version {
             1 => file.params.greedy_repeat_limit = None,
-            RUN_FORMAT_VERSION => {}
+            2 | RUN_FORMAT_VERSION => {}
             v => {
                 return Err(internal(&format!(
-                    "format version {v}, this build reads 1 and {RUN_FORMAT_VERSION}: \
+                    "format version {v}, this build reads 1 to {RUN_FORMAT_VERSION}: \
                      written by a newer build, read it with that build"
                 )));
             }
@@ -692,7 +694,7 @@ impl Trainer {
         }
         let graph = model
             .as_ref()
-            .map(|m| SuccessorGraph::build(m, &file.experiences, config.successor_weighting))
+            .map(|m| SuccessorGraph::build(m, &file.experiences, &config))
             .transpose()?;
         Ok(Self {
             config,

@@ -6,12 +6,11 @@
 //!                            \-a1--> E (20,8) --a2--> E (stuck)   (2 of 8 episodes)
 //! ```
 
-use funnel_core::{
-    AugmentedState, Experience, FunnelModel, FunnelParams, RecoveryRule, SkillId, Terminal,
-};
+use funnel_core::{AugmentedState, Experience, FunnelModel, FunnelParams, SkillId, Terminal};
 use recovery::heuristic::{candidates, propose};
 use recovery::{
-    CandidateFilter, Node, Rejection, SkillLibrary, SuccessorGraph, SuccessorWeighting,
+    CandidateFilter, Node, RecoveryRule, Rejection, SkillLibrary, SuccessorGraph,
+    SuccessorWeighting, TrainerConfig, TrainerParams,
 };
 
 const S: [f64; 2] = [0.0, 0.0];
@@ -92,11 +91,17 @@ fn region_at(model: &FunnelModel, p: [f64; 2]) -> usize {
     best
 }
 
+/// The trainer configuration with `weighting` and the successor threshold `h`.
+fn trainer(weighting: SuccessorWeighting, h: f64) -> TrainerConfig {
+    let p = TrainerParams::default().successor_weighting(weighting);
+    p.successor_threshold(h).check().unwrap()
+}
+
 fn fixture(direct: bool, weighting: SuccessorWeighting) -> Fixture {
     let config = FunnelParams::default().check().unwrap();
     let exps = experiences(direct);
     let (model, _) = FunnelModel::fit(&exps, &config).unwrap();
-    let graph = SuccessorGraph::build(&model, &exps, weighting).unwrap();
+    let graph = SuccessorGraph::build(&model, &exps, &trainer(weighting, 0.1)).unwrap();
     let (s, a, b, e) = (
         region_at(&model, S),
         region_at(&model, A),
@@ -174,12 +179,10 @@ fn transitions_into_the_goal_go_to_the_goal_node() {
 fn the_threshold_h_decides_membership() {
     let exps = experiences(false);
     // With h = 0.3 the 25% branch into E is no longer a successor of A.
-    let config = FunnelParams::default()
-        .successor_threshold(0.3)
-        .check()
-        .unwrap();
+    let config = FunnelParams::default().check().unwrap();
     let (model, _) = FunnelModel::fit(&exps, &config).unwrap();
-    let g = SuccessorGraph::build(&model, &exps, SuccessorWeighting::Responsibility).unwrap();
+    let h = trainer(SuccessorWeighting::Responsibility, 0.3);
+    let g = SuccessorGraph::build(&model, &exps, &h).unwrap();
     let (a, b) = (region_at(&model, A), region_at(&model, B));
     assert_eq!(g.successors(a).collect::<Vec<_>>(), vec![Node::Region(b)]);
 }
@@ -194,7 +197,8 @@ fn far_away_states_do_not_underflow() {
     exps.push(far);
     let config = FunnelParams::default().novelty(false).check().unwrap();
     let (model, _) = FunnelModel::fit(&exps[..exps.len() - 1], &config).unwrap();
-    let g = SuccessorGraph::build(&model, &exps, SuccessorWeighting::Literal).unwrap();
+    let g =
+        SuccessorGraph::build(&model, &exps, &trainer(SuccessorWeighting::Literal, 0.1)).unwrap();
     for i in 0..g.regions() {
         let total: f64 = (0..g.regions())
             .map(|j| g.probability(i, Node::Region(j)))
@@ -341,7 +345,12 @@ fn candidates_without_a_funnel_have_no_value_and_are_dropped() {
     for k in 0..4 {
         exps.push(exp(B, 2, [20.0, 16.0], -1.0, None, k, 5));
     }
-    let graph = SuccessorGraph::build(&model, &exps, SuccessorWeighting::Responsibility).unwrap();
+    let graph = SuccessorGraph::build(
+        &model,
+        &exps,
+        &trainer(SuccessorWeighting::Responsibility, 0.1),
+    )
+    .unwrap();
     assert!(graph.is_successor(f.b, Node::Region(xr)));
     let r = candidates(
         &model,

@@ -1,9 +1,10 @@
 //! The whole loop on the toy environment (see `recovery::toy` for its task graph).
 
-use funnel_core::{RecoveryRule, Skill, SkillId, SkillOrigin};
+use funnel_core::{Skill, SkillId};
 use recovery::toy::{ToyEnv, demonstration};
 use recovery::{
-    CandidateFilter, Event, NoObserver, Node, RecoveryError, Step, Trainer, TrainerParams,
+    CandidateFilter, Event, NoObserver, Node, RecoveryError, RecoveryRule, SkillOrigin, Step,
+    Trainer, TrainerParams,
 };
 
 fn params(seed: u64) -> TrainerParams {
@@ -32,7 +33,7 @@ fn trainer(p: TrainerParams) -> Trainer {
 /// Every generated skill, checked against the rules on the graph and model it was made from.
 #[derive(Default)]
 struct RuleChecker {
-    generated: Vec<(Skill, [f64; 2], [f64; 2])>,
+    generated: Vec<(Skill, SkillOrigin, [f64; 2], [f64; 2])>,
     violations: Vec<String>,
 }
 
@@ -40,6 +41,7 @@ impl RuleChecker {
     fn observe(&mut self, event: &Event<'_>) {
         let Event::SkillGenerated {
             skill,
+            origin,
             report,
             graph,
             model,
@@ -52,7 +54,7 @@ impl RuleChecker {
             to_region,
             rule,
             ..
-        } = skill.origin
+        } = **origin
         else {
             self.violations
                 .push(format!("{}: not a recovery skill", skill.id));
@@ -100,8 +102,12 @@ impl RuleChecker {
             self.violations
                 .push(format!("{}: not the best candidate", skill.id));
         }
-        self.generated
-            .push(((*skill).clone(), mean(from_region), mean(to_region)));
+        self.generated.push((
+            (*skill).clone(),
+            (*origin).clone(),
+            mean(from_region),
+            mean(to_region),
+        ));
     }
 }
 
@@ -121,9 +127,9 @@ fn recovery_skills_repair_the_error_and_skip_the_detour() {
     let backtrack: Vec<SkillId> = checker
         .generated
         .iter()
-        .filter(|(s, from, to)| {
+        .filter(|(_, origin, from, to)| {
             matches!(
-                s.origin,
+                origin,
                 SkillOrigin::Recovery {
                     rule: RecoveryRule::Backtrack,
                     ..
@@ -140,13 +146,13 @@ fn recovery_skills_repair_the_error_and_skip_the_detour() {
         checker
             .generated
             .iter()
-            .map(|(s, f, t)| (s.origin.clone(), *f, *t))
+            .map(|(_, o, f, t)| (o.clone(), *f, *t))
             .collect::<Vec<_>>()
     );
     // The skip that removes the detour: from the start straight past A.
-    let skip = checker.generated.iter().any(|(s, from, to)| {
+    let skip = checker.generated.iter().any(|(_, origin, from, to)| {
         matches!(
-            s.origin,
+            origin,
             SkillOrigin::Recovery {
                 rule: RecoveryRule::Skip,
                 ..
@@ -200,6 +206,50 @@ fn checkpoint_curve_is_identical_on_one_and_two_threads() {
         state1 == state2,
         "run states differ between 1 and 2 threads"
     );
+}
+
+/// A run state of version 2, written by an older build after two training episodes with
+/// `p_gen` 0.5 and `h` 0.2 (then inside the parameters' `funnel`), each skill's origin inside
+/// the skill and its model a version 1 model file: it loads with those values where they are
+/// now, equals the same run made with this build up to that point, and ends as that build's
+/// run ended (3 checkpoints at 1.0, 6 skills).
+#[test]
+fn a_version_2_run_state_resumes() {
+    let p = TrainerParams::default()
+        .seed(3)
+        .exploration_episodes(6)
+        .training_episodes(4)
+        .checkpoint_every(2)
+        .evaluation_episodes(3)
+        .p_gen(0.5)
+        .successor_threshold(0.2);
+    let mut old = Trainer::load(include_str!("data/run-v2.ron")).unwrap();
+    assert_eq!(old.config().params(), &p);
+    assert!(matches!(
+        old.library().origin(SkillId(4)),
+        Some(SkillOrigin::Recovery { .. })
+    ));
+    let mut now = trainer(p);
+    let mut env = ToyEnv::default();
+    while now.training().len() < 2 {
+        now.step(&mut env, &ToyEnv::factory, &mut NoObserver)
+            .unwrap();
+    }
+    assert_eq!(old.save().unwrap(), now.save().unwrap());
+    old.run(&ToyEnv::factory, &mut NoObserver).unwrap();
+    assert_eq!(old.success_curve(), [(0, 1.0), (2, 1.0), (4, 1.0)]);
+    assert_eq!(old.library().len(), 6);
+}
+
+#[test]
+fn a_run_state_of_a_newer_build_is_refused() {
+    let mut t = trainer(params(1));
+    t.step(&mut ToyEnv::default(), &ToyEnv::factory, &mut NoObserver)
+        .unwrap();
+    let text = t.save().unwrap();
+    let newer = text.replacen("format_version: 3", "format_version: 4", 1);
+    let err = Trainer::load(&newer).unwrap_err().to_string();
+    assert!(err.contains("read it with that build"), "{err}");
 }
 
 #[test]

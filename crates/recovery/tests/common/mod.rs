@@ -12,7 +12,7 @@ pub fn jittered(p: [f64; 2], k: usize, i: usize) -> Vec<f64> {
 
 /// A demonstration of skills to `goals` (skill `k` goes to `goals[k]`, no gripper).
 pub fn library(goals: &[[f64; 2]]) -> recovery::SkillLibrary {
-    use funnel_core::{Skill, SkillId, SkillOrigin};
+    use funnel_core::{Skill, SkillId};
     recovery::SkillLibrary::from_demonstration(
         goals
             .iter()
@@ -21,7 +21,6 @@ pub fn library(goals: &[[f64; 2]]) -> recovery::SkillLibrary {
                 id: SkillId(k as u32),
                 goal: g.to_vec(),
                 gripper: None,
-                origin: SkillOrigin::Demonstration { index: k },
             })
             .collect(),
     )
