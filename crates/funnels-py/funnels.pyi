@@ -78,12 +78,15 @@ class Skill:
     def gripper(self) -> float | None:
         """Gripper command, or `None` to keep the gripper as it is."""
     @property
-    def demonstrated(self) -> bool:
-        """Whether it is a demonstrated skill (else a generated recovery skill)."""
+    def demonstrated(self) -> bool | None:
+        """Whether it is a demonstrated skill (else a generated recovery skill); `None` for
+        the skill `execute` receives, whose origin is not passed."""
     @property
-    def origin(self) -> dict[str, Any]:
-        """Where it came from: `{"Demonstration": {"index": k}}` or
-        `{"Recovery": {"from_region", "to_region", "rule", "episode"}}`."""
+    def origin(self) -> dict[str, Any] | None:
+        """Where it came from, as the run's skill library records it:
+        `{"Demonstration": {"index": k}}` or
+        `{"Recovery": {"from_region", "to_region", "rule", "episode"}}`; `None` for the skill
+        `execute` receives."""
 
 class Transition:
     """What executing one skill produced (the return value of `execute`)."""
@@ -111,8 +114,10 @@ class Transition:
     def terminal(self) -> Literal["goal", "timeout"] | None: ...
 
 class FunnelParams:
-    """Hyperparameters of funnel learning, value fitting and skill generation, validated
-    by the Rust `FunnelParams::check` (docs/MODEL.md documents every field).
+    """Hyperparameters of funnel learning and value fitting, validated by the Rust
+    `FunnelParams::check` (docs/MODEL.md documents every field). The recovery heuristic's
+    `successor_threshold` and `p_gen` are `TrainerParams` fields; passing them here raises
+    `ValueError` saying so.
 
     `FunnelParams(eps_s=2.0)` or `FunnelParams({"eps_s": 2.0})`; unset fields keep the
     paper's defaults. Enum fields take their Rust names: `q_update` one of `"PerSample"`,
@@ -140,8 +145,6 @@ class FunnelParams:
     novelty_var_mode: float
     weight_floor: float
     temperature: float
-    successor_threshold: float
-    p_gen: float
     greedy_prior_count: float
     greedy_prior: str  # "Chain", "Once" or "Returns"
     greedy_cap: str  # "None" or "RealisedReturns"
@@ -159,9 +162,11 @@ class TrainerParams:
     `funnel` (a `FunnelParams` or a dict of its fields), `seed`, `exploration_episodes`,
     `training_episodes`, `checkpoint_every`, `evaluation_episodes`, `evaluation_policy`
     (`"Greedy"` / `"Softmax"`), `training_selection` (`"Gated"` / `"AllSkills"`),
-    `evaluate_demonstration`, `max_steps`, `candidate_filter` (`"Discounted"` /
-    `"Improving"`), `successor_weighting` (`"Responsibility"` / `"Literal"`), `reuse_radius`
-    (cm or `None`). A bad value raises `ValueError` naming the field; the repr is a valid
+    `evaluate_demonstration`, `max_steps`, `successor_threshold` (the successor threshold
+    `h`, paper 0.1), `p_gen` (the probability per skill selection of generating a recovery
+    skill, paper 0.1), `candidate_filter` (`"Discounted"` / `"Improving"`),
+    `successor_weighting` (`"Responsibility"` / `"Literal"`), `reuse_radius` (cm or
+    `None`). A bad value raises `ValueError` naming the field; the repr is a valid
     constructor call."""
 
     seed: int
@@ -173,6 +178,8 @@ class TrainerParams:
     training_selection: str
     evaluate_demonstration: bool
     max_steps: int
+    successor_threshold: float
+    p_gen: float
     candidate_filter: str
     successor_weighting: str
     reuse_radius: float | None

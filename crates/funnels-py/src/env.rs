@@ -127,7 +127,11 @@ impl SkillEnvironment for PyEnv {
     fn execute(&mut self, skill: &Skill) -> Result<Transition, EnvError> {
         let layout = self.0.layout;
         self.call(|env| {
-            let out = env.call_method1("execute", (PySkill(skill.clone()),))?;
+            let skill = PySkill {
+                skill: skill.clone(),
+                origin: None,
+            };
+            let out = env.call_method1("execute", (skill,))?;
             let t = out
                 .cast::<PyTransition>()
                 .map_err(|_| PyTypeError::new_err("execute() must return a funnels.Transition"))?;
@@ -145,12 +149,15 @@ fn event_dict<'py>(py: Python<'py>, event: &Event<'_>) -> PyResult<Option<Bound<
     let (kind, body) = match event {
         Event::StepStarted { step } => ("step_started", to_py(py, step)?),
         Event::EpisodeFinished { record } => ("episode_finished", to_py(py, record)?),
-        Event::SkillGenerated { skill, .. } => (
+        Event::SkillGenerated { skill, origin, .. } => (
             "skill_generated",
-            PySkill((*skill).clone())
-                .into_pyobject(py)?
-                .into_any()
-                .unbind(),
+            PySkill {
+                skill: (*skill).clone(),
+                origin: Some((*origin).clone()),
+            }
+            .into_pyobject(py)?
+            .into_any()
+            .unbind(),
         ),
         Event::ModelUpdated { report, .. } => ("model_updated", to_py(py, report)?),
         Event::CheckpointEvaluated { checkpoint } => {

@@ -86,6 +86,12 @@ fn with_fields<T: Serialize + DeserializeOwned>(
     let defaults = to_json(base)?;
     let mut merged = defaults.clone();
     for (k, v) in changes {
+        if owner == "FunnelParams" && recovery::MOVED_FROM_FUNNEL.contains(&k.as_str()) {
+            return Err(value(format!(
+                "FunnelParams: `{k}` is no longer a funnel parameter; it is a TrainerParams \
+                 parameter now: TrainerParams({k}=...)"
+            )));
+        }
         if !defaults.contains_key(&k) {
             let known: Vec<&str> = defaults.keys().map(String::as_str).collect();
             return Err(value(format!(
@@ -141,7 +147,7 @@ fn getattr_of<T: Serialize>(py: Python<'_>, v: &T, name: &str, owner: &str) -> P
     }
 }
 
-/// Hyperparameters of funnel learning, value fitting and skill generation, checked.
+/// Hyperparameters of funnel learning and value fitting, checked.
 ///
 /// `FunnelParams(eps_s=2.0, gamma=0.9)` or `FunnelParams({"eps_s": 2.0})`; every field has
 /// the paper's default (docs/MODEL.md). Enum fields take their Rust names as strings

@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use funnel_core::{Skill, SkillId, SkillOrigin, StateLayout};
+use funnel_core::{Skill, SkillId, StateLayout};
 use pyo3::exceptions::{PyRuntimeError, PyTypeError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
@@ -59,7 +59,6 @@ fn demo_skill(index: usize, item: &Bound<'_, PyAny>) -> PyResult<Skill> {
         id: SkillId(index as u32),
         goal,
         gripper,
-        origin: SkillOrigin::Demonstration { index },
     })
 }
 
@@ -193,12 +192,14 @@ impl PyTrainer {
     /// The skill library: demonstrated skills, then generated ones.
     #[getter]
     fn skills(&self) -> Vec<PySkill> {
-        self.0
-            .library()
+        let library = self.0.library();
+        library
             .skills()
             .iter()
-            .cloned()
-            .map(PySkill)
+            .map(|s| PySkill {
+                skill: s.clone(),
+                origin: library.origin(s.id).cloned(),
+            })
             .collect()
     }
 

@@ -1,8 +1,9 @@
 //! The plain data the environment protocol exchanges: layouts, states, skills, transitions.
 
-use funnel_core::{AugmentedState, Skill, SkillOrigin, StateLayout, Terminal, Transition};
+use funnel_core::{AugmentedState, Skill, StateLayout, Terminal, Transition};
 use pyo3::exceptions::PyTypeError;
 use pyo3::prelude::*;
+use recovery::SkillOrigin;
 
 use crate::convert::{Kind, finite, to_numpy, vector};
 use crate::errors::value;
@@ -182,45 +183,53 @@ pub fn split(row: &[f64], l: StateLayout) -> AugmentedState {
 }
 
 /// A straight-line Cartesian skill: its `id`, `goal` pose, optional `gripper` command and
-/// where it came from (`origin`).
+/// where it came from (`origin`, from the run's skill library; unknown, `None`, for the skill
+/// an environment's `execute` receives).
 #[pyclass(name = "Skill", module = "funnels", frozen)]
 #[derive(Clone)]
-pub struct PySkill(pub Skill);
+pub struct PySkill {
+    /// The skill.
+    pub skill: Skill,
+    /// Its origin in the library, if known.
+    pub origin: Option<SkillOrigin>,
+}
 
 #[pymethods]
 impl PySkill {
     /// Identifier (demonstrated skills are 0, 1, ... in order).
     #[getter]
     fn id(&self) -> u32 {
-        self.0.id.0
+        self.skill.id.0
     }
 
     /// Goal pose in the task frame, float64 array.
     #[getter]
     fn goal<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        to_numpy(py, &self.0.goal)
+        to_numpy(py, &self.skill.goal)
     }
 
     /// Gripper command, or `None` to keep the gripper as it is.
     #[getter]
     fn gripper(&self) -> Option<f64> {
-        self.0.gripper
+        self.skill.gripper
     }
 
-    /// Whether the skill was demonstrated (else the recovery heuristic generated it).
+    /// Whether the skill was demonstrated (else the recovery heuristic generated it); `None`
+    /// where the origin is unknown.
     #[getter]
-    fn demonstrated(&self) -> bool {
-        matches!(self.0.origin, SkillOrigin::Demonstration { .. })
+    fn demonstrated(&self) -> Option<bool> {
+        let demonstrated = |o: &SkillOrigin| matches!(o, SkillOrigin::Demonstration { .. });
+        self.origin.as_ref().map(demonstrated)
     }
 
-    /// Where the skill came from, as a dict.
+    /// Where the skill came from, as a dict, or `None` where it is unknown.
     #[getter]
     fn origin(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
-        crate::convert::to_py(py, &self.0.origin)
+        crate::convert::to_py(py, &self.origin)
     }
 
     fn __repr__(&self) -> String {
-        let s = &self.0;
+        let s = &self.skill;
         format!(
             "Skill(id={}, goal={:?}, gripper={:?})",
             s.id.0, s.goal, s.gripper

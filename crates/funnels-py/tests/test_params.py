@@ -35,8 +35,6 @@ def test_keywords_and_dicts_agree():
         ("alpha", 0.0),
         ("eps_s", -1.0),
         ("min_samples", 0),
-        ("p_gen", 2.0),
-        ("successor_threshold", 1.0),
         ("weight_floor", 0.5),
         ("temperature", math.nan),
         ("eps_phi", math.inf),
@@ -60,6 +58,8 @@ def test_a_bad_funnel_value_names_its_field(field, value):
         ("evaluation_episodes", 0),
         ("max_steps", 0),
         ("reuse_radius", -1.0),
+        ("p_gen", 2.0),
+        ("successor_threshold", 1.0),
         ("seed", -3),
         ("evaluation_policy", "Random"),
     ],
@@ -67,6 +67,20 @@ def test_a_bad_funnel_value_names_its_field(field, value):
 def test_a_bad_trainer_value_names_its_field(field, value):
     with pytest.raises(ValueError, match=f"`{field}`"):
         funnels.TrainerParams(**{field: value})
+
+
+def test_the_heuristics_parameters_are_trainer_parameters():
+    t = funnels.TrainerParams(p_gen=0.0, successor_threshold=0.2)
+    assert t.p_gen == 0.0 and t.successor_threshold == 0.2
+    assert funnels.TrainerParams().p_gen == 0.1
+    assert funnels.TrainerParams().successor_threshold == 0.1
+    for field in ("p_gen", "successor_threshold"):
+        with pytest.raises(ValueError, match=f"`{field}` is no longer a funnel parameter.*TrainerParams"):
+            funnels.FunnelParams(**{field: 0.5})
+        with pytest.raises(ValueError, match=f"`{field}` is no longer a funnel parameter"):
+            funnels.TrainerParams(funnel={field: 0.5})
+    with pytest.raises(AttributeError):
+        funnels.FunnelParams().p_gen
 
 
 def test_nested_funnel_errors_name_the_inner_field():
