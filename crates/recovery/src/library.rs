@@ -203,21 +203,19 @@ impl SkillLibrary {
 
     /// The recovery skill generated from region `from` to region `to`, if any.
     pub fn recovery_between(&self, from: usize, to: usize) -> Option<SkillId> {
-        let recoveries = self
-            .skills
+        let mut recoveries = self
+            .origins
             .iter()
-            .zip(&self.origins)
+            .zip(&self.skills)
             .skip(self.demonstrated);
-        recoveries
-            .map(|(s, o)| (s.id, o))
-            .find_map(|(id, o)| match *o {
-                SkillOrigin::Recovery {
-                    from_region,
-                    to_region,
-                    ..
-                } if from_region == from && to_region == to => Some(id),
-                _ => None,
-            })
+        recoveries.find_map(|(origin, s)| match *origin {
+            SkillOrigin::Recovery {
+                from_region,
+                to_region,
+                ..
+            } if from_region == from && to_region == to => Some(s.id),
+            _ => None,
+        })
     }
 
     /// The skill (demonstrated or generated) that moves to within `radius` of `goal` with the
@@ -342,31 +340,10 @@ impl SkillLibrary {
         if demo.pose_dim != self.pose_dim {
             return Err(invalid("pose dimension does not match the skills".into()));
         }
-        if self.origins.len() != self.skills.len() {
-            return Err(invalid(format!(
-                "{} origins for {} skills",
-                self.origins.len(),
-                self.skills.len()
-            )));
-        }
-        if let Some(k) = (0..self.demonstrated).find(|&k| demo.origins[k] != self.origins[k]) {
-            return Err(RecoveryError::InvalidDemonstration {
-                index: k,
-                reason: format!(
-                    "origin is {:?}, expected Demonstration {{ index: {k} }}",
-                    self.origins[k]
-                ),
-            });
-        }
-        let recoveries = self.skills.iter().zip(&self.origins).enumerate();
-        for (k, (s, origin)) in recoveries.skip(self.demonstrated) {
+        self.check_origins(&demo.origins)?;
+        for (k, s) in self.skills.iter().enumerate().skip(self.demonstrated) {
             if s.id != SkillId(k as u32) {
                 return Err(invalid(format!("skill {k} has id {}", s.id)));
-            }
-            if !matches!(origin, SkillOrigin::Recovery { .. }) {
-                return Err(invalid(format!(
-                    "skill {k} after the demonstration is not a recovery skill"
-                )));
             }
             if s.goal.len() != self.pose_dim
                 || s.goal.iter().chain(&s.gripper).any(|v| !v.is_finite())
@@ -375,6 +352,35 @@ impl SkillLibrary {
             }
         }
         Ok(())
+    }
+
+    /// Checks that there is an origin per skill: `demo` (the demonstration's) for the
+    /// demonstrated skills, a recovery for every skill after them.
+    fn check_origins(&self, demo: &[SkillOrigin]) -> Result<(), RecoveryError> {
+        let invalid = |reason: String| RecoveryError::Invalid {
+            what: "skill library",
+            reason,
+        };
+        if self.origins.len() != self.skills.len() {
+            let (o, s) = (self.origins.len(), self.skills.len());
+            return Err(invalid(format!("{o} origins for {s} skills")));
+        }
+        if let Some(k) = (0..demo.len()).find(|&k| demo[k] != self.origins[k]) {
+            return Err(RecoveryError::InvalidDemonstration {
+                index: k,
+                reason: format!(
+                    "origin is {:?}, expected Demonstration {{ index: {k} }}",
+                    self.origins[k]
+                ),
+            });
+        }
+        let mut recoveries = self.origins.iter().enumerate().skip(demo.len());
+        match recoveries.find(|(_, o)| !matches!(o, SkillOrigin::Recovery { .. })) {
+            Some((k, _)) => Err(invalid(format!(
+                "skill {k} after the demonstration is not a recovery skill"
+            ))),
+            None => Ok(()),
+        }
     }
 }
 
