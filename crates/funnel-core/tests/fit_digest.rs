@@ -5,11 +5,13 @@
 //! printed in round-trip precision), the fit report, and Algorithm 1's regions (mean,
 //! covariance, log-determinant and member list of each). The expected digests were computed
 //! with the code of commit 49f531a, before the clustering, the log-density and the value
-//! iteration were made faster, and recomputed once the parameters gained `greedy_prior`
-//! (which the RON text holds; with that line removed the new digests equal the old ones);
-//! the project's committed experiment results depend on these models staying the same. The
-//! cases fit with `greedy_prior: Chain`, the rule of those digests; the default `Returns`
-//! has a case of its own.
+//! iteration were made faster, recomputed once the parameters gained `greedy_prior` (which
+//! the RON text holds; with that line removed the new digests equal the old ones), and again
+//! once the model file became version 2 without `successor_threshold` and `p_gen` (with the
+//! version and those two lines put back, the new digests equal the previous ones, the 100k
+//! case included); the project's committed experiment results depend on these models staying
+//! the same. The cases fit with `greedy_prior: Chain`, the rule of those digests; the
+//! default `Returns` has a case of its own.
 
 use funnel_core::algorithm1::algorithm1;
 use funnel_core::synthetic::ChainSpec;
@@ -142,25 +144,25 @@ fn every_case_at_800_experiences() {
     check_all(
         800,
         &[
-            0x0713_15c5_f16c_fbfe,
-            0x0abb_b0d4_a36e_7efa,
-            0x8724_1a1e_3e33_5883,
-            0x0c2c_f56d_20a4_8f83,
-            0xd42c_00be_0fea_8a7a,
-            0xc5a0_9478_e3f8_a76d,
-            0x5390_4e62_af3a_ec93,
-            0xf6e5_1a39_d314_58ef,
-            0x7173_3e06_7b57_d487,
-            0xda25_e0ee_e9b3_6aa5,
-            0x8555_9db4_5cf9_2085,
-            0xe0fa_1f3a_683a_b2b9,
+            0x7e29_5226_9e6d_c2a0,
+            0x009f_9d5b_4f80_5ac6,
+            0xb1de_ebfe_e4ed_8181,
+            0xacab_0377_c24e_2481,
+            0xf010_2bf8_c8aa_0fd0,
+            0xd390_c24c_203f_44ef,
+            0xf276_c673_685e_1af1,
+            0x06ba_c476_e719_b8dd,
+            0x7e84_0a39_0447_3a09,
+            0x7daf_b231_d6ed_d777,
+            0x30a6_975c_b780_070d,
+            0x4b1e_1280_72fd_6e83,
             0xb7f3_0f9c_ffa7_02a2,
-            0x6570_cb37_cd83_faa5,
-            0x4340_2ea0_a040_87f9,
-            0x9a2c_b754_f19b_6356,
-            0xc3bf_c91f_6237_1521,
-            0x7359_e0cc_3e7f_bf4f,
-            0x581b_3e50_4d0f_ffe9,
+            0x4365_affd_b903_5441,
+            0x60e7_6f31_ed3a_15b5,
+            0x3489_eea0_8b77_6c0c,
+            0xfd69_80b5_b06e_e589,
+            0xdf0c_e415_f1ab_8957,
+            0x938f_1ca4_5dc9_8ea5,
         ],
     );
 }
@@ -170,7 +172,7 @@ fn every_case_at_800_experiences() {
 #[test]
 fn the_default_greedy_rule_at_800_experiences() {
     let got = digest(ChainSpec::default(), 800, FunnelParams::default());
-    assert_eq!(got, 0x3a57_d437_0e5e_88de, "{got:#018x}");
+    assert_eq!(got, 0x3e43_4171_1f07_4d90, "{got:#018x}");
     let data = ChainSpec::default().experiences(800, &mut ChaCha8Rng::seed_from_u64(800));
     let fit = |p: FunnelParams| FunnelModel::fit(&data, &p.check().unwrap()).unwrap().0;
     let (returns, chain) = (
@@ -191,28 +193,28 @@ fn every_case_at_10k_experiences_and_100k() {
     check_all(
         10_000,
         &[
-            0x98f6_26be_af4c_0ad3,
-            0xa05e_affc_8c4a_c593,
-            0x63f0_3c61_dd40_a82e,
-            0xdce2_5914_e2b9_fec8,
-            0x81b1_b36f_c70a_f50b,
-            0x1006_ad91_bdde_08ae,
-            0x528b_c821_289f_192d,
-            0x053c_a026_be52_95c9,
-            0xf1a5_2dcf_eef8_238d,
-            0xb1b7_bd9b_3859_ec2c,
-            0x3e67_b06c_e48f_9f2c,
-            0x0111_bb74_d8b3_e1c2,
+            0x0ef8_791d_7e37_a7b9,
+            0xe034_af48_0c86_8f6f,
+            0xe9ca_6a69_2d5e_bff0,
+            0x87eb_5bb3_d16e_d1ea,
+            0xd52d_aefd_5dfc_0e11,
+            0xa2d4_a283_61b8_5a68,
+            0x25db_24fe_ae99_074f,
+            0x8af2_fb23_94c1_6643,
+            0xb42a_6ca2_0179_2213,
+            0x7cfb_bff5_eaf3_308a,
+            0x7ba4_82f6_a338_8314,
+            0x091f_f92f_d9cf_be6c,
             0xdb42_6b89_c0a0_9fc8,
-            0xff54_0550_8576_5705,
-            0x0bcb_564a_fd51_d678,
-            0x4619_2e56_e626_28d3,
-            0xf6b1_d15e_9226_0172,
-            0xc12c_c83e_be95_57e8,
-            0x1bfa_be34_6bb7_c9e0,
+            0x50ed_092d_ace4_8e51,
+            0xbaa1_ccdd_7f00_45e4,
+            0x0de3_8b45_d241_7f29,
+            0x1248_6034_64c7_a07a,
+            0x6031_3024_f623_1ad0,
+            0xdf8d_8ea5_271e_ecdc,
         ],
     );
-    let p = FunnelParams::default();
+    let p = FunnelParams::default().greedy_prior(GreedyPrior::Chain);
     let got = digest(ChainSpec::default(), 100_000, p);
-    assert_eq!(got, 0xd354_aa1e_f9bf_5891, "100k: {got:#018x}");
+    assert_eq!(got, 0xd150_aebc_1cd6_2bb3, "100k: {got:#018x}");
 }

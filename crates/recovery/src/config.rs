@@ -167,7 +167,7 @@ pub fn moved_message(field: &str) -> String {
 impl TrainerParams {
     /// Reads trainer parameters from a file this or an older build wrote: older builds kept
     /// `successor_threshold` and `p_gen` inside `funnel`; their values are moved to the top
-    /// level. For files a program wrote (run states, results folders), as
+    /// level (where a file also gives one at the top level, the value in `funnel` wins). For files a program wrote (run states, results folders), as
     /// `#[serde(deserialize_with = "TrainerParams::deserialize_any_version")]`; a
     /// configuration a person writes is read with `Deserialize`, which refuses the old place.
     pub fn deserialize_any_version<'de, D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
