@@ -53,15 +53,16 @@ fn read(p: &Path) -> String {
     std::fs::read_to_string(p).unwrap()
 }
 
-/// A results folder of an older build (a copy of the committed paper results, whose
-/// `successor_threshold` and `p_gen` sit inside `funnel`) is read with their values where they
+/// A results folder of an older build (tests/data/experiment-v0.ron, the floating paper
+/// results of commit 3742d6d, whose `successor_threshold` and `p_gen` sit inside `funnel`) is
+/// read with their values where they
 /// are now; claiming it for the same experiment rewrites it in this build's form, claiming it
 /// for another is refused.
 #[test]
 fn an_older_builds_experiment_file_is_read_and_claimed() {
     let committed = concat!(
         env!("CARGO_MANIFEST_DIR"),
-        "/../../docs/results/paper-floating/experiment.ron"
+        "/tests/data/experiment-v0.ron"
     );
     let old = read(Path::new(committed));
     let old = old.replacen("p_gen: 0.1,", "p_gen: 0.3,", 1).replacen(
