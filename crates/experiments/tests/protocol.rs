@@ -60,10 +60,7 @@ fn read(p: &Path) -> String {
 /// for another is refused.
 #[test]
 fn an_older_builds_experiment_file_is_read_and_claimed() {
-    let committed = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/tests/data/experiment-v0.ron"
-    );
+    let committed = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/experiment-v0.ron");
     let old = read(Path::new(committed));
     let old = old.replacen("p_gen: 0.1,", "p_gen: 0.3,", 1).replacen(
         "successor_threshold: 0.1,",

@@ -417,13 +417,7 @@ impl Trainer {
                 }
                 let (model, report) = FunnelModel::fit(&self.experiences, self.config.funnel())?;
                 let graph = SuccessorGraph::build(&model, &self.experiences, &self.config)?;
-                observer.observe(&Event::ModelUpdated {
-                    report: &report,
-                    model: &model,
-                    graph: &graph,
-                });
-                self.model = Some(model);
-                self.graph = Some(graph);
+                self.install_model(model, graph, &report, observer);
             }
             Step::EvaluateDemonstration => {
                 let evaluation = self.evaluate(factory, Phase::DemoBaseline, None)?;
@@ -529,13 +523,7 @@ impl Trainer {
         });
         match updated {
             Ok((report, graph)) => {
-                observer.observe(&Event::ModelUpdated {
-                    report: &report,
-                    model: &model,
-                    graph: &graph,
-                });
-                self.model = Some(model);
-                self.graph = Some(graph);
+                self.install_model(model, graph, &report, observer);
                 self.training.push(record);
                 Ok(())
             }
@@ -545,6 +533,23 @@ impl Trainer {
                 Err(e.into())
             }
         }
+    }
+
+    /// Reports a newly fitted or updated model and its graph, then makes them the run's.
+    fn install_model<O: Observer + ?Sized>(
+        &mut self,
+        model: FunnelModel,
+        graph: SuccessorGraph,
+        report: &FitReport,
+        observer: &mut O,
+    ) {
+        observer.observe(&Event::ModelUpdated {
+            report,
+            model: &model,
+            graph: &graph,
+        });
+        self.model = Some(model);
+        self.graph = Some(graph);
     }
 
     fn evaluate<E, F>(
