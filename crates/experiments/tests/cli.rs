@@ -321,28 +321,27 @@ fn run_writes_a_summary_and_refuses_another_experiment_in_the_same_folder() {
     assert_eq!(summary.lines().count(), 1 + 3, "{summary}");
     let out = run("2");
     failed(out, &["different experiment"]);
-    // A bad parameter names the file and the field before anything runs.
-    std::fs::write(&cfg, "(funnel: (gamma: 2.0))").unwrap();
-    let out = bin()
-        .args(["run", "--task", "maze", "--config"])
-        .arg(&cfg)
-        .arg("--out")
-        .arg(d.join("never"))
-        .output()
-        .unwrap();
-    failed(out, &["tiny.ron", "gamma"]);
-    assert!(!d.join("never").exists());
-    // A configuration that still gives `p_gen` inside `funnel` says where it is now.
-    std::fs::write(&cfg, "(funnel: (p_gen: 0))").unwrap();
-    let out = bin()
-        .args(["run", "--task", "maze", "--config"])
-        .arg(&cfg)
-        .arg("--out")
-        .arg(d.join("never"))
-        .output()
-        .unwrap();
-    failed(out, &["tiny.ron", "`funnel.p_gen`", "at the top level"]);
-    assert!(!d.join("never").exists());
+    // A bad parameter names the file and the field before anything runs; a configuration
+    // that still gives `p_gen` inside `funnel` says where it is now.
+    let bad: [(&str, &[&str]); 2] = [
+        ("(funnel: (gamma: 2.0))", &["tiny.ron", "gamma"]),
+        (
+            "(funnel: (p_gen: 0))",
+            &["tiny.ron", "`funnel.p_gen`", "at the top level"],
+        ),
+    ];
+    for (text, expected) in bad {
+        std::fs::write(&cfg, text).unwrap();
+        let out = bin()
+            .args(["run", "--task", "maze", "--config"])
+            .arg(&cfg)
+            .arg("--out")
+            .arg(d.join("never"))
+            .output()
+            .unwrap();
+        failed(out, expected);
+        assert!(!d.join("never").exists());
+    }
 }
 
 #[test]
