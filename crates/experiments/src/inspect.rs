@@ -2,7 +2,10 @@
 
 use std::fmt::Write;
 
-use funnel_core::{Experience, FunnelModel, QueryScratch, RegionOrigin};
+use funnel_core::{
+    AugmentedState, Experience, FunnelError, FunnelModel, QueryScratch, RegionOrigin, SkillId,
+    StateLayout,
+};
 
 fn fmt_vec(v: &[f64]) -> String {
     let parts: Vec<String> = v.iter().map(|x| format!("{x:.2}")).collect();
@@ -149,4 +152,57 @@ fn write_transitions(s: &mut String, counts: &[Vec<usize>]) {
     if goal {
         s.push_str("  goal [shape=doublecircle];\n");
     }
+}
+
+/// What the model makes of one state `z`: its current region, and for every skill the gate
+/// allows there the mean value `Q(z, a)` and the value the greedy policy ranks, best first by
+/// the latter.
+pub fn at_state(model: &FunnelModel, z: &AugmentedState) -> Result<String, FunnelError> {
+    let mut scratch = QueryScratch::default();
+    let region = model.current_region(z, &mut scratch)?;
+    let q: Vec<(SkillId, f64)> = model.q_values(z, &mut scratch)?.to_vec();
+    let mut greedy: Vec<(SkillId, f64)> = model.greedy_values(z, &mut scratch)?.to_vec();
+    greedy.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
+    let mut s = String::new();
+    let all: Vec<f64> = [&z.pose[..], &z.object, &z.mode].concat();
+    let _ = writeln!(s, "state {}: region R{region}", fmt_vec(&all));
+    for (skill, g) in greedy {
+        let mean = q
+            .iter()
+            .find(|(k, _)| *k == skill)
+            .map_or(f64::NAN, |p| p.1);
+        let _ = writeln!(s, "  a{:<3} greedy {g:>10.3}  q {mean:>10.3}", skill.0);
+    }
+    Ok(s)
+}
+
+/// Parses `--state`: comma-separated numbers, the pose, object and mode entries in the
+/// model's layout order.
+pub fn parse_state(text: &str, layout: StateLayout) -> Result<AugmentedState, String> {
+    let values: Vec<f64> = text
+        .split(',')
+        .enumerate()
+        .map(|(i, v)| {
+            v.trim()
+                .parse::<f64>()
+                .map_err(|e| format!("--state entry {i} `{}`: {e}", v.trim()))
+        })
+        .collect::<Result<_, _>>()?;
+    let want = layout.pose + layout.object + layout.mode;
+    if values.len() != want {
+        return Err(format!(
+            "--state has {} entries; the model's states have {want} (pose {}, object {}, mode {})",
+            values.len(),
+            layout.pose,
+            layout.object,
+            layout.mode
+        ));
+    }
+    let (pose, rest) = values.split_at(layout.pose);
+    let (object, mode) = rest.split_at(layout.object);
+    Ok(AugmentedState::new(
+        pose.to_vec(),
+        object.to_vec(),
+        mode.to_vec(),
+    ))
 }

@@ -121,6 +121,10 @@ enum Command {
         /// Experiences to draw transitions from (with `--dot`).
         #[arg(long)]
         experiences: Option<PathBuf>,
+        /// Instead, the region and the skills' values at this state: comma-separated
+        /// numbers, pose then object then mode entries (as in `evaluate --states`).
+        #[arg(long, allow_hyphen_values = true)]
+        state: Option<String>,
     },
 }
 
@@ -185,6 +189,8 @@ enum GreedyPriorArg {
     Once,
     /// `GreedyPrior::Returns`.
     Returns,
+    /// `GreedyPrior::GreedyReturns`.
+    GreedyReturns,
 }
 
 /// `funnel.greedy_cap` on the command line.
@@ -211,6 +217,7 @@ impl From<GreedyPriorArg> for GreedyPrior {
             GreedyPriorArg::Chain => Self::Chain,
             GreedyPriorArg::Once => Self::Once,
             GreedyPriorArg::Returns => Self::Returns,
+            GreedyPriorArg::GreedyReturns => Self::GreedyReturns,
         }
     }
 }
@@ -408,7 +415,8 @@ fn run(cli: Cli) -> Result<(), BoxError> {
             model,
             dot,
             experiences,
-        } => inspect_model(&model, dot, experiences.as_deref()),
+            state,
+        } => inspect_model(&model, dot, experiences.as_deref(), state.as_deref()),
     }
 }
 
@@ -498,10 +506,14 @@ fn inspect_model(
     model: &std::path::Path,
     dot: bool,
     experiences: Option<&std::path::Path>,
+    state: Option<&str>,
 ) -> Result<(), BoxError> {
     let text = read(model)?;
     let m = FunnelModel::from_ron(&text).map_err(|e| format!("{}: {e}", model.display()))?;
-    if dot {
+    if let Some(state) = state {
+        let z = inspect::parse_state(state, m.layout())?;
+        print!("{}", inspect::at_state(&m, &z)?);
+    } else if dot {
         let exps = experiences.map(log::read_experiences).transpose()?;
         print!("{}", inspect::dot(&m, exps.as_deref())?);
     } else {

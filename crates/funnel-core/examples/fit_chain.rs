@@ -22,6 +22,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         None | Some("returns") => GreedyPrior::Returns,
         Some("chain") => GreedyPrior::Chain,
         Some("once") => GreedyPrior::Once,
+        Some("greedy-returns") => GreedyPrior::GreedyReturns,
         Some(other) => return Err(format!("unknown greedy rule `{other}`").into()),
     };
     let cfg = FunnelParams::default().greedy_prior(rule).check()?;

@@ -526,9 +526,10 @@ impl FunnelModel {
         };
         match cfg.greedy_prior {
             GreedyPrior::Once => q = shrink(q),
-            GreedyPrior::Returns => {
+            GreedyPrior::Returns | GreedyPrior::GreedyReturns => {
                 let sweeps = (cfg.gamma, cfg.tolerance, cfg.max_sweeps);
-                q = shrunk_returns(w, &q, sweeps, &continues(experiences), prior);
+                let greedy_only = cfg.greedy_prior == GreedyPrior::GreedyReturns;
+                q = shrunk_returns(w, &q, sweeps, &continues(experiences), prior, greedy_only);
             }
             GreedyPrior::Chain => {
                 for (v, f) in q.iter_mut().zip(&self.funnels) {

@@ -264,30 +264,58 @@ pub(crate) fn realised_returns_into(
 /// `g_i` (as in [`realised_returns`], its episodes' cut-off ends bootstrapped from `v`
 /// itself), shrunk once by the prior (`c` pseudo-experiences of value `u`). Starts from `q`,
 /// iterates until no value moves by `tolerance` or `max_sweeps` is reached.
+///
+/// With `greedy_only`, an episode's return is also cut where its next skill was not the
+/// greedy one under `v` (its value at that state below the best selectable value there) and
+/// bootstraps from that best value: the values are then those of the greedy policy, which
+/// follows a recorded episode only while the episode did what it would do. Which steps are
+/// cut is recomputed in each of the first [`GREEDY_CUT_SWEEPS`] sweeps and then held, so the
+/// iteration converges.
 pub(crate) fn shrunk_returns(
     w: &WeightMatrix,
     q: &[f64],
     (gamma, tolerance, max_sweeps): (f64, f64, usize),
     continues: &[bool],
     prior: Prior,
+    greedy_only: bool,
 ) -> Vec<f64> {
     let weight = total_weights(w, q.len(), None);
     let mut v = q.to_vec();
     let mut g = vec![0.0; q.len()];
+    let mut follow = continues.to_vec();
     let mut scratch = ReturnsScratch::default();
-    for _ in 0..max_sweeps {
-        realised_returns_into(w, &v, gamma, continues, &mut scratch, &mut g);
+    for sweep in 0..max_sweeps {
+        let cuts_moved = greedy_only
+            && sweep < GREEDY_CUT_SWEEPS
+            && greedy_steps_into(w, &v, continues, &mut follow);
+        realised_returns_into(w, &v, gamma, &follow, &mut scratch, &mut g);
         let mut change: f64 = 0.0;
         for ((vi, gi), wi) in v.iter_mut().zip(&g).zip(&weight) {
             let next = (wi * gi + prior.count * prior.value) / (wi + prior.count);
             change = change.max((next - *vi).abs());
             *vi = next;
         }
-        if change < tolerance {
+        if change < tolerance && !cuts_moved {
             break;
         }
     }
     v
+}
+
+/// Sweeps of [`shrunk_returns`] in which the greedy cuts may still move.
+pub(crate) const GREEDY_CUT_SWEEPS: usize = 50;
+
+/// `follow[t]`: the episode goes on after experience `t` (`continues[t]`) and its next
+/// skill is a greedy one under `v` at the state where it started (its value reaches the best
+/// selectable value there, ties included). Returns whether any flag changed.
+fn greedy_steps_into(w: &WeightMatrix, v: &[f64], continues: &[bool], follow: &mut [bool]) -> bool {
+    let mut changed = false;
+    for (t, f) in follow.iter_mut().enumerate() {
+        let greedy = continues[t] && w.q_input(t + 1, v) >= w.v_next(w.class[t] as usize, v);
+        changed |= greedy != *f;
+        *f = greedy;
+    }
+    changed
 }
 
 /// Per funnel, the prior's count plus the total input weight of the experiences (the same

@@ -121,6 +121,9 @@ fn conditions() -> Vec<Condition> {
         ("greedy_prior=Returns", |p| {
             funnel(p, |f| f.greedy_prior(GreedyPrior::Returns))
         }),
+        ("greedy_prior=GreedyReturns", |p| {
+            funnel(p, |f| f.greedy_prior(GreedyPrior::GreedyReturns))
+        }),
         ("greedy_cap=RealisedReturns", |p| {
             funnel(p, |f| f.greedy_cap(GreedyCap::RealisedReturns))
         }),
