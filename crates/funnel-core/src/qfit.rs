@@ -268,9 +268,10 @@ pub(crate) fn realised_returns_into(
 /// With `greedy_only`, an episode's return is also cut where its next skill was not the
 /// greedy one under `v` (its value at that state below the best selectable value there) and
 /// bootstraps from that best value: the values are then those of the greedy policy, which
-/// follows a recorded episode only while the episode did what it would do. Which steps are
-/// cut is recomputed in each of the first [`GREEDY_CUT_SWEEPS`] sweeps and then held, so the
-/// iteration converges.
+/// follows a recorded episode only while the episode did what it would do. The cuts start
+/// from the uncut fixed point; after each fixed point the steps that leave its greedy policy
+/// are cut, and a cut step stays cut, so the cuts settle (the greedy choice of a skill that
+/// leaves the robot where it was could otherwise alternate from one round to the next).
 pub(crate) fn shrunk_returns(
     w: &WeightMatrix,
     q: &[f64],
@@ -279,43 +280,69 @@ pub(crate) fn shrunk_returns(
     prior: Prior,
     greedy_only: bool,
 ) -> Vec<f64> {
-    let weight = total_weights(w, q.len(), None);
     let mut v = q.to_vec();
-    let mut g = vec![0.0; q.len()];
     let mut follow = continues.to_vec();
-    let mut scratch = ReturnsScratch::default();
-    for sweep in 0..max_sweeps {
-        let cuts_moved = greedy_only
-            && sweep < GREEDY_CUT_SWEEPS
-            && greedy_steps_into(w, &v, continues, &mut follow);
-        realised_returns_into(w, &v, gamma, &follow, &mut scratch, &mut g);
-        let mut change: f64 = 0.0;
-        for ((vi, gi), wi) in v.iter_mut().zip(&g).zip(&weight) {
-            let next = (wi * gi + prior.count * prior.value) / (wi + prior.count);
-            change = change.max((next - *vi).abs());
-            *vi = next;
-        }
-        if change < tolerance && !cuts_moved {
-            break;
+    let mut fit = ReturnsFit {
+        weight: total_weights(w, q.len(), None),
+        g: vec![0.0; q.len()],
+        scratch: ReturnsScratch::default(),
+        sweeps_left: max_sweeps,
+    };
+    loop {
+        fit.converge(w, &mut v, &follow, (gamma, tolerance), prior);
+        if !greedy_only || fit.sweeps_left == 0 || !cut_non_greedy_steps(w, &v, &mut follow) {
+            return v;
         }
     }
-    v
 }
 
-/// Sweeps of [`shrunk_returns`] in which the greedy cuts may still move.
-pub(crate) const GREEDY_CUT_SWEEPS: usize = 50;
+/// The buffers and the remaining sweep budget of [`shrunk_returns`].
+struct ReturnsFit {
+    weight: Vec<f64>,
+    g: Vec<f64>,
+    scratch: ReturnsScratch,
+    sweeps_left: usize,
+}
 
-/// `follow[t]`: the episode goes on after experience `t` (`continues[t]`) and its next
-/// skill is a greedy one under `v` at the state where it started (its value reaches the best
-/// selectable value there, ties included). Returns whether any flag changed.
-fn greedy_steps_into(w: &WeightMatrix, v: &[f64], continues: &[bool], follow: &mut [bool]) -> bool {
-    let mut changed = false;
-    for (t, f) in follow.iter_mut().enumerate() {
-        let greedy = continues[t] && w.q_input(t + 1, v) >= w.v_next(w.class[t] as usize, v);
-        changed |= greedy != *f;
-        *f = greedy;
+impl ReturnsFit {
+    /// Iterates `v_i = (W_i g_i(v) + c u) / (W_i + c)` with the episodes followed where
+    /// `follow` says, until no value moves by `tolerance` or the budget is spent.
+    fn converge(
+        &mut self,
+        w: &WeightMatrix,
+        v: &mut [f64],
+        follow: &[bool],
+        (gamma, tolerance): (f64, f64),
+        prior: Prior,
+    ) {
+        while self.sweeps_left > 0 {
+            self.sweeps_left -= 1;
+            realised_returns_into(w, v, gamma, follow, &mut self.scratch, &mut self.g);
+            let mut change: f64 = 0.0;
+            for ((vi, gi), wi) in v.iter_mut().zip(&self.g).zip(&self.weight) {
+                let next = (wi * gi + prior.count * prior.value) / (wi + prior.count);
+                change = change.max((next - *vi).abs());
+                *vi = next;
+            }
+            if change < tolerance {
+                return;
+            }
+        }
     }
-    changed
+}
+
+/// Clears `follow[t]` where the next skill after experience `t` is not a greedy one under
+/// `v` at the state where it started (its value below the best selectable value there; ties
+/// are greedy). Returns whether any flag was cleared.
+fn cut_non_greedy_steps(w: &WeightMatrix, v: &[f64], follow: &mut [bool]) -> bool {
+    let mut cut = false;
+    for (t, f) in follow.iter_mut().enumerate() {
+        if *f && w.q_input(t + 1, v) < w.v_next(w.class[t] as usize, v) {
+            *f = false;
+            cut = true;
+        }
+    }
+    cut
 }
 
 /// Per funnel, the prior's count plus the total input weight of the experiences (the same

@@ -863,3 +863,57 @@ fn the_returns_prior_charges_a_long_chain_once_and_sees_what_followed_a_skill() 
         assert!((qa - qb).abs() < 1e-4, "{qa} vs {qb}");
     }
 }
+
+/// From A (0, 0), skill 0 leads to B (10, 0) in 20 episodes; from B the greedy skill is 2
+/// (to the goal at -2, 20 samples), but 3 episodes took skill 1 (to the goal at -1, only
+/// those 3 samples). Skill 4 goes from A straight to the goal at -2.9 (20 samples).
+fn lucky_detour() -> Vec<Experience> {
+    let (a, b, g) = ([0.0, 0.0], [10.0, 0.0], [20.0, 0.0]);
+    let mut v = Vec::new();
+    for k in 0..20 {
+        let zb = st(near(b, k), FREE);
+        v.push(exp(st(near(a, k), FREE), 0, -1.0, zb.clone(), None));
+        let (skill, r) = if k < 3 { (1, -1.0) } else { (2, -2.0) };
+        let goal = Some(Terminal::Goal);
+        v.push(exp(zb, skill, r, st(near(g, k), FREE), goal));
+        if k < 3 {
+            let zb = st(near(b, k + 11), FREE);
+            v.push(exp(zb, 2, -2.0, st(near(g, k + 11), FREE), goal));
+        }
+        let za = st(near(a, k + 7), FREE);
+        v.push(exp(za, 4, -2.9, st(near(g, k + 7), FREE), goal));
+    }
+    v
+}
+
+/// `GreedyReturns` follows a recorded episode only while it did what the greedy policy does.
+/// Floor -2.9 / 0.05 = -58. At B the greedy skill is 2: (20 * -2 - 58) / 21 = -4.67 against
+/// (3 * -1 - 58) / 4 = -15.25 for skill 1. `Returns` credits skill 0 with the 3 lucky
+/// detours through skill 1: (20 * -2.76 - 58) / 21 = -5.39, above skill 4's
+/// (20 * -2.9 - 58) / 21 = -5.52. `GreedyReturns` cuts those 3 episodes at B and bootstraps
+/// from -4.67: skill 0 gets (20 * -3.28 - 58) / 21 = -5.89, and skill 4 is taken.
+#[test]
+fn greedy_returns_do_not_credit_a_skill_with_what_a_non_greedy_successor_realised() {
+    let log = lucky_detour();
+    let values = |rule: GreedyPrior| {
+        let cfg = FunnelParams::default().greedy_prior(rule).check().unwrap();
+        let (m, _) = FunnelModel::fit(&log, &cfg).unwrap();
+        let mut scratch = QueryScratch::default();
+        let at_a = m
+            .greedy_values(&st([0.0, 0.0], FREE), &mut scratch)
+            .unwrap()
+            .to_vec();
+        let pick = m.greedy(&st([0.0, 0.0], FREE), &mut scratch).unwrap();
+        (at_a, pick)
+    };
+    let (returns, pick_returns) = values(GreedyPrior::Returns);
+    let (greedy, pick_greedy) = values(GreedyPrior::GreedyReturns);
+    assert_eq!(pick_returns, Some(SkillId(0)), "{returns:?}");
+    assert_eq!(pick_greedy, Some(SkillId(4)), "{greedy:?}");
+    let value =
+        |vals: &[(SkillId, f64)], s: u32| vals.iter().find(|p| p.0 == SkillId(s)).unwrap().1;
+    assert!((value(&returns, 0) - -5.39).abs() < 0.02, "{returns:?}");
+    assert!((value(&greedy, 0) - -5.89).abs() < 0.02, "{greedy:?}");
+    // Skill 4's episodes never leave the greedy policy: both rules give it the same value.
+    assert!((value(&returns, 4) - value(&greedy, 4)).abs() < 1e-9);
+}
