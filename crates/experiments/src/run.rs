@@ -208,12 +208,9 @@ fn run_cells(
 /// A progress bar over the physics steps of `cells`.
 fn progress_bar(exp: &Experiment, cells: &[Cell]) -> Result<indicatif::ProgressBar, BoxError> {
     let bar = indicatif::ProgressBar::new(0);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{elapsed_precise} [{bar:40}] {pos}/{len} steps {msg}",
-        )
-        .map_err(|e| e.to_string())?,
-    );
+    bar.set_style(indicatif::ProgressStyle::with_template(
+        "{elapsed_precise} [{bar:40}] {pos}/{len} steps {msg}",
+    )?);
     let mut total = 0;
     for c in cells {
         total += exp.cell_params(c)?.check()?.total_steps();

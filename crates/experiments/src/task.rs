@@ -11,7 +11,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use sim_mujoco::{
     DistanceUnit, FloatingEe, FloatingParams, GripperCommand, GripperParams, GripperReading, Pose,
-    Robot, Sawyer, SawyerParams, SimError, SimParams, SkillParams, World,
+    ProbeError, Robot, Sawyer, SawyerParams, SimError, SimParams, SkillParams, World,
 };
 
 /// Which robot runs a task.
@@ -249,12 +249,13 @@ pub enum TaskError {
         reason: String,
     },
     /// The simulator refused the model or configuration.
-    #[error("{path}: {message}")]
+    #[error("{path}")]
     Sim {
         /// The file.
         path: PathBuf,
-        /// The simulator's message.
-        message: String,
+        /// The simulator's error.
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
     },
 }
 
@@ -699,16 +700,12 @@ impl Task {
 
     fn env<R: Robot>(&self, robot: RobotKind, params: &R::Params) -> Result<TaskEnv<R>, TaskError> {
         let path = self.mjcf(robot)?;
-        let sim = |message: String| TaskError::Sim {
+        let sim = |source: Box<dyn std::error::Error + Send + Sync>| TaskError::Sim {
             path: path.clone(),
-            message,
+            source,
         };
-        let config = self
-            .sim_params(robot)
-            .check()
-            .map_err(|e| sim(crate::error_chain(&e)))?;
-        let world = World::<R>::from_xml_path(&path, params, config)
-            .map_err(|e| sim(crate::error_chain(&e)))?;
+        let config = self.sim_params(robot).check().map_err(|e| sim(e.into()))?;
+        let world = World::<R>::from_xml_path(&path, params, config).map_err(|e| sim(e.into()))?;
         Ok(TaskEnv {
             world,
             task: self.clone(),
@@ -727,17 +724,20 @@ pub enum EnvError {
     #[error(transparent)]
     Sim(#[from] SimError),
     /// The contact probe failed.
-    #[error("contact probe failed: {0}")]
-    Probe(String),
+    #[error("contact probe failed")]
+    Probe(#[source] ProbeError<SimError>),
+    /// The task reads the gripper (`gripper_sense`) but the world has none.
+    #[error("contact probe failed: gripper_sense: the world has no gripper to read")]
+    NoGripper,
     /// The environment could not be built (a task file or MJCF changed or vanished while
     /// a run was using it).
-    #[error("building the task's environment failed: {0}")]
-    Build(String),
+    #[error("building the task's environment failed")]
+    Build(#[from] Box<TaskError>),
 }
 
 impl From<TaskError> for EnvError {
     fn from(e: TaskError) -> Self {
-        EnvError::Build(crate::error_chain(&e))
+        EnvError::Build(Box::new(e))
     }
 }
 
@@ -882,10 +882,7 @@ impl<R: Robot> TaskEnv<R> {
     }
 
     fn observe(&mut self) -> Result<(AugmentedState, f64), EnvError> {
-        let o = self
-            .world
-            .observe()
-            .map_err(|e| EnvError::Probe(crate::error_chain(&e)))?;
+        let o = self.world.observe().map_err(EnvError::Probe)?;
         let mut pose = o.state.position_cm.to_vec();
         if self.task.has_yaw() {
             pose.extend(o.state.yaw_rad);
@@ -897,9 +894,7 @@ impl<R: Robot> TaskEnv<R> {
             *v *= k;
         }
         if let Some(sense) = &self.task.file.gripper_sense {
-            let reading = o.state.gripper.ok_or_else(|| {
-                EnvError::Probe("gripper_sense: the world has no gripper to read".into())
-            })?;
+            let reading = o.state.gripper.ok_or(EnvError::NoGripper)?;
             sense.extend(&reading, &mut objects);
         }
         self.s.extend_from_slice(&objects);

@@ -54,10 +54,10 @@ pub enum RecoveryError {
     },
     /// The environment factory could not build an environment (for an evaluation worker, or
     /// the one [`crate::Trainer::run`] uses).
-    #[error("the environment factory failed: {message}")]
+    #[error("the environment factory failed")]
     Factory {
-        /// The factory's error, with its source chain.
-        message: String,
+        /// The factory's error.
+        source: Box<dyn std::error::Error + Send + Sync>,
     },
     /// An [`crate::EpisodeHook`] failed; the episode was abandoned.
     #[error("episode hook failed at step {step} (0 = after the reset)")]

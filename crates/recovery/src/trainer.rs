@@ -1,5 +1,7 @@
 //! The training and evaluation loop, generic over [`SkillEnvironment`].
 
+use std::sync::Arc;
+
 use funnel_core::{
     Experience, FitReport, FunnelModel, QueryScratch, Skill, SkillEnvironment, StateLayout,
 };
@@ -361,7 +363,7 @@ impl Trainer {
         F: Fn() -> Result<E, E::Error> + Sync,
         O: Observer + ?Sized,
     {
-        let mut env = factory().map_err(|e| factory_error(&e))?;
+        let mut env = factory().map_err(factory_error)?;
         while self.next_step() != Step::Done {
             self.step(&mut env, factory, observer)?;
         }
@@ -565,9 +567,14 @@ impl Trainer {
         let episodes = (0..self.config.evaluation_episodes)
             .into_par_iter()
             .map_init(
-                || (factory(), self.library.clone(), QueryScratch::default()),
+                || {
+                    // A worker whose factory failed reports the one error for each of its
+                    // episodes.
+                    let env = factory().map_err(Arc::new);
+                    (env, self.library.clone(), QueryScratch::default())
+                },
                 |(env, library, scratch), e| {
-                    let env = env.as_mut().map_err(|err| factory_error(&*err))?;
+                    let env = env.as_mut().map_err(|err| factory_error(Arc::clone(err)))?;
                     let run = EvaluationRun {
                         model,
                         seed: self.config.seed,
@@ -776,9 +783,9 @@ where
     )
 }
 
-/// [`RecoveryError::Factory`] with the error's whole source chain.
-fn factory_error(e: &(dyn std::error::Error + 'static)) -> RecoveryError {
+/// [`RecoveryError::Factory`] with `e` as its source.
+fn factory_error(e: impl std::error::Error + Send + Sync + 'static) -> RecoveryError {
     RecoveryError::Factory {
-        message: funnel_core::error_chain(e),
+        source: Box::new(e),
     }
 }

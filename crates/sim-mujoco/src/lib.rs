@@ -13,7 +13,7 @@ mod walls;
 pub mod world;
 
 pub use config::{GripperParams, ImpedanceParams, Integrator, SimConfig, SimParams, SkillParams};
-pub use contact_probe::{ProbeParams, ProbeResult};
+pub use contact_probe::{ProbeError, ProbeParams, ProbeResult};
 pub use error::{ConfigError, Divergence, LoadError, SimError};
 pub use frame::TaskFrame;
 pub use reward::{DistanceUnit, TimeBudget, reward};

@@ -171,27 +171,27 @@ pub fn fig3_draw(
 /// The experiences of a trainer state (`state.ron` of a run) or of an experience log (`.csv`,
 /// or `.ron` holding a list of experiences).
 fn load_experiences(path: &Path) -> Result<Vec<Experience>, FigureError> {
-    let file = |message: String| FigureError::File {
-        path: path.to_path_buf(),
-        message,
-    };
-    let text = std::fs::read_to_string(path).map_err(|e| file(e.to_string()))?;
+    let text = std::fs::read_to_string(path).map_err(|e| read_error(path, e))?;
     let is_log = path.extension().is_some_and(|e| e == "csv") || text.trim_start().starts_with('[');
     if is_log {
         return crate::log::read_experiences(path)
             .map_err(|e| FigureError::Input(crate::error_chain(&e)));
     }
-    let trainer = recovery::Trainer::load(&text).map_err(|e| file(crate::error_chain(&e)))?;
+    let trainer = recovery::Trainer::load(&text).map_err(|e| read_error(path, e))?;
     Ok(trainer.experiences().to_vec())
 }
 
-fn read_model(path: &Path) -> Result<FunnelModel, FigureError> {
-    let file = |message: String| FigureError::File {
+/// [`FigureError::Read`] of the file at `path`.
+fn read_error(path: &Path, e: impl std::error::Error + Send + Sync + 'static) -> FigureError {
+    FigureError::Read {
         path: path.to_path_buf(),
-        message,
-    };
-    let text = std::fs::read_to_string(path).map_err(|e| file(e.to_string()))?;
-    FunnelModel::from_ron(&text).map_err(|e| file(e.to_string()))
+        source: Box::new(e),
+    }
+}
+
+fn read_model(path: &Path) -> Result<FunnelModel, FigureError> {
+    let text = std::fs::read_to_string(path).map_err(|e| read_error(path, e))?;
+    FunnelModel::from_ron(&text).map_err(|e| read_error(path, e))
 }
 
 fn check_seen(
@@ -258,10 +258,7 @@ pub fn fig3_results(dir: &Path, out: &Path) -> Result<Vec<PathBuf>, FigureError>
 /// `state.ron` and a model checkpoint: (run index, run folder).
 fn maze_runs(dir: &Path) -> Result<BTreeMap<String, (usize, PathBuf)>, FigureError> {
     let runs = dir.join(crate::layout::RUNS);
-    let entries = std::fs::read_dir(&runs).map_err(|e| FigureError::File {
-        path: runs.clone(),
-        message: e.to_string(),
-    })?;
+    let entries = std::fs::read_dir(&runs).map_err(|e| read_error(&runs, e))?;
     let mut chosen: BTreeMap<String, (usize, PathBuf)> = BTreeMap::new();
     for e in entries.filter_map(|e| e.ok()) {
         let name = e.file_name().to_string_lossy().into_owned();
@@ -324,12 +321,8 @@ fn fig3_of_run(
     let model_path = crate::layout::model_checkpoint(run, c);
     let state_path = run.join(crate::layout::STATE);
     let model = read_model(&model_path)?;
-    let file = |message: String| FigureError::File {
-        path: state_path.clone(),
-        message,
-    };
-    let text = std::fs::read_to_string(&state_path).map_err(|e| file(e.to_string()))?;
-    let trainer = recovery::Trainer::load(&text).map_err(|e| file(e.to_string()))?;
+    let text = std::fs::read_to_string(&state_path).map_err(|e| read_error(&state_path, e))?;
+    let trainer = recovery::Trainer::load(&text).map_err(|e| read_error(&state_path, e))?;
     check_seen(&model, &model_path, trainer.experiences(), &state_path)?;
     let title = format!(
         "Fig. 3: Maze ({robot}), run{k}, model of checkpoint {c} (after {} training \

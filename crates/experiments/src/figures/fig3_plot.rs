@@ -7,9 +7,9 @@ use plotters::coord::Shift;
 use plotters::element::DashedPathElement;
 use plotters::prelude::*;
 
-use super::Chart;
 use super::Wall;
 use super::fig3::{Ellipse, Fig3Data, contact_class_label};
+use super::{Chart, DrawError};
 
 fn class_color(class: u32) -> RGBColor {
     const PALETTE: [RGBColor; 8] = [
@@ -74,7 +74,7 @@ fn fig3_panel<DB: DrawingBackend>(
     title: &str,
     data: &Fig3Data,
     regions: bool,
-) -> Result<(), String>
+) -> Result<(), DrawError>
 where
     DB::ErrorType: 'static,
 {
@@ -93,7 +93,7 @@ where
         .border_style(BLACK)
         .label_font(("sans-serif", 13))
         .draw()
-        .map_err(|e| e.to_string())?;
+        .map_err(DrawError::from)?;
     Ok(())
 }
 
@@ -102,21 +102,21 @@ where
 fn titled_to_fit<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     title: &str,
-) -> Result<DrawingArea<DB, Shift>, String>
+) -> Result<DrawingArea<DB, Shift>, DrawError>
 where
     DB::ErrorType: 'static,
 {
     let chars = title.chars().count().max(1) as f64;
     let font = (f64::from(area.dim_in_pixel().0) / (0.58 * chars)).clamp(9.0, 15.0);
     area.titled(title, ("sans-serif", font))
-        .map_err(|e| e.to_string())
+        .map_err(DrawError::from)
 }
 
 /// The x-y chart of a Fig. 3 panel, with equal lengths of a cm in x and y, and its axes.
 fn fig3_chart<'a, DB: DrawingBackend>(
     area: &'a DrawingArea<DB, Shift>,
     data: &Fig3Data,
-) -> Result<Chart<'a, DB>, String>
+) -> Result<Chart<'a, DB>, DrawError>
 where
     DB::ErrorType: 'static,
 {
@@ -132,19 +132,22 @@ where
         .x_label_area_size(x_label)
         .y_label_area_size(y_label)
         .build_cartesian_2d(xr, yr)
-        .map_err(|e| e.to_string())?;
+        .map_err(DrawError::from)?;
     chart
         .configure_mesh()
         .x_desc("x (cm)")
         .y_desc("y (cm)")
         .light_line_style(WHITE.mix(0.0))
         .draw()
-        .map_err(|e| e.to_string())?;
+        .map_err(DrawError::from)?;
     Ok(chart)
 }
 
 /// The walls as filled rectangles, with a legend entry when there are any.
-fn draw_walls<DB: DrawingBackend>(chart: &mut Chart<'_, DB>, walls: &[Wall]) -> Result<(), String>
+fn draw_walls<DB: DrawingBackend>(
+    chart: &mut Chart<'_, DB>,
+    walls: &[Wall],
+) -> Result<(), DrawError>
 where
     DB::ErrorType: 'static,
 {
@@ -155,12 +158,12 @@ where
                 WALL_FILL.filled(),
             )
         }))
-        .map_err(|e| e.to_string())?;
+        .map_err(DrawError::from)?;
     if !walls.is_empty() {
         // An empty series for the legend entry.
         chart
             .draw_series(std::iter::empty::<Rectangle<(f64, f64)>>())
-            .map_err(|e| e.to_string())?
+            .map_err(DrawError::from)?
             .label("walls")
             .legend(|(x, y)| Rectangle::new([(x, y - 5), (x + 14, y + 5)], WALL_FILL.filled()));
     }
@@ -173,7 +176,7 @@ where
 fn draw_regions<DB: DrawingBackend>(
     chart: &mut Chart<'_, DB>,
     data: &Fig3Data,
-) -> Result<(), String>
+) -> Result<(), DrawError>
 where
     DB::ErrorType: 'static,
 {
@@ -183,7 +186,7 @@ where
                 .iter()
                 .map(|&(x, y, _)| Circle::new((x, y), 2, GREY.filled())),
         )
-        .map_err(|e| e.to_string())?;
+        .map_err(DrawError::from)?;
     for e in &data.ellipses {
         draw_ellipse(chart, e)?;
     }
@@ -193,7 +196,7 @@ where
                 .iter()
                 .map(|e| Cross::new(e.centre, 3, ellipse_color(e).stroke_width(1))),
         )
-        .map_err(|e| e.to_string())?;
+        .map_err(DrawError::from)?;
     region_legend(chart, &data.ellipses)
 }
 
@@ -204,7 +207,7 @@ fn ellipse_color(e: &Ellipse) -> RGBColor {
 
 /// One region's outline: solid and 2 px for a region of Algorithm 1, dashed and 1 px for a
 /// novelty region.
-fn draw_ellipse<DB: DrawingBackend>(chart: &mut Chart<'_, DB>, e: &Ellipse) -> Result<(), String>
+fn draw_ellipse<DB: DrawingBackend>(chart: &mut Chart<'_, DB>, e: &Ellipse) -> Result<(), DrawError>
 where
     DB::ErrorType: 'static,
 {
@@ -217,11 +220,11 @@ where
                 3,
                 style,
             )))
-            .map_err(|e| e.to_string())?;
+            .map_err(DrawError::from)?;
     } else {
         chart
             .draw_series(std::iter::once(PathElement::new(e.outline.clone(), style)))
-            .map_err(|e| e.to_string())?;
+            .map_err(DrawError::from)?;
     }
     Ok(())
 }
@@ -231,7 +234,7 @@ where
 fn region_legend<DB: DrawingBackend>(
     chart: &mut Chart<'_, DB>,
     ellipses: &[Ellipse],
-) -> Result<(), String>
+) -> Result<(), DrawError>
 where
     DB::ErrorType: 'static,
 {
@@ -239,13 +242,13 @@ where
     let novel = ellipses.len() - clustered;
     chart
         .draw_series(std::iter::empty::<PathElement<(f64, f64)>>())
-        .map_err(|e| e.to_string())?
+        .map_err(DrawError::from)?
         .label(format!("Algorithm 1 region ({clustered})"))
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], BLACK.stroke_width(2)));
     if novel > 0 {
         chart
             .draw_series(std::iter::empty::<PathElement<(f64, f64)>>())
-            .map_err(|e| e.to_string())?
+            .map_err(DrawError::from)?
             .label(format!("novelty region ({novel})"))
             .legend(|(x, y)| {
                 DashedPathElement::new(vec![(x, y), (x + 16, y)], 4, 3, BLACK.stroke_width(1))
@@ -259,7 +262,7 @@ where
 fn draw_poses_by_class<DB: DrawingBackend>(
     chart: &mut Chart<'_, DB>,
     points: &[(f64, f64, u32)],
-) -> Result<(), String>
+) -> Result<(), DrawError>
 where
     DB::ErrorType: 'static,
 {
@@ -276,7 +279,7 @@ where
                     .filter(|p| p.2 == class)
                     .map(|&(x, y, _)| Circle::new((x, y), 3, c.filled())),
             )
-            .map_err(|e| e.to_string())?
+            .map_err(DrawError::from)?
             .label(format!("{} ({n})", contact_class_label(class)))
             .legend(move |(x, y)| Circle::new((x + 7, y), 4, c.filled()));
     }
@@ -288,13 +291,13 @@ where
 pub(super) fn draw_fig3<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     data: &Fig3Data,
-) -> Result<(), String>
+) -> Result<(), DrawError>
 where
     DB::ErrorType: 'static,
 {
     let root = root
         .titled(&data.title, ("sans-serif", 17))
-        .map_err(|e| e.to_string())?;
+        .map_err(DrawError::from)?;
     let areas = root.split_evenly((1, 2));
     let right = if data.with_modes {
         "regions (2-sigma in x-y), coloured by the contact class of the mean"

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use super::{BLUE, FigureError, GREEN, RED, Series, panel};
+use super::{BLUE, DrawError, FigureError, GREEN, RED, Series, panel};
 use crate::report::{Row, mean_sd, parse_summary};
 
 /// The rows of `summary.csv` by `TASK_ROBOT`.
@@ -71,7 +71,7 @@ fn draw_fig5<DB: DrawingBackend>(
     key: &str,
     rows: &[Row],
     present: &[&str],
-) -> Result<(), String>
+) -> Result<(), DrawError>
 where
     DB::ErrorType: 'static,
 {

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use super::{BLUE, FigureError, GREEN, RED, Series, panel};
+use super::{BLUE, DrawError, FigureError, GREEN, RED, Series, panel};
 
 /// An evaluation episode from a run's `episodes.csv`.
 struct Ep {
@@ -65,7 +65,7 @@ fn draw_fig6<DB: DrawingBackend>(
     key: &str,
     eps: &[Ep],
     limit: f64,
-) -> Result<(), String>
+) -> Result<(), DrawError>
 where
     DB::ErrorType: 'static,
 {

@@ -26,15 +26,26 @@ pub enum FigureError {
         /// What is wrong with it.
         message: String,
     },
+    /// A file could not be read or parsed.
+    #[error("{path}")]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
     /// Drawing failed (e.g. no usable font for the labels).
-    #[error("drawing {path}: {message}")]
+    #[error("drawing {path}")]
     Draw {
         /// The figure.
         path: PathBuf,
-        /// The backend's message.
-        message: String,
+        /// The backend's error.
+        source: DrawError,
     },
 }
+
+/// The error of a drawing step: the backend's error, whichever backend drew.
+pub type DrawError = Box<dyn std::error::Error + Send + Sync>;
 
 const RED: RGBColor = RGBColor(214, 39, 40);
 const GREEN: RGBColor = RGBColor(44, 160, 44);
@@ -61,7 +72,7 @@ fn panel<DB: DrawingBackend>(
     y_label: &str,
     series: &[Series],
     legend: SeriesLabelPosition,
-) -> Result<(), String>
+) -> Result<(), DrawError>
 where
     DB::ErrorType: 'static,
 {
@@ -71,14 +82,14 @@ where
         .x_label_area_size(36)
         .y_label_area_size(48)
         .build_cartesian_2d(0.0..x_max.max(1.0), 0.0..1.02)
-        .map_err(|e| e.to_string())?;
+        .map_err(DrawError::from)?;
     chart
         .configure_mesh()
         .x_desc(x_label)
         .y_desc(y_label)
         .light_line_style(WHITE.mix(0.0))
         .draw()
-        .map_err(|e| e.to_string())?;
+        .map_err(DrawError::from)?;
     for s in series {
         draw_series(&mut chart, s)?;
     }
@@ -88,7 +99,7 @@ where
         .background_style(WHITE.mix(0.8))
         .border_style(BLACK)
         .draw()
-        .map_err(|e| e.to_string())?;
+        .map_err(DrawError::from)?;
     Ok(())
 }
 
@@ -109,7 +120,7 @@ fn sd_band(points: &[(f64, f64, f64)]) -> Vec<(f64, f64)> {
 
 /// One series of a panel: its band, its line (with a legend entry) and, if asked, a marker
 /// at every point.
-fn draw_series<DB: DrawingBackend>(chart: &mut Chart<'_, DB>, s: &Series) -> Result<(), String>
+fn draw_series<DB: DrawingBackend>(chart: &mut Chart<'_, DB>, s: &Series) -> Result<(), DrawError>
 where
     DB::ErrorType: 'static,
 {
@@ -119,13 +130,13 @@ where
             sd_band(&s.points),
             color.mix(0.15),
         )))
-        .map_err(|e| e.to_string())?;
+        .map_err(DrawError::from)?;
     chart
         .draw_series(LineSeries::new(
             s.points.iter().map(|&(x, m, _)| (x, m)),
             color.stroke_width(2),
         ))
-        .map_err(|e| e.to_string())?
+        .map_err(DrawError::from)?
         .label(s.label)
         .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], color.stroke_width(2)));
     if s.markers {
@@ -135,7 +146,7 @@ where
                     .iter()
                     .map(|&(x, m, _)| Circle::new((x, m), 3, color.filled())),
             )
-            .map_err(|e| e.to_string())?;
+            .map_err(DrawError::from)?;
     }
     Ok(())
 }
@@ -146,21 +157,23 @@ macro_rules! png_and_svg {
         let stem: &std::path::Path = $stem;
         let png = stem.with_extension("png");
         let svg = stem.with_extension("svg");
-        let err = |path: &std::path::Path, message: String| $crate::figures::FigureError::Draw {
-            path: path.to_path_buf(),
-            message,
+        let err = |path: &std::path::Path, source: $crate::figures::DrawError| {
+            $crate::figures::FigureError::Draw {
+                path: path.to_path_buf(),
+                source,
+            }
         };
         {
             let root = BitMapBackend::new(&png, $size).into_drawing_area();
-            root.fill(&WHITE).map_err(|e| err(&png, e.to_string()))?;
+            root.fill(&WHITE).map_err(|e| err(&png, e.into()))?;
             $draw(&root, $($arg),*).map_err(|m| err(&png, m))?;
-            root.present().map_err(|e| err(&png, e.to_string()))?;
+            root.present().map_err(|e| err(&png, e.into()))?;
         }
         {
             let root = SVGBackend::new(&svg, $size).into_drawing_area();
-            root.fill(&WHITE).map_err(|e| err(&svg, e.to_string()))?;
+            root.fill(&WHITE).map_err(|e| err(&svg, e.into()))?;
             $draw(&root, $($arg),*).map_err(|m| err(&svg, m))?;
-            root.present().map_err(|e| err(&svg, e.to_string()))?;
+            root.present().map_err(|e| err(&svg, e.into()))?;
         }
         vec![png, svg]
     }};

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use super::{BLUE, Chart, FigureError};
+use super::{BLUE, Chart, DrawError, FigureError};
 use crate::protocol::Experiment;
 use crate::sweep::{finals, label, paired};
 
@@ -35,7 +35,7 @@ fn draw<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     title: &str,
     points: &[Point],
-) -> Result<(), String>
+) -> Result<(), DrawError>
 where
     DB::ErrorType: 'static,
 {
@@ -51,14 +51,14 @@ where
         .x_label_area_size(40)
         .y_label_area_size(56)
         .build_cartesian_2d(-0.5..(n as f64 - 0.5), -reach..reach)
-        .map_err(|e| e.to_string())?;
+        .map_err(DrawError::from)?;
     draw_axes(&mut chart, points)?;
     chart
         .draw_series(std::iter::once(PathElement::new(
             vec![(-0.5, 0.0), (n as f64 - 0.5, 0.0)],
             BLACK.stroke_width(1),
         )))
-        .map_err(|e| e.to_string())?;
+        .map_err(DrawError::from)?;
     draw_error_bars(&mut chart, points)?;
     chart
         .draw_series(
@@ -67,12 +67,15 @@ where
                 .enumerate()
                 .map(|(i, (_, m, _))| Circle::new((i as f64, *m), 4, BLUE.filled())),
         )
-        .map_err(|e| e.to_string())?;
+        .map_err(DrawError::from)?;
     Ok(())
 }
 
 /// The axes, each setting's label under its whole-number x position.
-fn draw_axes<DB: DrawingBackend>(chart: &mut Chart<'_, DB>, points: &[Point]) -> Result<(), String>
+fn draw_axes<DB: DrawingBackend>(
+    chart: &mut Chart<'_, DB>,
+    points: &[Point],
+) -> Result<(), DrawError>
 where
     DB::ErrorType: 'static,
 {
@@ -92,14 +95,14 @@ where
         .y_desc("with − without contact modes (points)")
         .light_line_style(WHITE.mix(0.0))
         .draw()
-        .map_err(|e| e.to_string())
+        .map_err(DrawError::from)
 }
 
 /// Error bars: a vertical line with caps 0.1 wide, from -2 to +2 standard errors.
 fn draw_error_bars<DB: DrawingBackend>(
     chart: &mut Chart<'_, DB>,
     points: &[Point],
-) -> Result<(), String>
+) -> Result<(), DrawError>
 where
     DB::ErrorType: 'static,
 {
@@ -117,7 +120,7 @@ where
                     .into_iter()
                     .map(|l| PathElement::new(l, BLUE.stroke_width(2))),
             )
-            .map_err(|e| e.to_string())?;
+            .map_err(DrawError::from)?;
     }
     Ok(())
 }
