@@ -4,12 +4,13 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
-use experiments::command::{BoxError, check_threads, load_task, read, read_ron, warn_far_goals};
+use experiments::command::{self, BoxError, CalibrateRequest, EvaluateRequest};
 use experiments::filmstrip::FilmstripRequest;
+use experiments::replay::EvaluateOptions;
 use experiments::run::RunOptions;
 use experiments::task::RobotKind;
-use experiments::{calibrate, filmstrip, inspect, log, pictures, run as grid};
-use funnel_core::{FunnelConfig, FunnelModel, FunnelParams, GreedyCap, GreedyPrior};
+use experiments::{filmstrip, pictures, run as grid};
+use funnel_core::{GreedyCap, GreedyPrior};
 
 #[derive(Parser)]
 #[command(
@@ -162,18 +163,6 @@ struct RunArgs {
     /// Worker threads (0: one per core). Results do not depend on it.
     #[arg(long, default_value_t = 0)]
     threads: usize,
-}
-
-fn load_config(path: Option<&PathBuf>, no_modes: bool) -> Result<FunnelConfig, BoxError> {
-    let mut params = match path {
-        Some(p) => read_ron::<FunnelParams>(p)?,
-        None => FunnelParams::default(),
-    };
-    if no_modes {
-        params.use_contact_modes = false;
-    }
-    let where_ = path.map_or("command line".to_string(), |p| p.display().to_string());
-    params.check().map_err(|e| format!("{where_}: {e}").into())
 }
 
 /// `--greedy-prior`'s values.
@@ -388,9 +377,9 @@ fn run(cli: Cli) -> Result<(), BoxError> {
             out,
             config,
             no_contact_modes,
-        } => fit(&experiences, &out, config.as_ref(), no_contact_modes),
-        Command::Calibrate(args) => calibrate_cmd(args),
-        Command::Evaluate(args) => evaluate(args),
+        } => command::fit(&experiences, &out, config.as_deref(), no_contact_modes),
+        Command::Calibrate(args) => command::calibrate(args.into()),
+        Command::Evaluate(args) => command::evaluate(args.try_into()?),
         Command::Pictures { task, out } => pictures::pictures(&task, &out),
         Command::Filmstrip(args) => filmstrip::filmstrip(args.into()),
         Command::Figures { dir } => grid::draw_figures(&dir),
@@ -408,106 +397,51 @@ fn run(cli: Cli) -> Result<(), BoxError> {
             model,
             dot,
             experiences,
-        } => inspect_model(&model, dot, experiences.as_deref()),
+        } => command::inspect(&model, dot, experiences.as_deref()),
     }
 }
 
-/// `experiments fit`.
-fn fit(
-    experiences: &std::path::Path,
-    out: &std::path::Path,
-    config: Option<&PathBuf>,
-    no_contact_modes: bool,
-) -> Result<(), BoxError> {
-    let config = load_config(config, no_contact_modes)?;
-    let data = log::read_experiences(experiences)?;
-    let (model, report) = FunnelModel::fit(&data, &config)?;
-    log::write_atomic(out, &model.to_ron()?)?;
-    println!(
-        "{} experiences -> {} regions ({} novel), {} funnels; Q {} after {} sweeps; wrote {}",
-        data.len(),
-        report.regions,
-        report.novel_regions,
-        report.funnels,
-        if report.q_fit.converged {
-            "converged"
-        } else {
-            "did NOT converge"
-        },
-        report.q_fit.sweeps,
-        out.display()
-    );
-    Ok(())
+impl From<CalibrateArgs> for CalibrateRequest {
+    fn from(a: CalibrateArgs) -> Self {
+        Self {
+            task: a.task,
+            robot: a.robot,
+            episodes: a.episodes,
+            seed: a.seed,
+            threads: a.threads,
+            dump: a.dump,
+            contacts: a.contacts,
+        }
+    }
 }
 
-/// `experiments calibrate`.
-fn calibrate_cmd(a: CalibrateArgs) -> Result<(), BoxError> {
-    if a.episodes == 0 {
-        return Err("--episodes 0: calibrate at least one episode".into());
-    }
-    check_threads(a.threads)?;
-    let task = load_task(&a.task)?;
-    warn_far_goals(std::slice::from_ref(&task), a.robot)?;
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(a.threads)
-        .build()?;
-    let outcomes =
-        pool.install(|| calibrate::calibrate_task(&task, a.robot, a.episodes, a.seed))?;
-    if let Some(path) = a.dump {
-        log::write_atomic(&path, &calibrate::steps_csv(&outcomes))?;
-    }
-    print!("{}", calibrate::report(&task, a.robot.name(), &outcomes));
-    if a.contacts {
-        print!("{}", calibrate::contact_analysis(&task, &outcomes));
-    }
-    Ok(())
-}
+impl TryFrom<EvaluateArgs> for EvaluateRequest {
+    type Error = BoxError;
 
-/// `experiments evaluate`.
-fn evaluate(a: EvaluateArgs) -> Result<(), BoxError> {
-    let opts = experiments::replay::EvaluateOptions {
-        checkpoint: a.checkpoint,
-        first_episode: a.first_episode,
-        episodes: a.episodes,
-        greedy_repeat_limit: a
-            .greedy_repeat_limit
-            .as_deref()
-            .map(parse_repeat_limit)
-            .transpose()?,
-        paper_greedy: a.paper_greedy,
-        greedy_prior_count: a.greedy_prior_count,
-        greedy_prior: a.greedy_prior.map(GreedyPrior::from),
-        greedy_cap: a.greedy_cap.map(GreedyCap::from),
-        task: a.task,
-    };
-    check_threads(a.threads)?;
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(a.threads)
-        .build()?;
-    let evals = pool.install(|| experiments::replay::evaluate_folder(&a.dir, &opts))?;
-    log::write_atomic(&a.out, &experiments::replay::evaluations_csv(&evals))?;
-    if let Some(path) = a.states {
-        log::write_atomic(&path, &experiments::replay::states_csv(&evals))?;
+    fn try_from(a: EvaluateArgs) -> Result<Self, BoxError> {
+        let options = EvaluateOptions {
+            checkpoint: a.checkpoint,
+            first_episode: a.first_episode,
+            episodes: a.episodes,
+            greedy_repeat_limit: a
+                .greedy_repeat_limit
+                .as_deref()
+                .map(parse_repeat_limit)
+                .transpose()?,
+            paper_greedy: a.paper_greedy,
+            greedy_prior_count: a.greedy_prior_count,
+            greedy_prior: a.greedy_prior.map(GreedyPrior::from),
+            greedy_cap: a.greedy_cap.map(GreedyCap::from),
+            task: a.task,
+        };
+        Ok(Self {
+            dir: a.dir,
+            options,
+            out: a.out,
+            states: a.states,
+            threads: a.threads,
+        })
     }
-    print!("{}", experiments::replay::evaluations_summary(&evals));
-    Ok(())
-}
-
-/// `experiments inspect`: a model's text summary, or Graphviz DOT.
-fn inspect_model(
-    model: &std::path::Path,
-    dot: bool,
-    experiences: Option<&std::path::Path>,
-) -> Result<(), BoxError> {
-    let text = read(model)?;
-    let m = FunnelModel::from_ron(&text).map_err(|e| format!("{}: {e}", model.display()))?;
-    if dot {
-        let exps = experiences.map(log::read_experiences).transpose()?;
-        print!("{}", inspect::dot(&m, exps.as_deref())?);
-    } else {
-        print!("{}", inspect::summary(&m));
-    }
-    Ok(())
 }
 
 /// Where MuJoCo's log file goes: `OUT/MUJOCO_LOG.TXT` for the commands that write a results

@@ -266,6 +266,25 @@ fn fit_then_inspect_from_the_command_line() {
         .unwrap();
     failed(out, &["bad.ron", "gamma"]);
     assert_eq!(std::fs::read_to_string(&model_path).unwrap(), before);
+    // A config that still gives a trainer parameter that moved out of the funnel
+    // parameters says where it is now, as `run --config` does.
+    for field in recovery::MOVED_FROM_FUNNEL {
+        std::fs::write(&cfg, format!("(gamma: 0.9, {field}: 0.2)")).unwrap();
+        let out = bin()
+            .args(["fit", "--experiences"])
+            .arg(&log_path)
+            .arg("--out")
+            .arg(&model_path)
+            .arg("--config")
+            .arg(&cfg)
+            .output()
+            .unwrap();
+        failed(
+            out,
+            &["bad.ron", &format!("`funnel.{field}`"), "at the top level"],
+        );
+        assert_eq!(std::fs::read_to_string(&model_path).unwrap(), before);
+    }
 
     // A corrupt model file gives its position.
     let broken = d.join("broken.ron");

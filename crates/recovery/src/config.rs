@@ -147,8 +147,13 @@ funnel_core::builder_setters! { TrainerParams {
 /// The fields older builds kept in [`TrainerParams::funnel`] (as `FunnelParams` fields).
 pub const MOVED_FROM_FUNNEL: &[&str] = &["successor_threshold", "p_gen"];
 
-/// Reads [`TrainerParams::funnel`], refusing the fields that moved out of it.
-fn funnel_without_moved<'de, D: Deserializer<'de>>(d: D) -> Result<FunnelParams, D::Error> {
+/// Reads [`FunnelParams`] as a person writes them ([`TrainerParams::funnel`], or a funnel
+/// configuration file on its own), refusing the fields of [`MOVED_FROM_FUNNEL`] with
+/// [`moved_message`]. For `#[serde(deserialize_with = ...)]`.
+///
+/// # Errors
+/// The deserialiser's errors, and a custom error naming the new place of a moved field.
+pub fn funnel_without_moved<'de, D: Deserializer<'de>>(d: D) -> Result<FunnelParams, D::Error> {
     let (funnel, moved) = take_fields(d, "", Within::Top, MOVED_FROM_FUNNEL)?;
     match moved.first() {
         None => Ok(funnel),

@@ -13,7 +13,7 @@ mod trainer;
 
 pub use config::{
     EvaluationPolicy, MOVED_FROM_FUNNEL, TrainerConfig, TrainerParams, TrainingSelection,
-    moved_message,
+    funnel_without_moved, moved_message,
 };
 pub use episode::{EpisodeEnd, EpisodeHook, EpisodeRecord, HookError, run_demonstration};
 pub use error::RecoveryError;
