@@ -7,6 +7,8 @@
 //! `3`, `0.5`, `true`, `BatchAverage`, `None`, `Some(0.5)`. Every path and value is checked
 //! against the real parameter types before anything runs.
 
+use std::fmt::Write;
+
 use recovery::TrainerParams;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
@@ -400,11 +402,32 @@ pub fn label(setting: &Setting) -> String {
 /// (mean ± standard error over runs, %), the paired contact-mode effect, and the paired
 /// difference of each setting from the default one.
 pub fn report(exp: &crate::protocol::Experiment, summary: &str) -> Result<String, String> {
-    use std::fmt::Write;
     let settings = exp.settings();
     let finals = finals(&settings, summary)?;
     let default = default_setting(exp);
-    let pct = |m: f64, se: f64| format!("{:+.1} ± {:.1}", 100.0 * m, 100.0 * se);
+    let mut s = report_intro(exp, &settings, default);
+    let conds: Vec<&str> = exp.conditions.iter().map(|c| c.name()).collect();
+    for task in &exp.tasks {
+        let _ = writeln!(s, "## {task}\n");
+        let _ = writeln!(s, "{}", table_head(&conds));
+        for (i, set) in settings.iter().enumerate() {
+            let _ = writeln!(
+                s,
+                "{}",
+                setting_row(&finals, task, (i, set), &conds, default)
+            );
+        }
+        s.push('\n');
+    }
+    Ok(s)
+}
+
+/// The title and the paragraph of a sweep's report.
+fn report_intro(
+    exp: &crate::protocol::Experiment,
+    settings: &[Setting],
+    default: Option<usize>,
+) -> String {
     let mut s = String::from("# Sweep: final success and paired differences\n\n");
     let _ = writeln!(
         s,
@@ -420,67 +443,74 @@ pub fn report(exp: &crate::protocol::Experiment, summary: &str) -> Result<String
             label(&settings[d])
         ))
     );
-    let conds: Vec<&str> = exp.conditions.iter().map(|c| c.name()).collect();
-    for task in &exp.tasks {
-        let _ = writeln!(s, "## {task}\n");
-        let mut head = String::from("| setting |");
-        for c in &conds {
-            let _ = write!(head, " {c} |");
-        }
-        if conds.len() == 2 {
-            head.push_str(" contact-mode effect (points) |");
-        }
-        for c in &conds {
-            let _ = write!(head, " {c} − default (points) |");
-        }
-        let _ = writeln!(
-            s,
-            "{head}\n|{}",
-            "---|".repeat(1 + 2 * conds.len() + usize::from(conds.len() == 2))
-        );
-        for (i, set) in settings.iter().enumerate() {
-            let get = |c: &str| finals.get(&(task.clone(), i, c.to_string()));
-            let mut row = format!("| set{i}: {} |", label(set));
-            for c in &conds {
-                let cell = get(c).map_or("-".into(), |f| {
-                    let v: Vec<f64> = f.values().copied().collect();
-                    let (m, sd) = crate::report::mean_sd(&v);
-                    format!(
-                        "{:.1} ± {:.1} (n {})",
-                        100.0 * m,
-                        100.0 * sd / (v.len() as f64).sqrt(),
-                        v.len()
-                    )
-                });
-                let _ = write!(row, " {cell} |");
-            }
-            if conds.len() == 2 {
-                let e = match (get(conds[0]), get(conds[1])) {
-                    (Some(a), Some(b)) => {
-                        let (m, se, n) = paired(a, b);
-                        format!("{} (n {n})", pct(m, se))
-                    }
-                    _ => "-".into(),
-                };
-                let _ = write!(row, " {e} |");
-            }
-            for c in &conds {
-                let d = match (default, get(c)) {
-                    (Some(d), Some(a)) if d != i => finals
-                        .get(&(task.clone(), d, c.to_string()))
-                        .map_or("-".into(), |b| {
-                            let (m, se, n) = paired(a, b);
-                            format!("{} (n {n})", pct(m, se))
-                        }),
-                    _ => "-".into(),
-                };
-                let _ = write!(row, " {d} |");
-            }
-            let _ = writeln!(s, "{row}");
-        }
-        s.push('\n');
+    s
+}
+
+/// The header of a task's table (with its separator line) for the conditions `conds`.
+fn table_head(conds: &[&str]) -> String {
+    let mut head = String::from("| setting |");
+    for c in conds {
+        let _ = write!(head, " {c} |");
     }
-    Ok(s)
+    if conds.len() == 2 {
+        head.push_str(" contact-mode effect (points) |");
+    }
+    for c in conds {
+        let _ = write!(head, " {c} − default (points) |");
+    }
+    format!(
+        "{head}\n|{}",
+        "---|".repeat(1 + 2 * conds.len() + usize::from(conds.len() == 2))
+    )
+}
+
+/// The row of setting `i` (`set`) in `task`'s table: each condition's final success, the
+/// contact-mode effect (with two conditions) and each condition's difference from the
+/// `default` setting.
+fn setting_row(
+    finals: &Finals,
+    task: &str,
+    (i, set): (usize, &Setting),
+    conds: &[&str],
+    default: Option<usize>,
+) -> String {
+    let pct = |m: f64, se: f64| format!("{:+.1} ± {:.1}", 100.0 * m, 100.0 * se);
+    let get = |i: usize, c: &str| finals.get(&(task.to_string(), i, c.to_string()));
+    let mut row = format!("| set{i}: {} |", label(set));
+    for c in conds {
+        let cell = get(i, c).map_or("-".into(), |f| {
+            let v: Vec<f64> = f.values().copied().collect();
+            let (m, sd) = crate::report::mean_sd(&v);
+            format!(
+                "{:.1} ± {:.1} (n {})",
+                100.0 * m,
+                100.0 * sd / (v.len() as f64).sqrt(),
+                v.len()
+            )
+        });
+        let _ = write!(row, " {cell} |");
+    }
+    if conds.len() == 2 {
+        let e = match (get(i, conds[0]), get(i, conds[1])) {
+            (Some(a), Some(b)) => {
+                let (m, se, n) = paired(a, b);
+                format!("{} (n {n})", pct(m, se))
+            }
+            _ => "-".into(),
+        };
+        let _ = write!(row, " {e} |");
+    }
+    for c in conds {
+        let d = match (default, get(i, c)) {
+            (Some(d), Some(a)) if d != i => get(d, c).map_or("-".into(), |b| {
+                let (m, se, n) = paired(a, b);
+                format!("{} (n {n})", pct(m, se))
+            }),
+            _ => "-".into(),
+        };
+        let _ = write!(row, " {d} |");
+    }
+    row
 }
 
 #[cfg(test)]

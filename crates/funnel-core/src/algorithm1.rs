@@ -95,15 +95,18 @@ pub fn algorithm1(
     config: &FunnelConfig,
 ) -> Result<Algorithm1, FunnelError> {
     let with_mode = config.use_contact_modes;
-    let z = FeatureRows::of_experiences(experiences, false, with_mode);
-    let zn = FeatureRows::of_experiences(experiences, true, with_mode);
-    let dist = StateDistance::new(layout, config.mode_distance_weight);
-    let reg = regulariser(
-        layout,
-        with_mode,
-        config.cov_floor_pose,
-        config.cov_floor_mode,
-    );
+    let setup = Setup {
+        z: FeatureRows::of_experiences(experiences, false, with_mode),
+        zn: FeatureRows::of_experiences(experiences, true, with_mode),
+        dist: StateDistance::new(layout, config.mode_distance_weight),
+        reg: regulariser(
+            layout,
+            with_mode,
+            config.cov_floor_pose,
+            config.cov_floor_mode,
+        ),
+        config,
+    };
     let mut skills: Vec<SkillId> = experiences.iter().map(|e| e.skill).collect();
     skills.sort_unstable();
     skills.dedup();
@@ -114,48 +117,104 @@ pub fn algorithm1(
         let idx: Vec<usize> = (0..experiences.len())
             .filter(|&t| experiences[t].skill == a)
             .collect();
-        let out = cluster_rows(&zn, &idx, dist, config.eps_s, config.min_samples)?;
-        report.noise_next += out.noise().len();
-        let mut skill_clusters: Vec<Vec<usize>> = Vec::new();
-        for members in out.members() {
-            let psi: Vec<usize> = members.iter().map(|&i| idx[i]).collect();
-            let inp = cluster_rows(&z, &psi, dist, config.eps_s, config.min_samples)?;
-            report.noise_input += inp.noise().len();
-            for m in inp.members() {
-                skill_clusters.push(m.iter().map(|&i| psi[i]).collect());
-            }
-        }
-        let before = skill_clusters.len();
-        let gaussians = skill_clusters
-            .iter()
-            .map(|m| fit_members(&z, m, &reg))
-            .collect::<Result<Vec<_>, _>>()?;
-        let refs: Vec<&Gaussian> = gaussians.iter().collect();
-        let groups = merge_groups(&refs, config.eps_phi);
-        let after = groups.len();
-        for g in groups {
-            let mut members: Vec<usize> = g
-                .iter()
-                .flat_map(|&k| skill_clusters[k].iter().copied())
-                .collect();
-            members.sort_unstable();
-            let gaussian = if g.len() == 1 {
-                gaussians[g[0]].clone()
-            } else {
-                fit_members(&z, &members, &reg)?
-            };
-            clusters.push(SkillCluster {
-                skill: a,
-                members,
-                gaussian,
-            });
-        }
-        report.per_skill.push((a, out.n_clusters, before, after));
+        cluster_skill(&setup, a, &idx, &mut clusters, &mut report)?;
     }
+    let (regions, funnels) = cross_skill_merge(&setup, &clusters)?;
+    report.regions = regions.len();
+    Ok(Algorithm1 {
+        regions,
+        funnels,
+        report,
+    })
+}
 
-    // Cross-skill merge.
+/// What every step of Algorithm 1 reads.
+struct Setup<'a> {
+    /// Feature rows of the input states `z`.
+    z: FeatureRows,
+    /// Feature rows of the next states `z'`.
+    zn: FeatureRows,
+    /// `D_z`.
+    dist: StateDistance,
+    /// The covariance floor of every fitted Gaussian.
+    reg: Vec<f64>,
+    /// The model's configuration.
+    config: &'a FunnelConfig,
+}
+
+/// Lines 5-12 for skill `a`, whose experiences are `idx`: its output clusters (line 5), the
+/// input clusters within each (lines 6-9), merged (line 11) and pushed onto `clusters`
+/// (line 12).
+fn cluster_skill(
+    s: &Setup<'_>,
+    a: SkillId,
+    idx: &[usize],
+    clusters: &mut Vec<SkillCluster>,
+    report: &mut ClusterReport,
+) -> Result<(), FunnelError> {
+    let (eps, min_samples) = (s.config.eps_s, s.config.min_samples);
+    let out = cluster_rows(&s.zn, idx, s.dist, eps, min_samples)?;
+    report.noise_next += out.noise().len();
+    let mut skill_clusters: Vec<Vec<usize>> = Vec::new();
+    for members in out.members() {
+        let psi: Vec<usize> = members.iter().map(|&i| idx[i]).collect();
+        let inp = cluster_rows(&s.z, &psi, s.dist, eps, min_samples)?;
+        report.noise_input += inp.noise().len();
+        for m in inp.members() {
+            skill_clusters.push(m.iter().map(|&i| psi[i]).collect());
+        }
+    }
+    let before = skill_clusters.len();
+    let after = merge_skill_clusters(s, a, &skill_clusters, clusters)?;
+    report.per_skill.push((a, out.n_clusters, before, after));
+    Ok(())
+}
+
+/// Line 11: merges the input clusters `skill_clusters` of skill `a` whose Gaussians are
+/// within `eps_phi`, refitting a merged group from its combined members, and pushes them
+/// onto `clusters`. Returns how many there are after the merge.
+fn merge_skill_clusters(
+    s: &Setup<'_>,
+    a: SkillId,
+    skill_clusters: &[Vec<usize>],
+    clusters: &mut Vec<SkillCluster>,
+) -> Result<usize, FunnelError> {
+    let gaussians = skill_clusters
+        .iter()
+        .map(|m| fit_members(&s.z, m, &s.reg))
+        .collect::<Result<Vec<_>, _>>()?;
+    let refs: Vec<&Gaussian> = gaussians.iter().collect();
+    let groups = merge_groups(&refs, s.config.eps_phi);
+    let after = groups.len();
+    for g in groups {
+        let mut members: Vec<usize> = g
+            .iter()
+            .flat_map(|&k| skill_clusters[k].iter().copied())
+            .collect();
+        members.sort_unstable();
+        let gaussian = if g.len() == 1 {
+            gaussians[g[0]].clone()
+        } else {
+            fit_members(&s.z, &members, &s.reg)?
+        };
+        clusters.push(SkillCluster {
+            skill: a,
+            members,
+            gaussian,
+        });
+    }
+    Ok(after)
+}
+
+/// Regions and funnels as (region, skill) pairs, sorted, without repeats.
+type Merged = (Vec<(Gaussian, Vec<usize>)>, Vec<(usize, SkillId)>);
+
+/// The cross-skill merge: the input clusters of all skills whose Gaussians are within
+/// `eps_phi` become one region, refitted from the combined samples; each skill of a merged
+/// cluster gets a funnel from that region.
+fn cross_skill_merge(s: &Setup<'_>, clusters: &[SkillCluster]) -> Result<Merged, FunnelError> {
     let refs: Vec<&Gaussian> = clusters.iter().map(|c| &c.gaussian).collect();
-    let groups = merge_groups(&refs, config.eps_phi);
+    let groups = merge_groups(&refs, s.config.eps_phi);
     let mut regions = Vec::with_capacity(groups.len());
     let mut funnels = Vec::new();
     for (r, g) in groups.iter().enumerate() {
@@ -167,7 +226,7 @@ pub fn algorithm1(
         let gaussian = if g.len() == 1 {
             clusters[g[0]].gaussian.clone()
         } else {
-            fit_members(&z, &members, &reg)?
+            fit_members(&s.z, &members, &s.reg)?
         };
         for &k in g {
             funnels.push((r, clusters[k].skill));
@@ -176,10 +235,5 @@ pub fn algorithm1(
     }
     funnels.sort_unstable();
     funnels.dedup();
-    report.regions = regions.len();
-    Ok(Algorithm1 {
-        regions,
-        funnels,
-        report,
-    })
+    Ok((regions, funnels))
 }

@@ -8,12 +8,12 @@
 //! Options: `--seeds N` (20), `--exploration N` (50), `--training N` (100), `--eval M` (100),
 //! `--every K` (25), `--only PREFIX` (run the conditions whose name starts with it, besides the default), `--verbose` (one line per seed).
 
-use funnel_core::{FunnelParams, GreedyCap, GreedyPrior, QUpdate, SkillGate};
+use funnel_core::{FunnelParams, GreedyCap, GreedyPrior, QUpdate, SkillGate, error_chain};
 use rayon::prelude::*;
 use recovery::toy::{ToyEnv, demonstration};
 use recovery::{
-    CandidateFilter, EvaluationPolicy, NoObserver, SuccessorWeighting, Trainer, TrainerParams,
-    TrainingSelection,
+    CandidateFilter, EvaluationPolicy, NoObserver, RecoveryError, SuccessorWeighting, Trainer,
+    TrainerParams, TrainingSelection,
 };
 
 struct Args {
@@ -145,11 +145,12 @@ struct Outcome {
 }
 
 fn run(params: TrainerParams) -> Result<Outcome, String> {
-    let config = params.check().map_err(|e| e.to_string())?;
-    let mut trainer = Trainer::new(config, demonstration()).map_err(|e| e.to_string())?;
+    let chain = |e: RecoveryError| error_chain(&e);
+    let config = params.check().map_err(chain)?;
+    let mut trainer = Trainer::new(config, demonstration()).map_err(chain)?;
     trainer
         .run(&ToyEnv::factory, &mut NoObserver)
-        .map_err(|e| e.to_string())?;
+        .map_err(chain)?;
     let curve = trainer.success_curve();
     Ok(Outcome {
         curve: curve.iter().map(|c| c.1).collect(),
@@ -181,14 +182,6 @@ fn main() {
             std::process::exit(2);
         }
     };
-    let base = |seed: u64| {
-        TrainerParams::default()
-            .seed(seed)
-            .exploration_episodes(args.exploration)
-            .training_episodes(args.training)
-            .evaluation_episodes(args.eval)
-            .checkpoint_every(args.every)
-    };
     let conds: Vec<Condition> = conditions()
         .into_iter()
         .filter(|(n, _)| *n == "default" || args.only.as_deref().is_none_or(|o| n.starts_with(o)))
@@ -201,75 +194,106 @@ fn main() {
     let mut default: Vec<Option<Outcome>> = Vec::new();
     for (name, change) in conds {
         let start = std::time::Instant::now();
-        let outcomes: Vec<Option<Outcome>> = (0..args.seeds)
-            .into_par_iter()
-            .map(|s| {
-                run(change(base(s)))
-                    .map_err(|e| eprintln!("{name}, seed {s}: {e}"))
-                    .ok()
-            })
-            .collect();
-        if args.verbose {
-            for (s, o) in outcomes.iter().enumerate() {
-                if let Some(o) = o {
-                    println!(
-                        "  {name} seed {s}: demo {:.2} initial {:.2} final {:.2} skills {}",
-                        o.demo, o.initial, o.last, o.skills
-                    );
-                }
-            }
-        }
-        let ok: Vec<Outcome> = outcomes.iter().flatten().cloned().collect();
-        let errors = outcomes.len() - ok.len();
-        let (dm, ds) = mean_sd(&ok.iter().map(|o| o.demo).collect::<Vec<_>>());
-        let (im, is) = mean_sd(&ok.iter().map(|o| o.initial).collect::<Vec<_>>());
-        let (lm, ls) = mean_sd(&ok.iter().map(|o| o.last).collect::<Vec<_>>());
-        let collapsed = ok
-            .iter()
-            .filter(|o| o.initial < 0.05 || o.last < 0.05)
-            .count();
-        let (km, _) = mean_sd(&ok.iter().map(|o| o.skills as f64).collect::<Vec<_>>());
-        print!(
-            "{name:<30} demo {dm:.3} +/- {ds:.3} | initial {im:.3} +/- {is:.3} | final {lm:.3} +/- {ls:.3} | {km:.1} skills generated"
-        );
-        if errors > 0 {
-            print!(" | {errors} runs failed");
-        }
-        if collapsed > 0 {
-            print!(" | {collapsed} runs at 0% at a checkpoint");
-        }
-        let points = ok.first().map_or(0, |o| o.curve.len());
-        let curve: Vec<String> = (0..points)
-            .map(|k| {
-                let v: Vec<f64> = ok.iter().filter_map(|o| o.curve.get(k).copied()).collect();
-                format!("{:.3}", mean_sd(&v).0)
-            })
-            .collect();
-        print!("\n{:<30} mean curve: {}", "", curve.join(" "));
+        let outcomes = run_condition(&args, name, change);
+        print_summary(name, &outcomes);
         if name == "default" {
             default = outcomes;
         } else {
-            let diffs: Vec<f64> = outcomes
-                .iter()
-                .zip(&default)
-                .filter_map(|(o, d)| Some(o.as_ref()?.last - d.as_ref()?.last))
-                .collect();
-            let idiffs: Vec<f64> = outcomes
-                .iter()
-                .zip(&default)
-                .filter_map(|(o, d)| Some(o.as_ref()?.initial - d.as_ref()?.initial))
-                .collect();
-            let (qm, qs) = mean_sd(&idiffs);
-            let (pm, ps) = mean_sd(&diffs);
-            let se = ps / (diffs.len() as f64).sqrt();
-            let seq = qs / (idiffs.len() as f64).sqrt();
-            print!(
-                "\n{:<30} paired vs default (n {}): initial {qm:+.3} +/- {qs:.3} (se {seq:.3}), \
-                 final {pm:+.3} +/- {ps:.3} (se {se:.3})",
-                "",
-                diffs.len()
-            );
+            print_paired(&outcomes, &default);
         }
         println!(" [{:.1} s]", start.elapsed().as_secs_f64());
     }
+}
+
+/// Every seed's outcome under condition `name` (`None` for a run that failed, said on
+/// stderr), each printed with `--verbose`.
+fn run_condition(
+    args: &Args,
+    name: &str,
+    change: fn(TrainerParams) -> TrainerParams,
+) -> Vec<Option<Outcome>> {
+    let base = |seed: u64| {
+        TrainerParams::default()
+            .seed(seed)
+            .exploration_episodes(args.exploration)
+            .training_episodes(args.training)
+            .evaluation_episodes(args.eval)
+            .checkpoint_every(args.every)
+    };
+    let outcomes: Vec<Option<Outcome>> = (0..args.seeds)
+        .into_par_iter()
+        .map(|s| {
+            run(change(base(s)))
+                .map_err(|e| eprintln!("{name}, seed {s}: {e}"))
+                .ok()
+        })
+        .collect();
+    if args.verbose {
+        for (s, o) in outcomes.iter().enumerate() {
+            if let Some(o) = o {
+                println!(
+                    "  {name} seed {s}: demo {:.2} initial {:.2} final {:.2} skills {}",
+                    o.demo, o.initial, o.last, o.skills
+                );
+            }
+        }
+    }
+    outcomes
+}
+
+/// A condition's line (mean ± sd of the demonstration, initial and final success, the
+/// skills generated, failed and collapsed runs) and its mean curve, without the newline.
+fn print_summary(name: &str, outcomes: &[Option<Outcome>]) {
+    let ok: Vec<Outcome> = outcomes.iter().flatten().cloned().collect();
+    let errors = outcomes.len() - ok.len();
+    let (dm, ds) = mean_sd(&ok.iter().map(|o| o.demo).collect::<Vec<_>>());
+    let (im, is) = mean_sd(&ok.iter().map(|o| o.initial).collect::<Vec<_>>());
+    let (lm, ls) = mean_sd(&ok.iter().map(|o| o.last).collect::<Vec<_>>());
+    let collapsed = ok
+        .iter()
+        .filter(|o| o.initial < 0.05 || o.last < 0.05)
+        .count();
+    let (km, _) = mean_sd(&ok.iter().map(|o| o.skills as f64).collect::<Vec<_>>());
+    print!(
+        "{name:<30} demo {dm:.3} +/- {ds:.3} | initial {im:.3} +/- {is:.3} | final {lm:.3} +/- {ls:.3} | {km:.1} skills generated"
+    );
+    if errors > 0 {
+        print!(" | {errors} runs failed");
+    }
+    if collapsed > 0 {
+        print!(" | {collapsed} runs at 0% at a checkpoint");
+    }
+    let points = ok.first().map_or(0, |o| o.curve.len());
+    let curve: Vec<String> = (0..points)
+        .map(|k| {
+            let v: Vec<f64> = ok.iter().filter_map(|o| o.curve.get(k).copied()).collect();
+            format!("{:.3}", mean_sd(&v).0)
+        })
+        .collect();
+    print!("\n{:<30} mean curve: {}", "", curve.join(" "));
+}
+
+/// The paired differences of a condition's initial and final success from the default's,
+/// over the seeds where both runs finished, without the newline.
+fn print_paired(outcomes: &[Option<Outcome>], default: &[Option<Outcome>]) {
+    let diffs: Vec<f64> = outcomes
+        .iter()
+        .zip(default)
+        .filter_map(|(o, d)| Some(o.as_ref()?.last - d.as_ref()?.last))
+        .collect();
+    let idiffs: Vec<f64> = outcomes
+        .iter()
+        .zip(default)
+        .filter_map(|(o, d)| Some(o.as_ref()?.initial - d.as_ref()?.initial))
+        .collect();
+    let (qm, qs) = mean_sd(&idiffs);
+    let (pm, ps) = mean_sd(&diffs);
+    let se = ps / (diffs.len() as f64).sqrt();
+    let seq = qs / (idiffs.len() as f64).sqrt();
+    print!(
+        "\n{:<30} paired vs default (n {}): initial {qm:+.3} +/- {qs:.3} (se {seq:.3}), \
+         final {pm:+.3} +/- {ps:.3} (se {se:.3})",
+        "",
+        diffs.len()
+    );
 }

@@ -326,6 +326,69 @@ fn greedy_with_limit(
     Ok(pick)
 }
 
+/// The heuristic's proposal from the current region of `z`: an existing skill within
+/// `reuse_radius` of it, or a new recovery skill added to `library` (named in `record`, its
+/// report kept). `None` when the heuristic proposes nothing.
+fn generate(
+    g: &mut Generation<'_>,
+    model: &FunnelModel,
+    library: &mut SkillLibrary,
+    z: &AugmentedState,
+    episode: usize,
+    record: &mut EpisodeRecord,
+    scratch: &mut QueryScratch,
+) -> Result<Option<SkillId>, RecoveryError> {
+    let current = model.current_region(z, scratch)?;
+    let (proposal, report) = propose(model, g.graph, library, current, g.filter);
+    let existing = proposal.as_ref().and_then(|p| {
+        g.reuse_radius
+            .and_then(|r| library.find_similar(&p.goal, p.gripper, r))
+    });
+    if existing.is_some() {
+        return Ok(existing);
+    }
+    let Some(p) = proposal else {
+        return Ok(None);
+    };
+    let id = library.add_recovery(
+        p.goal,
+        p.gripper,
+        p.from_region,
+        p.to_region,
+        p.rule,
+        episode,
+    );
+    record.generated.push(id);
+    g.reports.push(report);
+    Ok(Some(id))
+}
+
+/// The skill the policy `selection` picks at `z`.
+fn select(
+    model: &FunnelModel,
+    selection: Selection,
+    z: &AugmentedState,
+    counts: &mut RepeatCounts,
+    rng: &mut ChaCha8Rng,
+    scratch: &mut QueryScratch,
+) -> Result<SkillId, RecoveryError> {
+    let pick = match selection {
+        Selection::Greedy { repeat_limit: None } => model.greedy(z, scratch)?,
+        Selection::Greedy {
+            repeat_limit: Some(k),
+        } => greedy_with_limit(model, z, k, counts, scratch)?,
+        Selection::Softmax => model.sample(z, rng, scratch)?,
+        Selection::SoftmaxAll => {
+            let values = model.q_values_with(z, SkillGate::Literal, scratch)?;
+            funnel_core::softmax_draw(values, model.config().temperature, rng)
+        }
+    };
+    pick.ok_or_else(|| RecoveryError::Invalid {
+        what: "model",
+        reason: "the model has no funnels, so no skill can be selected".into(),
+    })
+}
+
 /// Runs a policy episode: each step, with probability `p_gen` (when `generation` is given)
 /// the heuristic proposes a recovery skill which is added to `library` and executed;
 /// otherwise, or when it proposes nothing, the policy selects a skill. `hook` sees every
@@ -354,52 +417,15 @@ pub(crate) fn run_policy<E: SkillEnvironment, H: EpisodeHook<E> + ?Sized>(
         return Ok(record);
     };
     for _ in 0..max_steps {
-        let mut chosen: Option<SkillId> = None;
-        if let Some(g) = generation.as_mut() {
-            let u: f64 = rng.random();
-            if u < g.p_gen {
-                let current = model.current_region(&z, scratch)?;
-                let (proposal, report) = propose(model, g.graph, library, current, g.filter);
-                let existing = proposal.as_ref().and_then(|p| {
-                    g.reuse_radius
-                        .and_then(|r| library.find_similar(&p.goal, p.gripper, r))
-                });
-                if let Some(id) = existing {
-                    chosen = Some(id);
-                } else if let Some(p) = proposal {
-                    let id = library.add_recovery(
-                        p.goal,
-                        p.gripper,
-                        p.from_region,
-                        p.to_region,
-                        p.rule,
-                        episode,
-                    );
-                    record.generated.push(id);
-                    g.reports.push(report);
-                    chosen = Some(id);
-                }
+        let chosen = match generation.as_mut() {
+            Some(g) if rng.random::<f64>() < g.p_gen => {
+                generate(g, model, library, &z, episode, &mut record, scratch)?
             }
-        }
+            _ => None,
+        };
         let id = match chosen {
             Some(id) => id,
-            None => {
-                let pick = match selection {
-                    Selection::Greedy { repeat_limit: None } => model.greedy(&z, scratch)?,
-                    Selection::Greedy {
-                        repeat_limit: Some(k),
-                    } => greedy_with_limit(model, &z, k, &mut counts, scratch)?,
-                    Selection::Softmax => model.sample(&z, rng, scratch)?,
-                    Selection::SoftmaxAll => {
-                        let values = model.q_values_with(&z, SkillGate::Literal, scratch)?;
-                        funnel_core::softmax_draw(values, model.config().temperature, rng)
-                    }
-                };
-                pick.ok_or_else(|| RecoveryError::Invalid {
-                    what: "model",
-                    reason: "the model has no funnels, so no skill can be selected".into(),
-                })?
-            }
+            None => select(model, selection, &z, &mut counts, rng, scratch)?,
         };
         let skill = library.get(id).ok_or_else(|| RecoveryError::Invalid {
             what: "model",

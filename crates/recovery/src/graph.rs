@@ -114,6 +114,129 @@ pub struct SuccessorGraph {
     entering: Vec<Option<SkillId>>,
 }
 
+/// `ln phi_i(z)` for every region `i` of `model`, into `out` (`feat` is scratch).
+fn log_densities(
+    model: &FunnelModel,
+    z: &funnel_core::AugmentedState,
+    feat: &mut Vec<f64>,
+    out: &mut Vec<f64>,
+) -> Result<(), FunnelError> {
+    model.features_into(z, feat)?;
+    out.clear();
+    out.extend(model.regions().iter().map(|r| r.gaussian.log_pdf(feat)));
+    Ok(())
+}
+
+/// The regions a non-goal experience ended in, from its next state's log densities `b`
+/// (log-sum-exp `lse_b`): each region with its normalised density above 1e-12, pushed onto
+/// `dest`. Returns the most likely region (the first of equals; 0 without regions).
+fn region_destinations(b: &[f64], lse_b: f64, dest: &mut Vec<(usize, f64)>) -> usize {
+    let mut best = 0;
+    for (j, &l) in b.iter().enumerate() {
+        let d = (l - lse_b).exp();
+        if d > 1e-12 {
+            dest.push((j, d));
+        }
+        if l > b[best] {
+            best = j;
+        }
+    }
+    best
+}
+
+/// What [`SuccessorGraph::build`] sums over the experiences, before it becomes
+/// probabilities.
+struct Sums {
+    /// Per region: the weighted destinations over the nodes (regions + goal).
+    rows: Vec<Acc>,
+    /// The model's funnels (region, skill), sorted, without repeats.
+    funnel_keys: Vec<(usize, SkillId)>,
+    /// Per funnel key: the weighted destinations over the nodes.
+    per_skill: Vec<Acc>,
+    /// Per region: how many experiences of each skill ended most likely there.
+    entering_counts: Vec<Vec<(SkillId, usize)>>,
+}
+
+impl Sums {
+    /// Empty sums over `nodes` nodes for the regions and funnels of `model`.
+    fn new(model: &FunnelModel, nodes: usize) -> Self {
+        let nr = model.regions().len();
+        let mut funnel_keys: Vec<(usize, SkillId)> = model
+            .funnels()
+            .iter()
+            .map(|f| (f.region, f.skill))
+            .collect();
+        funnel_keys.sort_unstable();
+        funnel_keys.dedup();
+        Self {
+            rows: (0..nr).map(|_| Acc::new(nodes)).collect(),
+            per_skill: (0..funnel_keys.len()).map(|_| Acc::new(nodes)).collect(),
+            funnel_keys,
+            entering_counts: vec![Vec::new(); nr],
+        }
+    }
+
+    /// Counts an experience of `skill` that ended most likely in `region`.
+    fn count_entering(&mut self, region: usize, skill: SkillId) {
+        let counts = &mut self.entering_counts[region];
+        match counts.iter_mut().find(|(s, _)| *s == skill) {
+            Some((_, c)) => *c += 1,
+            None => counts.push((skill, 1)),
+        }
+    }
+
+    /// Adds an experience of `skill` that started with region log densities `a` and went to
+    /// `dest`, weighted from region `i` by `source(a[i])`: to every region's row and to the
+    /// funnels of `skill`.
+    fn add(
+        &mut self,
+        skill: SkillId,
+        a: &[f64],
+        source: impl Fn(f64) -> f64,
+        dest: &[(usize, f64)],
+    ) {
+        for (i, row) in self.rows.iter_mut().enumerate() {
+            row.add(source(a[i]), dest);
+        }
+        // Funnels of this skill (keys sorted by region, then skill).
+        for (k, &(r, s)) in self.funnel_keys.iter().enumerate() {
+            if s == skill {
+                self.per_skill[k].add(source(a[r]), dest);
+            }
+        }
+    }
+
+    /// The graph these sums give, with successor threshold `threshold`.
+    fn into_graph(self, threshold: f64) -> SuccessorGraph {
+        let regions = self.rows.len();
+        let mut prob = Vec::with_capacity(regions * (regions + 1));
+        for row in self.rows {
+            prob.extend(row.into_probabilities());
+        }
+        let per_skill = self
+            .funnel_keys
+            .into_iter()
+            .zip(self.per_skill.into_iter().map(Acc::into_probabilities))
+            .collect();
+        let entering = self
+            .entering_counts
+            .into_iter()
+            .map(|c| {
+                c.into_iter()
+                    .max_by(|x, y| x.1.cmp(&y.1).then(y.0.cmp(&x.0)))
+                    .map(|(s, _)| s)
+            })
+            .collect();
+        SuccessorGraph {
+            regions,
+            threshold,
+            prob,
+            per_skill,
+            entering,
+        }
+    }
+}
+
 impl SuccessorGraph {
     /// Computes the relation over `experiences` (the whole log) for the regions of `model`,
     /// with `config`'s threshold `h` (`successor_threshold`) and `successor_weighting`.
@@ -130,98 +253,34 @@ impl SuccessorGraph {
     ) -> Result<Self, FunnelError> {
         let weighting = config.successor_weighting;
         let nr = model.regions().len();
-        let nodes = nr + 1;
         let goal = nr;
-        let mut rows: Vec<Acc> = (0..nr).map(|_| Acc::new(nodes)).collect();
-        let mut funnel_keys: Vec<(usize, SkillId)> = model
-            .funnels()
-            .iter()
-            .map(|f| (f.region, f.skill))
-            .collect();
-        funnel_keys.sort_unstable();
-        funnel_keys.dedup();
-        let mut per_skill: Vec<Acc> = (0..funnel_keys.len()).map(|_| Acc::new(nodes)).collect();
-        let mut entering_counts = vec![Vec::<(SkillId, usize)>::new(); nr];
-
+        let mut sums = Sums::new(model, nr + 1);
         let mut a = Vec::with_capacity(nr);
         let mut b = Vec::with_capacity(nr);
         let mut feat = Vec::new();
-        let log_densities =
-            |z: &funnel_core::AugmentedState, feat: &mut Vec<f64>, out: &mut Vec<f64>| {
-                model.features_into(z, feat)?;
-                out.clear();
-                out.extend(model.regions().iter().map(|r| r.gaussian.log_pdf(feat)));
-                Ok::<(), FunnelError>(())
-            };
-        let mut dest: Vec<(usize, f64)> = Vec::with_capacity(nodes);
+        let mut dest: Vec<(usize, f64)> = Vec::with_capacity(nr + 1);
         for e in experiences {
-            log_densities(&e.z, &mut feat, &mut a)?;
+            log_densities(model, &e.z, &mut feat, &mut a)?;
             let lse_a = log_sum_exp(&a);
-            dest.clear();
+            log_densities(model, &e.z_next, &mut feat, &mut b)?;
             // ln sum_k phi_k(z'_t) (the literal weight's second factor).
-            let log_mass;
-            log_densities(&e.z_next, &mut feat, &mut b)?;
-            let lse_b = log_sum_exp(&b);
+            let log_mass = log_sum_exp(&b);
+            dest.clear();
             if e.terminal == Some(Terminal::Goal) {
                 dest.push((goal, 1.0));
-                log_mass = lse_b;
             } else {
-                log_mass = lse_b;
-                let mut best = 0;
-                for (j, &l) in b.iter().enumerate() {
-                    let d = (l - lse_b).exp();
-                    if d > 1e-12 {
-                        dest.push((j, d));
-                    }
-                    if l > b[best] {
-                        best = j;
-                    }
-                }
+                let best = region_destinations(&b, log_mass, &mut dest);
                 if nr > 0 {
-                    let counts = &mut entering_counts[best];
-                    match counts.iter_mut().find(|(s, _)| *s == e.skill) {
-                        Some((_, c)) => *c += 1,
-                        None => counts.push((e.skill, 1)),
-                    }
+                    sums.count_entering(best, e.skill);
                 }
             }
             let source = |l: f64| match weighting {
                 SuccessorWeighting::Responsibility => l - lse_a,
                 SuccessorWeighting::Literal => l + log_mass,
             };
-            for (i, row) in rows.iter_mut().enumerate() {
-                row.add(source(a[i]), &dest);
-            }
-            // Funnels of this skill (keys sorted by region, then skill).
-            for (k, &(r, s)) in funnel_keys.iter().enumerate() {
-                if s == e.skill {
-                    per_skill[k].add(source(a[r]), &dest);
-                }
-            }
+            sums.add(e.skill, &a, source, &dest);
         }
-        let mut prob = Vec::with_capacity(nr * nodes);
-        for row in rows {
-            prob.extend(row.into_probabilities());
-        }
-        let per_skill = funnel_keys
-            .into_iter()
-            .zip(per_skill.into_iter().map(Acc::into_probabilities))
-            .collect();
-        let entering = entering_counts
-            .into_iter()
-            .map(|c| {
-                c.into_iter()
-                    .max_by(|x, y| x.1.cmp(&y.1).then(y.0.cmp(&x.0)))
-                    .map(|(s, _)| s)
-            })
-            .collect();
-        Ok(Self {
-            regions: nr,
-            threshold: config.successor_threshold,
-            prob,
-            per_skill,
-            entering,
-        })
+        Ok(sums.into_graph(config.successor_threshold))
     }
 
     /// Number of regions (nodes other than the goal).

@@ -454,6 +454,8 @@ impl Trainer {
         Ok(step)
     }
 
+    /// Training episode `episode`, then the model and graph updated with its experiences.
+    /// After an error the trainer is unchanged.
     fn train<E, O>(
         &mut self,
         env: &mut E,
@@ -464,6 +466,26 @@ impl Trainer {
         E: SkillEnvironment,
         O: Observer + ?Sized,
     {
+        let skills_before = self.library.len();
+        let (record, experiences, reports) = match self.training_episode(env, episode) {
+            Ok(done) => done,
+            Err(e) => {
+                self.library.truncate(skills_before);
+                return Err(e);
+            }
+        };
+        self.report_generated(&record, &reports, observer)?;
+        observer.observe(&Event::EpisodeFinished { record: &record });
+        self.learn(record, experiences, skills_before, observer)
+    }
+
+    /// Runs training episode `episode` (adding its generated skills to the library): its
+    /// record, experiences and the reports of the proposals that became skills.
+    fn training_episode<E: SkillEnvironment>(
+        &mut self,
+        env: &mut E,
+        episode: usize,
+    ) -> Result<(EpisodeRecord, Vec<Experience>, Vec<CandidateReport>), RecoveryError> {
         let (Some(model), Some(graph)) = (self.model.as_ref(), self.graph.as_ref()) else {
             return Err(internal("training before the model was fitted"));
         };
@@ -471,7 +493,6 @@ impl Trainer {
         let (env_seed, mut rng) = episode_streams(cfg.seed, Phase::Training, episode);
         let mut experiences = Vec::new();
         let mut reports = Vec::new();
-        let skills_before = self.library.len();
         let mut scratch = QueryScratch::default();
         let record = run_policy(
             env,
@@ -496,15 +517,21 @@ impl Trainer {
             &mut scratch,
             &mut experiences,
             &mut (),
-        );
-        let record = match record {
-            Ok(r) => r,
-            Err(e) => {
-                self.library.truncate(skills_before);
-                return Err(e);
-            }
+        )?;
+        Ok((record, experiences, reports))
+    }
+
+    /// Shows `observer` every skill `record` generated, with its proposal's report.
+    fn report_generated<O: Observer + ?Sized>(
+        &self,
+        record: &EpisodeRecord,
+        reports: &[CandidateReport],
+        observer: &mut O,
+    ) -> Result<(), RecoveryError> {
+        let (Some(model), Some(graph)) = (self.model.as_ref(), self.graph.as_ref()) else {
+            return Err(internal("training before the model was fitted"));
         };
-        for (id, report) in record.generated.iter().zip(&reports) {
+        for (id, report) in record.generated.iter().zip(reports) {
             if let (Some(skill), Some(origin)) = (self.library.get(*id), self.library.origin(*id)) {
                 observer.observe(&Event::SkillGenerated {
                     skill,
@@ -515,11 +542,24 @@ impl Trainer {
                 });
             }
         }
-        observer.observe(&Event::EpisodeFinished { record: &record });
+        Ok(())
+    }
 
+    /// Adds a training episode's experiences and updates the model and graph with them;
+    /// on an error, undoes that and drops the skills added since the library had
+    /// `skills_before`.
+    fn learn<O: Observer + ?Sized>(
+        &mut self,
+        record: EpisodeRecord,
+        experiences: Vec<Experience>,
+        skills_before: usize,
+        observer: &mut O,
+    ) -> Result<(), RecoveryError> {
+        let Some(mut model) = self.model.clone() else {
+            return Err(internal("training before the model was fitted"));
+        };
         let before = self.experiences.len();
         self.experiences.extend(experiences);
-        let mut model = model.clone();
         let updated = model.update(&self.experiences).and_then(|report| {
             SuccessorGraph::build(&model, &self.experiences, &self.config).map(|g| (report, g))
         });
