@@ -166,8 +166,9 @@ class TrainerParams:
     `h`, paper 0.1), `p_gen` (the probability per skill selection of generating a recovery
     skill, paper 0.1), `candidate_filter` (`"Discounted"` / `"Improving"`),
     `successor_weighting` (`"Responsibility"` / `"Literal"`), `reuse_radius` (cm or
-    `None`). A bad value raises `ValueError` naming the field; the repr is a valid
-    constructor call."""
+    `None`), `greedy_repeat_limit` (how often the greedy evaluation policy executes a skill
+    from one region in an episode before it takes the next best, or `None`). A bad value
+    raises `ValueError` naming the field; the repr is a valid constructor call."""
 
     seed: int
     exploration_episodes: int
@@ -183,6 +184,7 @@ class TrainerParams:
     candidate_filter: str
     successor_weighting: str
     reuse_radius: float | None
+    greedy_repeat_limit: int | None
 
     def __init__(self, values: Mapping[str, Any] | None = None, **kwargs: Any) -> None: ...
     @property

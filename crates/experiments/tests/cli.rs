@@ -253,24 +253,9 @@ fn fit_then_inspect_from_the_command_line() {
     // Bad input: a config with an invalid value names the file and the field; the existing
     // model file is untouched.
     let cfg = d.join("bad.ron");
-    std::fs::write(&cfg, "(gamma: 1.5)").unwrap();
-    let before = std::fs::read_to_string(&model_path).unwrap();
-    let out = bin()
-        .args(["fit", "--experiences"])
-        .arg(&log_path)
-        .arg("--out")
-        .arg(&model_path)
-        .arg("--config")
-        .arg(&cfg)
-        .output()
-        .unwrap();
-    failed(out, &["bad.ron", "gamma"]);
-    assert_eq!(std::fs::read_to_string(&model_path).unwrap(), before);
-    // A config that still gives a trainer parameter that moved out of the funnel
-    // parameters says where it is now, as `run --config` does.
-    for field in recovery::MOVED_FROM_FUNNEL {
-        std::fs::write(&cfg, format!("(gamma: 0.9, {field}: 0.2)")).unwrap();
-        let out = bin()
+    let fit_with_config = |text: &str| {
+        std::fs::write(&cfg, text).unwrap();
+        bin()
             .args(["fit", "--experiences"])
             .arg(&log_path)
             .arg("--out")
@@ -278,11 +263,17 @@ fn fit_then_inspect_from_the_command_line() {
             .arg("--config")
             .arg(&cfg)
             .output()
-            .unwrap();
-        failed(
-            out,
-            &["bad.ron", &format!("`funnel.{field}`"), "at the top level"],
-        );
+            .unwrap()
+    };
+    let before = std::fs::read_to_string(&model_path).unwrap();
+    failed(fit_with_config("(gamma: 1.5)"), &["bad.ron", "gamma"]);
+    assert_eq!(std::fs::read_to_string(&model_path).unwrap(), before);
+    // A config that still gives a trainer parameter that moved out of the funnel
+    // parameters says where it is now, as `run --config` does.
+    for field in recovery::MOVED_FROM_FUNNEL {
+        let out = fit_with_config(&format!("(gamma: 0.9, {field}: 0.2)"));
+        let says = ["bad.ron", &format!("`funnel.{field}`"), "at the top level"];
+        failed(out, &says);
         assert_eq!(std::fs::read_to_string(&model_path).unwrap(), before);
     }
 

@@ -2,7 +2,10 @@
 
 use std::path::PathBuf;
 
-use funnel_core::{Experience, FitReport, FunnelModel, QueryScratch, RegionOrigin, SkillId};
+use funnel_core::{
+    AugmentedState, Experience, FitReport, FunnelError, FunnelModel, QueryScratch, RegionOrigin,
+    SkillId,
+};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 use rand::SeedableRng;
@@ -44,10 +47,30 @@ impl PyFunnelModel {
         })
     }
 
+    /// `query` at `z` as a dict {skill id: value}.
+    fn values_at<'py>(
+        &mut self,
+        py: Python<'py>,
+        z: &Bound<'py, PyAny>,
+        query: ValueQuery,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let z = self.state(z)?;
+        let v = query(&self.model, &z, &mut self.scratch).map_err(errors::funnel)?;
+        values_dict(py, v)
+    }
+
     fn state(&self, z: &Bound<'_, PyAny>) -> PyResult<funnel_core::AugmentedState> {
         state_arg(z, self.model.layout(), "z", true)
     }
 }
+
+/// A per-skill value query of the model ([`FunnelModel::q_values`],
+/// [`FunnelModel::greedy_values`]).
+type ValueQuery = for<'s> fn(
+    &FunnelModel,
+    &AugmentedState,
+    &'s mut QueryScratch,
+) -> Result<&'s [(SkillId, f64)], FunnelError>;
 
 fn values_dict<'py>(py: Python<'py>, values: &[(SkillId, f64)]) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
@@ -162,12 +185,7 @@ impl PyFunnelModel {
         py: Python<'py>,
         z: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyDict>> {
-        let z = self.state(z)?;
-        let v = self
-            .model
-            .q_values(&z, &mut self.scratch)
-            .map_err(errors::funnel)?;
-        values_dict(py, v)
+        self.values_at(py, z, FunnelModel::q_values)
     }
 
     /// The values the greedy policy ranks at `z`: {skill id: value}.
@@ -176,12 +194,7 @@ impl PyFunnelModel {
         py: Python<'py>,
         z: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyDict>> {
-        let z = self.state(z)?;
-        let v = self
-            .model
-            .greedy_values(&z, &mut self.scratch)
-            .map_err(errors::funnel)?;
-        values_dict(py, v)
+        self.values_at(py, z, FunnelModel::greedy_values)
     }
 
     /// The current region `argmax_r phi_r(z)`.

@@ -29,3 +29,13 @@ def test_every_public_name_is_in_the_stub():
     names = {n.name for n in stub_tree().body if isinstance(n, (ast.ClassDef, ast.FunctionDef))}
     public = {n for n in dir(funnels) if not n.startswith("_") and n != "funnels"}
     assert public <= names, public - names
+
+
+def stub_fields(name):
+    (cls,) = [n for n in stub_tree().body if isinstance(n, ast.ClassDef) and n.name == name]
+    return {n.target.id for n in cls.body if isinstance(n, ast.AnnAssign)}
+
+
+def test_the_parameter_stubs_name_every_field():
+    assert stub_fields("FunnelParams") == set(funnels.FunnelParams().to_dict())
+    assert stub_fields("TrainerParams") == set(funnels.TrainerParams().to_dict()) - {"funnel"}
