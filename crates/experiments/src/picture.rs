@@ -36,15 +36,15 @@ fn camera(lookat_cm: [f64; 3], distance_m: f64, azimuth_deg: f64) -> Camera {
 /// Writes `DIR/TASK_floating.png` (and `DIR/TASK_sawyer.png` where the task has a Sawyer
 /// model) showing the scene at its initial state. Returns the files written.
 pub fn task_pictures(task: &Task, dir: &Path) -> Result<Vec<PathBuf>, PictureError> {
-    let message = if dir.is_file() {
-        Some("names a file, not a folder".to_string())
+    let problem: Option<Box<dyn std::error::Error + Send + Sync>> = if dir.is_file() {
+        Some("names a file, not a folder".into())
     } else {
-        std::fs::create_dir_all(dir).err().map(|e| e.to_string())
+        std::fs::create_dir_all(dir).err().map(Into::into)
     };
-    if let Some(message) = message {
+    if let Some(source) = problem {
         return Err(RenderError::Write {
             path: dir.display().to_string(),
-            message,
+            source,
         }
         .into());
     }

@@ -20,12 +20,12 @@ pub enum RenderError {
     )]
     Renderer(String),
     /// A picture could not be written.
-    #[error("{path}: {message}")]
+    #[error("{path}")]
     Write {
         /// The file.
         path: String,
         /// What failed.
-        message: String,
+        source: Box<dyn std::error::Error + Send + Sync>,
     },
 }
 
@@ -75,26 +75,26 @@ impl Picture {
 
     /// Writes the picture as PNG (temporary file, then renamed over `path`).
     pub fn save_png(&self, path: &Path) -> Result<(), RenderError> {
-        let err = |message: String| RenderError::Write {
-            path: path.display().to_string(),
-            message,
-        };
         let tmp = path.with_extension("png.tmp");
-        let result = (|| -> Result<(), String> {
-            let file = std::fs::File::create(&tmp).map_err(|e| e.to_string())?;
+        let result = (|| -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
+            let file = std::fs::File::create(&tmp)?;
             let mut enc = png::Encoder::new(std::io::BufWriter::new(file), self.width, self.height);
             enc.set_color(png::ColorType::Rgb);
             enc.set_depth(png::BitDepth::Eight);
             enc.set_compression(png::Compression::Fast);
-            let mut w = enc.write_header().map_err(|e| e.to_string())?;
-            w.write_image_data(&self.rgb).map_err(|e| e.to_string())?;
-            w.finish().map_err(|e| e.to_string())?;
-            std::fs::rename(&tmp, path).map_err(|e| e.to_string())
+            let mut w = enc.write_header()?;
+            w.write_image_data(&self.rgb)?;
+            w.finish()?;
+            std::fs::rename(&tmp, path)?;
+            Ok(())
         })();
         if result.is_err() {
             let _ = std::fs::remove_file(&tmp);
         }
-        result.map_err(err)
+        result.map_err(|source| RenderError::Write {
+            path: path.display().to_string(),
+            source,
+        })
     }
 }
 
