@@ -19,9 +19,30 @@ pub const TASKS: [&str; 3] = ["maze", "keyhole", "drawer"];
 /// The most worker threads `--threads` accepts.
 pub const MAX_THREADS: usize = 256;
 
+/// A file a command could not use, and why.
+#[derive(Debug, thiserror::Error)]
+#[error("{}", path.display())]
+pub struct FileError {
+    /// The file.
+    pub path: PathBuf,
+    /// Why.
+    #[source]
+    pub source: Box<dyn std::error::Error + Send + Sync>,
+}
+
+impl FileError {
+    /// `source` at `path`.
+    pub fn new(path: &Path, source: impl Into<Box<dyn std::error::Error + Send + Sync>>) -> Self {
+        Self {
+            path: path.to_path_buf(),
+            source: source.into(),
+        }
+    }
+}
+
 /// The text of the file at `path`; the error names it.
 pub fn read(path: &Path) -> Result<String, BoxError> {
-    std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()).into())
+    std::fs::read_to_string(path).map_err(|e| FileError::new(path, e).into())
 }
 
 /// The RON file at `path` as a `T`; the error names the file, line and column.
@@ -224,7 +245,7 @@ pub fn evaluate(a: EvaluateRequest) -> Result<(), BoxError> {
 /// the log at `experiences`, if given).
 pub fn inspect(model: &Path, dot: bool, experiences: Option<&Path>) -> Result<(), BoxError> {
     let text = read(model)?;
-    let m = FunnelModel::from_ron(&text).map_err(|e| format!("{}: {e}", model.display()))?;
+    let m = FunnelModel::from_ron(&text).map_err(|e| FileError::new(model, e))?;
     if dot {
         let exps = experiences.map(log::read_experiences).transpose()?;
         print!("{}", inspect::dot(&m, exps.as_deref())?);

@@ -115,6 +115,18 @@ pub enum ProtocolError {
     /// A file could not be read, parsed or written.
     #[error("{0}")]
     File(String),
+    /// A file or folder could not be read, made or opened.
+    #[error("{}", path.display())]
+    Io {
+        /// The file or folder.
+        path: PathBuf,
+        /// The cause.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The run's environment could not be built.
+    #[error(transparent)]
+    Env(crate::task::EnvError),
     /// The task could not be loaded or built.
     #[error(transparent)]
     Task(#[from] crate::task::TaskError),
@@ -309,8 +321,7 @@ impl Experiment {
             )));
         }
         if !path.exists() {
-            std::fs::create_dir_all(dir)
-                .map_err(|e| ProtocolError::File(format!("{}: {e}", dir.display())))?;
+            std::fs::create_dir_all(dir).map_err(|e| io_at(dir, e))?;
             if write_new(&path, &text).map_err(io)? {
                 return Ok(());
             }
@@ -366,8 +377,7 @@ impl Experiment {
 
 /// `DIR/experiment.ron`, parsed and as text.
 fn read_experiment_file(path: &Path) -> Result<(Experiment, String), ProtocolError> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| ProtocolError::File(format!("{}: {e}", path.display())))?;
+    let text = std::fs::read_to_string(path).map_err(|e| io_at(path, e))?;
     match ron::from_str::<Experiment>(&text) {
         Ok(mut exp) => {
             for p in &mut exp.sweep {
@@ -426,7 +436,7 @@ impl Timing {
                 ))
             }),
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(Timing::default()),
-            Err(e) => Err(ProtocolError::File(format!("{}: {e}", path.display()))),
+            Err(e) => Err(io_at(&path, e)),
         }
     }
 }
@@ -496,6 +506,14 @@ impl<R: Robot> SkillEnvironment for Timed<R> {
     }
 }
 
+/// [`ProtocolError::Io`] at `path`.
+pub(crate) fn io_at(path: &Path, source: std::io::Error) -> ProtocolError {
+    ProtocolError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
 fn io(e: impl std::error::Error + 'static) -> ProtocolError {
     ProtocolError::File(crate::error_chain(&e))
 }
@@ -523,7 +541,7 @@ fn lock_run(cdir: &Path) -> Result<Option<std::fs::File>, ProtocolError> {
         .truncate(false)
         .write(true)
         .open(&path)
-        .map_err(|e| ProtocolError::File(format!("{}: {e}", path.display())))?;
+        .map_err(|e| io_at(&path, e))?;
     // SAFETY: flock on a file descriptor this function owns (open until `file` drops).
     let held = unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } == 0;
     if held {
@@ -608,7 +626,7 @@ impl OnRobot for CellRun<'_> {
                 })
                 .map_err(EnvError::from)
         };
-        let mut env = factory().map_err(|e| ProtocolError::File(crate::error_chain(&e)))?;
+        let mut env = factory().map_err(ProtocolError::Env)?;
         let total = self.trainer.config().total_steps();
         while self.trainer.next_step() != Step::Done {
             let before = self.trainer.checkpoints().len();

@@ -288,13 +288,12 @@ fn paired_section(finals: &BTreeMap<Key, BTreeMap<usize, f64>>) -> String {
 /// With several worker threads the simulator time is summed over threads (evaluation
 /// episodes run in parallel), so the share is exact only for runs made with `--threads 1`.
 pub fn timing_report(dir: &std::path::Path) -> Result<String, crate::protocol::ProtocolError> {
-    use crate::protocol::{ProtocolError, Timing};
+    use crate::protocol::{Timing, io_at};
     let runs = dir.join(crate::layout::RUNS);
-    let entries = std::fs::read_dir(&runs)
-        .map_err(|e| ProtocolError::File(format!("{}: {e}", runs.display())))?;
+    let entries = std::fs::read_dir(&runs).map_err(|e| io_at(&runs, e))?;
     let mut groups: BTreeMap<String, (usize, Timing)> = BTreeMap::new();
     for entry in entries {
-        let entry = entry.map_err(|e| ProtocolError::File(format!("{}: {e}", runs.display())))?;
+        let entry = entry.map_err(|e| io_at(&runs, e))?;
         let name = entry.file_name().to_string_lossy().into_owned();
         let t = Timing::read(&entry.path())?;
         if t == Timing::default() {
