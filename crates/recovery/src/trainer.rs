@@ -474,7 +474,7 @@ impl Trainer {
                 return Err(e);
             }
         };
-        self.report_generated(&record, &reports, observer)?;
+        self.report_generated(&record, &reports, observer);
         observer.observe(&Event::EpisodeFinished { record: &record });
         self.learn(record, experiences, skills_before, observer)
     }
@@ -527,9 +527,10 @@ impl Trainer {
         record: &EpisodeRecord,
         reports: &[CandidateReport],
         observer: &mut O,
-    ) -> Result<(), RecoveryError> {
+    ) {
+        // A trained episode had a model and graph: `training_episode` checked them.
         let (Some(model), Some(graph)) = (self.model.as_ref(), self.graph.as_ref()) else {
-            return Err(internal("training before the model was fitted"));
+            return;
         };
         for (id, report) in record.generated.iter().zip(reports) {
             if let (Some(skill), Some(origin)) = (self.library.get(*id), self.library.origin(*id)) {
@@ -542,7 +543,6 @@ impl Trainer {
                 });
             }
         }
-        Ok(())
     }
 
     /// Adds a training episode's experiences and updates the model and graph with them;
