@@ -84,7 +84,10 @@ fn fig3_errors_name_the_bad_file() {
     let stem = dir.join("fig3");
     let expect_file_error = |e: FigureError, file: &Path| {
         assert!(
-            matches!(e, FigureError::File { .. } | FigureError::Input(_)),
+            matches!(
+                e,
+                FigureError::File { .. } | FigureError::Read { .. } | FigureError::Input(_)
+            ),
             "{e:?}"
         );
         let text = e.to_string();
