@@ -21,6 +21,9 @@ pub enum PictureError {
     /// Rendering or writing failed.
     #[error(transparent)]
     Render(#[from] RenderError),
+    /// The folder to write the pictures into is a file.
+    #[error("{}: names a file, not a folder", .0.display())]
+    NotAFolder(PathBuf),
 }
 
 /// A camera that shows the whole task from above and in front: looking at `lookat_cm`.
@@ -36,15 +39,13 @@ fn camera(lookat_cm: [f64; 3], distance_m: f64, azimuth_deg: f64) -> Camera {
 /// Writes `DIR/TASK_floating.png` (and `DIR/TASK_sawyer.png` where the task has a Sawyer
 /// model) showing the scene at its initial state. Returns the files written.
 pub fn task_pictures(task: &Task, dir: &Path) -> Result<Vec<PathBuf>, PictureError> {
-    let problem: Option<Box<dyn std::error::Error + Send + Sync>> = if dir.is_file() {
-        Some("names a file, not a folder".into())
-    } else {
-        std::fs::create_dir_all(dir).err().map(Into::into)
-    };
-    if let Some(source) = problem {
+    if dir.is_file() {
+        return Err(PictureError::NotAFolder(dir.to_path_buf()));
+    }
+    if let Err(e) = std::fs::create_dir_all(dir) {
         return Err(RenderError::Write {
             path: dir.display().to_string(),
-            source,
+            source: e.into(),
         }
         .into());
     }
@@ -232,6 +233,9 @@ pub enum FilmstripError {
     /// Rendering or writing failed.
     #[error(transparent)]
     Render(#[from] RenderError),
+    /// The folder to write the pictures into is a file.
+    #[error("{}: names a file, not a folder", .0.display())]
+    NotAFolder(PathBuf),
 }
 
 /// A replayed episode.
