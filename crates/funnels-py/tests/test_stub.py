@@ -37,5 +37,6 @@ def stub_fields(name):
 
 
 def test_the_parameter_stubs_name_every_field():
-    assert stub_fields("FunnelParams") == set(funnels.FunnelParams().to_dict())
+    # `greedy_cap` is left out of the fields while it is "None", its default.
+    assert stub_fields("FunnelParams") - {"greedy_cap"} == set(funnels.FunnelParams().to_dict())
     assert stub_fields("TrainerParams") == set(funnels.TrainerParams().to_dict()) - {"funnel"}
