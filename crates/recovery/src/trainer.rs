@@ -1,5 +1,7 @@
 //! The training and evaluation loop, generic over [`SkillEnvironment`].
 
+use std::sync::Arc;
+
 use funnel_core::{
     Experience, FitReport, FunnelModel, QueryScratch, Skill, SkillEnvironment, StateLayout,
 };
@@ -361,7 +363,7 @@ impl Trainer {
         F: Fn() -> Result<E, E::Error> + Sync,
         O: Observer + ?Sized,
     {
-        let mut env = factory().map_err(|e| factory_error(&e))?;
+        let mut env = factory().map_err(factory_error)?;
         while self.next_step() != Step::Done {
             self.step(&mut env, factory, observer)?;
         }
@@ -452,6 +454,8 @@ impl Trainer {
         Ok(step)
     }
 
+    /// Training episode `episode`, then the model and graph updated with its experiences.
+    /// After an error the trainer is unchanged.
     fn train<E, O>(
         &mut self,
         env: &mut E,
@@ -462,6 +466,26 @@ impl Trainer {
         E: SkillEnvironment,
         O: Observer + ?Sized,
     {
+        let skills_before = self.library.len();
+        let (record, experiences, reports) = match self.training_episode(env, episode) {
+            Ok(done) => done,
+            Err(e) => {
+                self.library.truncate(skills_before);
+                return Err(e);
+            }
+        };
+        self.report_generated(&record, &reports, observer);
+        observer.observe(&Event::EpisodeFinished { record: &record });
+        self.learn(record, experiences, skills_before, observer)
+    }
+
+    /// Runs training episode `episode` (adding its generated skills to the library): its
+    /// record, experiences and the reports of the proposals that became skills.
+    fn training_episode<E: SkillEnvironment>(
+        &mut self,
+        env: &mut E,
+        episode: usize,
+    ) -> Result<(EpisodeRecord, Vec<Experience>, Vec<CandidateReport>), RecoveryError> {
         let (Some(model), Some(graph)) = (self.model.as_ref(), self.graph.as_ref()) else {
             return Err(internal("training before the model was fitted"));
         };
@@ -469,7 +493,6 @@ impl Trainer {
         let (env_seed, mut rng) = episode_streams(cfg.seed, Phase::Training, episode);
         let mut experiences = Vec::new();
         let mut reports = Vec::new();
-        let skills_before = self.library.len();
         let mut scratch = QueryScratch::default();
         let record = run_policy(
             env,
@@ -494,15 +517,22 @@ impl Trainer {
             &mut scratch,
             &mut experiences,
             &mut (),
-        );
-        let record = match record {
-            Ok(r) => r,
-            Err(e) => {
-                self.library.truncate(skills_before);
-                return Err(e);
-            }
+        )?;
+        Ok((record, experiences, reports))
+    }
+
+    /// Shows `observer` every skill `record` generated, with its proposal's report.
+    fn report_generated<O: Observer + ?Sized>(
+        &self,
+        record: &EpisodeRecord,
+        reports: &[CandidateReport],
+        observer: &mut O,
+    ) {
+        // A trained episode had a model and graph: `training_episode` checked them.
+        let (Some(model), Some(graph)) = (self.model.as_ref(), self.graph.as_ref()) else {
+            return;
         };
-        for (id, report) in record.generated.iter().zip(&reports) {
+        for (id, report) in record.generated.iter().zip(reports) {
             if let (Some(skill), Some(origin)) = (self.library.get(*id), self.library.origin(*id)) {
                 observer.observe(&Event::SkillGenerated {
                     skill,
@@ -513,11 +543,23 @@ impl Trainer {
                 });
             }
         }
-        observer.observe(&Event::EpisodeFinished { record: &record });
+    }
 
+    /// Adds a training episode's experiences and updates the model and graph with them;
+    /// on an error, undoes that and drops the skills added since the library had
+    /// `skills_before`.
+    fn learn<O: Observer + ?Sized>(
+        &mut self,
+        record: EpisodeRecord,
+        experiences: Vec<Experience>,
+        skills_before: usize,
+        observer: &mut O,
+    ) -> Result<(), RecoveryError> {
+        let Some(mut model) = self.model.clone() else {
+            return Err(internal("training before the model was fitted"));
+        };
         let before = self.experiences.len();
         self.experiences.extend(experiences);
-        let mut model = model.clone();
         let updated = model.update(&self.experiences).and_then(|report| {
             SuccessorGraph::build(&model, &self.experiences, &self.config).map(|g| (report, g))
         });
@@ -565,9 +607,14 @@ impl Trainer {
         let episodes = (0..self.config.evaluation_episodes)
             .into_par_iter()
             .map_init(
-                || (factory(), self.library.clone(), QueryScratch::default()),
+                || {
+                    // A worker whose factory failed reports the one error for each of its
+                    // episodes.
+                    let env = factory().map_err(Arc::new);
+                    (env, self.library.clone(), QueryScratch::default())
+                },
                 |(env, library, scratch), e| {
-                    let env = env.as_mut().map_err(|err| factory_error(&*err))?;
+                    let env = env.as_mut().map_err(|err| factory_error(Arc::clone(err)))?;
                     let run = EvaluationRun {
                         model,
                         seed: self.config.seed,
@@ -776,9 +823,9 @@ where
     )
 }
 
-/// [`RecoveryError::Factory`] with the error's whole source chain.
-fn factory_error(e: &(dyn std::error::Error + 'static)) -> RecoveryError {
+/// [`RecoveryError::Factory`] with `e` as its source.
+fn factory_error(e: impl std::error::Error + Send + Sync + 'static) -> RecoveryError {
     RecoveryError::Factory {
-        message: funnel_core::error_chain(e),
+        source: Box::new(e),
     }
 }
