@@ -13,9 +13,22 @@ use serde_json::{Map, Value as Json};
 use crate::convert::json_to_py;
 use crate::errors::{self, value};
 
+/// Fields of `FunnelParams` that serde leaves out while they hold their default (so that
+/// model files keep their text), with that default: Python still sees and sets them.
+const FUNNEL_FIELDS_LEFT_OUT_AT_DEFAULT: &[(&str, &str)] = &[("greedy_cap", "None")];
+
+/// The parameters as a JSON map with every field, including those serde leaves out at their
+/// default.
 fn to_json<T: Serialize>(v: &T) -> PyResult<Map<String, Json>> {
     match serde_json::to_value(v) {
-        Ok(Json::Object(m)) => Ok(m),
+        Ok(Json::Object(mut m)) => {
+            if m.contains_key("greedy_prior") {
+                for (field, default) in FUNNEL_FIELDS_LEFT_OUT_AT_DEFAULT {
+                    m.entry(*field).or_insert_with(|| Json::String((*default).into()));
+                }
+            }
+            Ok(m)
+        }
         Ok(_) => Err(PyRuntimeError::new_err(
             "parameters did not serialise to a map",
         )),

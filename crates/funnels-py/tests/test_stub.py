@@ -37,6 +37,12 @@ def stub_fields(name):
 
 
 def test_the_parameter_stubs_name_every_field():
-    # `greedy_cap` is left out of the fields while it is "None", its default.
-    assert stub_fields("FunnelParams") - {"greedy_cap"} == set(funnels.FunnelParams().to_dict())
+    assert stub_fields("FunnelParams") == set(funnels.FunnelParams().to_dict())
     assert stub_fields("TrainerParams") == set(funnels.TrainerParams().to_dict()) - {"funnel"}
+
+
+def test_a_field_left_out_of_model_files_at_its_default_can_be_set():
+    assert funnels.FunnelParams().greedy_cap == "None"
+    p = funnels.FunnelParams(greedy_cap="RealisedReturns")
+    assert p.greedy_cap == "RealisedReturns"
+    assert p.to_dict()["greedy_cap"] == "RealisedReturns"
