@@ -250,6 +250,38 @@ fn fit_then_inspect_from_the_command_line() {
     assert!(text.starts_with("digraph funnels"), "{text}");
     assert!(text.contains("-> goal"), "{text}");
 
+    // One state: its region, and the greedy skill listed first.
+    let z = read_experiences(&log_path).unwrap()[0].z.clone();
+    let entries: Vec<String> = [&z.pose[..], &z.object, &z.mode]
+        .concat()
+        .iter()
+        .map(f64::to_string)
+        .collect();
+    let inspect_state = |state: &str| {
+        bin()
+            .arg("inspect")
+            .arg(&model_path)
+            .arg("--state")
+            .arg(state)
+            .output()
+            .unwrap()
+    };
+    let out = succeeded(inspect_state(&entries.join(",")));
+    let text = String::from_utf8_lossy(&out.stdout);
+    let mut scratch = funnel_core::QueryScratch::default();
+    let region = model.current_region(&z, &mut scratch).unwrap();
+    let greedy = model.greedy(&z, &mut scratch).unwrap().unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    assert!(lines[0].ends_with(&format!("region R{region}")), "{text}");
+    assert!(
+        lines[1]
+            .trim_start()
+            .starts_with(&format!("a{} ", greedy.0)),
+        "{text}"
+    );
+    failed(inspect_state("1,2"), &["--state has 2 entries"]);
+    failed(inspect_state("1,x"), &["--state entry 1 `x`"]);
+
     // Bad input: a config with an invalid value names the file and the field; the existing
     // model file is untouched.
     let cfg = d.join("bad.ron");

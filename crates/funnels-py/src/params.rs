@@ -24,7 +24,8 @@ fn to_json<T: Serialize>(v: &T) -> PyResult<Map<String, Json>> {
         Ok(Json::Object(mut m)) => {
             if m.contains_key("greedy_prior") {
                 for (field, default) in FUNNEL_FIELDS_LEFT_OUT_AT_DEFAULT {
-                    m.entry(*field).or_insert_with(|| Json::String((*default).into()));
+                    m.entry(*field)
+                        .or_insert_with(|| Json::String((*default).into()));
                 }
             }
             Ok(m)
