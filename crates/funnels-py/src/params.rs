@@ -17,16 +17,24 @@ use crate::errors::{self, value};
 /// model files keep their text), with that default: Python still sees and sets them.
 const FUNNEL_FIELDS_LEFT_OUT_AT_DEFAULT: &[(&str, &str)] = &[("greedy_cap", "None")];
 
+/// Adds to a `FunnelParams` map (the one with `greedy_prior`) the fields serde left out.
+fn add_fields_left_out(m: &mut Map<String, Json>) {
+    if m.contains_key("greedy_prior") {
+        for (field, default) in FUNNEL_FIELDS_LEFT_OUT_AT_DEFAULT {
+            m.entry(*field)
+                .or_insert_with(|| Json::String((*default).into()));
+        }
+    }
+}
+
 /// The parameters as a JSON map with every field, including those serde leaves out at their
 /// default.
 fn to_json<T: Serialize>(v: &T) -> PyResult<Map<String, Json>> {
     match serde_json::to_value(v) {
         Ok(Json::Object(mut m)) => {
-            if m.contains_key("greedy_prior") {
-                for (field, default) in FUNNEL_FIELDS_LEFT_OUT_AT_DEFAULT {
-                    m.entry(*field)
-                        .or_insert_with(|| Json::String((*default).into()));
-                }
+            add_fields_left_out(&mut m);
+            if let Some(Json::Object(funnel)) = m.get_mut("funnel") {
+                add_fields_left_out(funnel);
             }
             Ok(m)
         }
@@ -212,7 +220,7 @@ impl PyFunnelParams {
 
     /// Every field as a dict.
     fn to_dict(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
-        crate::convert::to_py(py, self.0.params())
+        json_to_py(py, &Json::Object(to_json(self.0.params())?))
     }
 
     /// The parameters as RON, the format of the command line's `--config` file.
@@ -275,7 +283,7 @@ impl PyTrainerParams {
 
     /// Every field as a dict (`funnel` as a nested dict).
     fn to_dict(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
-        crate::convert::to_py(py, self.0.params())
+        json_to_py(py, &Json::Object(to_json(self.0.params())?))
     }
 
     fn __getattr__(&self, py: Python<'_>, name: &str) -> PyResult<Py<PyAny>> {

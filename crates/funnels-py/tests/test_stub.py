@@ -46,3 +46,4 @@ def test_a_field_left_out_of_model_files_at_its_default_can_be_set():
     p = funnels.FunnelParams(greedy_cap="RealisedReturns")
     assert p.greedy_cap == "RealisedReturns"
     assert p.to_dict()["greedy_cap"] == "RealisedReturns"
+    assert funnels.TrainerParams().to_dict()["funnel"]["greedy_cap"] == "None"
