@@ -13,17 +13,14 @@ use serde_json::{Map, Value as Json};
 use crate::convert::json_to_py;
 use crate::errors::{self, value};
 
-/// Fields of `FunnelParams` that serde leaves out while they hold their default (so that
-/// model files keep their text), with that default: Python still sees and sets them.
-const FUNNEL_FIELDS_LEFT_OUT_AT_DEFAULT: &[(&str, &str)] = &[("greedy_cap", "None")];
-
-/// Adds to a `FunnelParams` map (the one with `greedy_prior`) the fields serde left out.
+/// Adds to a `FunnelParams` map (the one with `greedy_prior`) `greedy_cap`, which serde
+/// leaves out at its default so that model files keep their text: Python still sees it.
 fn add_fields_left_out(m: &mut Map<String, Json>) {
-    if m.contains_key("greedy_prior") {
-        for (field, default) in FUNNEL_FIELDS_LEFT_OUT_AT_DEFAULT {
-            m.entry(*field)
-                .or_insert_with(|| Json::String((*default).into()));
-        }
+    if m.contains_key("greedy_prior")
+        && !m.contains_key("greedy_cap")
+        && let Ok(default) = serde_json::to_value(funnel_core::GreedyCap::default())
+    {
+        m.insert("greedy_cap".into(), default);
     }
 }
 
