@@ -2,7 +2,7 @@
 //! paper parameters) once and prints the wall time of Algorithm 1 and of the whole fit: a
 //! fixed amount of work for instruction counts, e.g.
 //! `valgrind --tool=callgrind target/release/examples/fit_chain 100000`. A second argument
-//! names the greedy rule (`returns`, the default, `chain` or `once`).
+//! names the greedy rule (`greedy-returns`, the default, `returns`, `chain` or `once`).
 
 use std::time::Instant;
 
@@ -19,7 +19,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     };
     let data = ChainSpec::default().experiences(n, &mut ChaCha8Rng::seed_from_u64(n as u64));
     let rule = match std::env::args().nth(2).as_deref() {
-        None | Some("returns") => GreedyPrior::Returns,
+        None => FunnelParams::default().greedy_prior,
+        Some("returns") => GreedyPrior::Returns,
         Some("chain") => GreedyPrior::Chain,
         Some("once") => GreedyPrior::Once,
         Some("greedy-returns") => GreedyPrior::GreedyReturns,

@@ -60,16 +60,16 @@ pub enum GreedyPrior {
     /// off bootstraps from these greedy values themselves (a fixed point). What followed a
     /// skill in its episodes replaces the bootstrap from its successors, so a long path is
     /// charged once per episode, not at every step, and thinly sampled lucky successors
-    /// cannot lift it (no max over successor values inside an episode). Default
+    /// cannot lift it (no max over successor values inside an episode)
     /// (docs/DECISIONS.md, section 21).
-    #[default]
     Returns,
     /// As `Returns`, but a recorded episode is followed only while its next skill is the
     /// greedy one under these values; where it took another, its return bootstraps from the
     /// best greedy value at that state (Watkins' cut of the return, Sutton and Barto 2018,
     /// section 12.10). The values are then the greedy policy's own: a skill the training
     /// softmax tried again and again before escaping with another one is not credited with
-    /// the escape the greedy policy would never take (docs/DECISIONS.md, section 22).
+    /// the escape the greedy policy would never take (docs/DECISIONS.md, section 22). Default.
+    #[default]
     GreedyReturns,
 }
 
@@ -153,7 +153,7 @@ pub struct FunnelParams {
     /// few lucky samples. 0 is the paper's greedy policy on `q`. Our choice: 1
     /// (docs/DECISIONS.md section 16).
     pub greedy_prior_count: f64,
-    /// How those pessimistic values are formed. Our choice: `Returns` (sections 19-22).
+    /// How those pessimistic values are formed. Our choice: `GreedyReturns` (sections 19-22).
     pub greedy_prior: GreedyPrior,
     /// A bound on the greedy values from the returns the experiences realised. Our choice:
     /// `None` (section 20). Left out of a written model or configuration when `None`.
@@ -189,7 +189,7 @@ impl Default for FunnelParams {
             weight_floor: 1e-9,
             temperature: 1.0,
             greedy_prior_count: 1.0,
-            greedy_prior: GreedyPrior::Returns,
+            greedy_prior: GreedyPrior::GreedyReturns,
             greedy_cap: GreedyCap::None,
         }
     }

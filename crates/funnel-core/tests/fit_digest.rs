@@ -167,20 +167,20 @@ fn every_case_at_800_experiences() {
     );
 }
 
-/// The greedy rules from realised returns, the default `Returns` and `GreedyReturns`, on the
+/// The greedy rules from realised returns, `Returns` and the default `GreedyReturns`, on the
 /// paper's parameters; they change only the greedy values (`q_greedy`), so their regions and
 /// `q` are those of the case "paper".
 #[test]
 fn the_returns_greedy_rules_at_800_experiences() {
-    let got = digest(ChainSpec::default(), 800, FunnelParams::default());
+    let returns = FunnelParams::default().greedy_prior(GreedyPrior::Returns);
+    let got = digest(ChainSpec::default(), 800, returns.clone());
     assert_eq!(got, 0x3e43_4171_1f07_4d90, "{got:#018x}");
-    let greedy = FunnelParams::default().greedy_prior(GreedyPrior::GreedyReturns);
-    let got = digest(ChainSpec::default(), 800, greedy.clone());
+    let got = digest(ChainSpec::default(), 800, FunnelParams::default());
     assert_eq!(got, 0xc023_b6a8_eeb9_4ff8, "{got:#018x}");
     let data = ChainSpec::default().experiences(800, &mut ChaCha8Rng::seed_from_u64(800));
     let fit = |p: FunnelParams| FunnelModel::fit(&data, &p.check().unwrap()).unwrap().0;
     let chain = fit(FunnelParams::default().greedy_prior(GreedyPrior::Chain));
-    for model in [fit(FunnelParams::default()), fit(greedy)] {
+    for model in [fit(returns), fit(FunnelParams::default())] {
         for (a, b) in model.funnels().iter().zip(chain.funnels()) {
             assert_eq!((a.skill, a.q), (b.skill, b.q));
         }
