@@ -1,6 +1,6 @@
 //! The whole loop on the toy environment (see `recovery::toy` for its task graph).
 
-use funnel_core::{Skill, SkillId};
+use funnel_core::{FunnelParams, GreedyPrior, Skill, SkillId};
 use recovery::toy::{ToyEnv, demonstration};
 use recovery::{
     CandidateFilter, Event, NoObserver, Node, RecoveryError, RecoveryRule, SkillOrigin, Step,
@@ -212,10 +212,13 @@ fn checkpoint_curve_is_identical_on_one_and_two_threads() {
 /// `p_gen` 0.5 and `h` 0.2 (then inside the parameters' `funnel`), each skill's origin inside
 /// the skill and its model a version 1 model file: it loads with those values where they are
 /// now, equals the same run made with this build up to that point, and ends as that build's
-/// run ended (3 checkpoints at 1.0, 6 skills).
+/// run ended (3 checkpoints at 1.0, 6 skills). That build's greedy rule, `Returns`, is in the
+/// file.
 #[test]
 fn a_version_2_run_state_resumes() {
+    let funnel = FunnelParams::default().greedy_prior(GreedyPrior::Returns);
     let p = TrainerParams::default()
+        .funnel(funnel)
         .seed(3)
         .exploration_episodes(6)
         .training_episodes(4)
