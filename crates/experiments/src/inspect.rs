@@ -164,7 +164,8 @@ pub fn at_state(model: &FunnelModel, z: &AugmentedState) -> Result<String, Funne
     let mut greedy: Vec<(SkillId, f64)> = model.greedy_values(z, &mut scratch)?.to_vec();
     greedy.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
     let mut s = String::new();
-    let all: Vec<f64> = [&z.pose[..], &z.object, &z.mode].concat();
+    let mut all = Vec::new();
+    z.features_into(true, &mut all);
     let _ = writeln!(s, "state {}: region R{region}", fmt_vec(&all));
     for (skill, g) in greedy {
         let mean = q
@@ -188,7 +189,7 @@ pub fn parse_state(text: &str, layout: StateLayout) -> Result<AugmentedState, St
                 .map_err(|e| format!("--state entry {i} `{}`: {e}", v.trim()))
         })
         .collect::<Result<_, _>>()?;
-    let want = layout.pose + layout.object + layout.mode;
+    let want = layout.feature_dim(true);
     if values.len() != want {
         return Err(format!(
             "--state has {} entries; the model's states have {want} (pose {}, object {}, mode {})",
