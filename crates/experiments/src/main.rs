@@ -180,6 +180,8 @@ enum GreedyPriorArg {
     Returns,
     /// `GreedyPrior::GreedyReturns`.
     GreedyReturns,
+    /// `GreedyPrior::RepeatsFail`.
+    RepeatsFail,
 }
 
 /// `funnel.greedy_cap` on the command line.
@@ -207,6 +209,7 @@ impl From<GreedyPriorArg> for GreedyPrior {
             GreedyPriorArg::Once => Self::Once,
             GreedyPriorArg::Returns => Self::Returns,
             GreedyPriorArg::GreedyReturns => Self::GreedyReturns,
+            GreedyPriorArg::RepeatsFail => Self::RepeatsFail,
         }
     }
 }

@@ -24,6 +24,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         Some("chain") => GreedyPrior::Chain,
         Some("once") => GreedyPrior::Once,
         Some("greedy-returns") => GreedyPrior::GreedyReturns,
+        Some("repeats-fail") => GreedyPrior::RepeatsFail,
         Some(other) => return Err(format!("unknown greedy rule `{other}`").into()),
     };
     let cfg = FunnelParams::default().greedy_prior(rule).check()?;

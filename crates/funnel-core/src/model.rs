@@ -526,10 +526,11 @@ impl FunnelModel {
         };
         match cfg.greedy_prior {
             GreedyPrior::Once => q = shrink(q),
-            GreedyPrior::Returns | GreedyPrior::GreedyReturns => {
+            rule @ (GreedyPrior::Returns
+            | GreedyPrior::GreedyReturns
+            | GreedyPrior::RepeatsFail) => {
                 let sweeps = (cfg.gamma, cfg.tolerance, cfg.max_sweeps);
-                let greedy_only = cfg.greedy_prior == GreedyPrior::GreedyReturns;
-                q = shrunk_returns(w, &q, sweeps, &continues(experiences), prior, greedy_only);
+                q = shrunk_returns(w, &q, sweeps, &continues(experiences), prior, rule);
             }
             GreedyPrior::Chain => {
                 for (v, f) in q.iter_mut().zip(&self.funnels) {

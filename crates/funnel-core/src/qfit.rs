@@ -2,7 +2,7 @@
 
 use std::collections::HashMap;
 
-use crate::{FunnelError, QUpdate};
+use crate::{FunnelError, GreedyPrior, QUpdate};
 
 /// Sparse experience x funnel weights, precomputed once per model update.
 ///
@@ -156,6 +156,32 @@ impl WeightMatrix {
         if best.is_finite() { best } else { 0.0 }
     }
 
+    /// The most weighted funnel of experience `t`'s start state (`None` without inputs).
+    fn top_input(&self, t: usize) -> Option<u32> {
+        let r = self.in_start[t]..self.in_start[t + 1];
+        top_of(&self.in_idx[r.clone()], &self.in_w[r])
+    }
+
+    /// The most weighted funnel of the best group of class `c` under `q` (the greedy skill's
+    /// at the next state; ties: the first group), `None` if it has no groups.
+    fn greedy_top_funnel(&self, c: usize, q: &[f64]) -> Option<u32> {
+        let mut best: Option<(f64, u32)> = None;
+        for &g in &self.cls_groups[self.cls_start[c]..self.cls_start[c + 1]] {
+            let r = self.grp_start[g as usize]..self.grp_start[g as usize + 1];
+            let v: f64 = self.grp_idx[r.clone()]
+                .iter()
+                .zip(&self.grp_w[r])
+                .map(|(&i, w)| w * q[i as usize])
+                .sum();
+            if best.is_none_or(|(b, _)| v > b) {
+                best = Some((v, g));
+            }
+        }
+        let (_, g) = best?;
+        let r = self.grp_start[g as usize]..self.grp_start[g as usize + 1];
+        top_of(&self.grp_idx[r.clone()], &self.grp_w[r])
+    }
+
     /// The target `r + gamma max_{a'} Q(z', a')` of class `c` (`r` alone without bootstrap).
     fn class_target(&self, c: usize, q: &[f64], gamma: f64) -> f64 {
         self.cls_reward[c]
@@ -165,6 +191,17 @@ impl WeightMatrix {
                 0.0
             }
     }
+}
+
+/// The funnel with the largest weight (ties: the first), `None` if there are none.
+fn top_of(idx: &[u32], w: &[f64]) -> Option<u32> {
+    let mut best: Option<(f64, u32)> = None;
+    for (&i, &wi) in idx.iter().zip(w) {
+        if best.is_none_or(|(b, _)| wi > b) {
+            best = Some((wi, i));
+        }
+    }
+    best.map(|(_, i)| i)
 }
 
 /// Pseudo-experiences added to every funnel's average by [`QUpdate::TargetAverage`]:
@@ -212,8 +249,23 @@ pub(crate) fn realised_returns(
 ) -> Vec<f64> {
     let mut out = vec![0.0; q.len()];
     let mut scratch = ReturnsScratch::default();
-    realised_returns_into(w, q, gamma, continues, &mut scratch, &mut out);
+    let ends = Ends {
+        follow: continues,
+        fails: &[],
+        floor: 0.0,
+    };
+    realised_returns_into(w, q, gamma, ends, &mut scratch, &mut out);
     out
+}
+
+/// Where the returns of [`realised_returns_into`] go on and how they end: experience `t`'s
+/// return goes on into `t + 1` where `follow[t]`; otherwise it bootstraps from the fitted
+/// target, or, where `fails[t]` (missing entries are false), from `floor`.
+#[derive(Clone, Copy)]
+pub(crate) struct Ends<'a> {
+    pub(crate) follow: &'a [bool],
+    pub(crate) fails: &'a [bool],
+    pub(crate) floor: f64,
 }
 
 /// Buffers of [`realised_returns_into`]: per experience its return, per funnel the sums.
@@ -224,12 +276,13 @@ pub(crate) struct ReturnsScratch {
     den: Vec<f64>,
 }
 
-/// [`realised_returns`] into `out` (one entry per funnel), reusing `scratch`.
+/// [`realised_returns`] into `out` (one entry per funnel), with the episodes' ends given by
+/// `ends`, reusing `scratch`.
 pub(crate) fn realised_returns_into(
     w: &WeightMatrix,
     q: &[f64],
     gamma: f64,
-    continues: &[bool],
+    ends: Ends<'_>,
     scratch: &mut ReturnsScratch,
     out: &mut [f64],
 ) {
@@ -238,8 +291,10 @@ pub(crate) fn realised_returns_into(
     g.resize(w.len(), 0.0);
     let mut next = 0.0;
     for t in (0..w.len()).rev() {
-        g[t] = if continues[t] {
+        g[t] = if ends.follow[t] {
             w.reward[t] + gamma * next
+        } else if ends.fails.get(t) == Some(&true) {
+            w.reward[t] + gamma * ends.floor
         } else {
             w.class_target(w.class[t] as usize, q, gamma)
         };
@@ -263,25 +318,32 @@ pub(crate) fn realised_returns_into(
 /// The fixed point of `v_i = (W_i g_i(v) + c u) / (W_i + c)`: each funnel's realised return
 /// `g_i` (as in [`realised_returns`], its episodes' cut-off ends bootstrapped from `v`
 /// itself), shrunk once by the prior (`c` pseudo-experiences of value `u`). Starts from `q`,
-/// iterates until no value moves by `tolerance` or `max_sweeps` is reached.
+/// iterates until no value moves by `tolerance` or `max_sweeps` is reached. `rule` is one of
+/// the three rules from realised returns (another is read as `Returns`).
 ///
-/// With `greedy_only`, an episode's return is also cut where its next skill was not the
-/// greedy one under `v` (its value at that state below the best selectable value there) and
-/// bootstraps from that best value: the values are then those of the greedy policy, which
-/// follows a recorded episode only while the episode did what it would do. The cuts start
-/// from the uncut fixed point; after each fixed point the steps that leave its greedy policy
-/// are cut, and a cut step stays cut, so the cuts settle (the greedy choice of a skill that
-/// leaves the robot where it was could otherwise alternate from one round to the next).
+/// With `GreedyReturns` and `RepeatsFail`, an episode's return is also cut where its next
+/// skill was not the greedy one under `v` (its value at that state below the best selectable
+/// value there) and bootstraps from that best value: the values are then those of the greedy
+/// policy, which follows a recorded episode only while the episode did what it would do. The
+/// cuts start from the uncut fixed point; after each fixed point the steps that leave its
+/// greedy policy are cut, and a cut step stays cut, so the cuts settle (the greedy choice of
+/// a skill that leaves the robot where it was could otherwise alternate from one round to
+/// the next). With `RepeatsFail`, a return that ends by bootstrapping into its own funnel
+/// again (see [`mark_repeats_in_place`]) bootstraps from `u` instead, marked in the same
+/// rounds and as sticky.
 pub(crate) fn shrunk_returns(
     w: &WeightMatrix,
     q: &[f64],
     (gamma, tolerance, max_sweeps): (f64, f64, usize),
     continues: &[bool],
     prior: Prior,
-    greedy_only: bool,
+    rule: GreedyPrior,
 ) -> Vec<f64> {
+    let greedy_only = matches!(rule, GreedyPrior::GreedyReturns | GreedyPrior::RepeatsFail);
+    let repeats_fail = rule == GreedyPrior::RepeatsFail;
     let mut v = q.to_vec();
     let mut follow = continues.to_vec();
+    let mut fails = vec![false; if repeats_fail { continues.len() } else { 0 }];
     let mut fit = ReturnsFit {
         weight: total_weights(w, q.len(), None),
         g: vec![0.0; q.len()],
@@ -289,8 +351,18 @@ pub(crate) fn shrunk_returns(
         sweeps_left: max_sweeps,
     };
     loop {
-        fit.converge(w, &mut v, &follow, (gamma, tolerance), prior);
-        if !greedy_only || fit.sweeps_left == 0 || !cut_non_greedy_steps(w, &v, &mut follow) {
+        let ends = Ends {
+            follow: &follow,
+            fails: &fails,
+            floor: prior.value,
+        };
+        fit.converge(w, &mut v, ends, (gamma, tolerance), prior);
+        if !greedy_only || fit.sweeps_left == 0 {
+            return v;
+        }
+        let cut = cut_non_greedy_steps(w, &v, &mut follow);
+        let marked = repeats_fail && mark_repeats_in_place(w, &v, &follow, &mut fails);
+        if !cut && !marked {
             return v;
         }
     }
@@ -305,19 +377,19 @@ struct ReturnsFit {
 }
 
 impl ReturnsFit {
-    /// Iterates `v_i = (W_i g_i(v) + c u) / (W_i + c)` with the episodes followed where
-    /// `follow` says, until no value moves by `tolerance` or the budget is spent.
+    /// Iterates `v_i = (W_i g_i(v) + c u) / (W_i + c)` with the episodes' ends given by
+    /// `ends`, until no value moves by `tolerance` or the budget is spent.
     fn converge(
         &mut self,
         w: &WeightMatrix,
         v: &mut [f64],
-        follow: &[bool],
+        ends: Ends<'_>,
         (gamma, tolerance): (f64, f64),
         prior: Prior,
     ) {
         while self.sweeps_left > 0 {
             self.sweeps_left -= 1;
-            realised_returns_into(w, v, gamma, follow, &mut self.scratch, &mut self.g);
+            realised_returns_into(w, v, gamma, ends, &mut self.scratch, &mut self.g);
             let mut change: f64 = 0.0;
             for ((vi, gi), wi) in v.iter_mut().zip(&self.g).zip(&self.weight) {
                 let next = (wi * gi + prior.count * prior.value) / (wi + prior.count);
@@ -343,6 +415,26 @@ fn cut_non_greedy_steps(w: &WeightMatrix, v: &[f64], follow: &mut [bool]) -> boo
         }
     }
     cut
+}
+
+/// Sets `fails[t]` where experience `t`'s return ends by bootstrapping (`!follow[t]`, not at
+/// the goal) and the greedy skill at its next state is its own skill, most weighted on the
+/// same funnel as its start state: the greedy policy would repeat the skill from the region
+/// it started in, a repeat the record does not show. Returns whether any flag was set.
+fn mark_repeats_in_place(w: &WeightMatrix, v: &[f64], follow: &[bool], fails: &mut [bool]) -> bool {
+    let mut marked = false;
+    for (t, f) in fails.iter_mut().enumerate() {
+        if *f || follow[t] {
+            continue;
+        }
+        let c = w.class[t] as usize;
+        let own = w.top_input(t);
+        if w.cls_bootstrap[c] && own.is_some() && w.greedy_top_funnel(c, v) == own {
+            *f = true;
+            marked = true;
+        }
+    }
+    marked
 }
 
 /// Per funnel, the prior's count plus the total input weight of the experiences (the same

@@ -124,6 +124,9 @@ fn conditions() -> Vec<Condition> {
         ("greedy_prior=GreedyReturns", |p| {
             funnel(p, |f| f.greedy_prior(GreedyPrior::GreedyReturns))
         }),
+        ("greedy_prior=RepeatsFail", |p| {
+            funnel(p, |f| f.greedy_prior(GreedyPrior::RepeatsFail))
+        }),
         ("greedy_cap=RealisedReturns", |p| {
             funnel(p, |f| f.greedy_cap(GreedyCap::RealisedReturns))
         }),
