@@ -358,13 +358,13 @@ fn shards_claiming_a_new_folder_at_once_agree_on_one_experiment() {
 #[test]
 fn cpu_time_counts_every_thread() {
     use experiments::report::{CommandTime, process_cpu_s};
+    // A fixed amount of work, not a wall-clock span: on a loaded machine a thread may get
+    // little of a core in a given span, but this work costs CPU time whenever it runs.
     let spin = || {
-        let t = std::time::Instant::now();
         let mut x = 0u64;
-        while t.elapsed() < std::time::Duration::from_millis(150) {
-            x = x.wrapping_mul(6364136223846793005).wrapping_add(1);
+        for _ in 0..60_000_000u64 {
+            x = std::hint::black_box(x.wrapping_mul(6364136223846793005).wrapping_add(1));
         }
-        std::hint::black_box(x);
     };
     let before = process_cpu_s().expect("getrusage works on Linux");
     std::thread::scope(|s| {
@@ -372,7 +372,7 @@ fn cpu_time_counts_every_thread() {
         s.spawn(spin);
     });
     let used = process_cpu_s().unwrap() - before;
-    // Two threads spun 0.15 s each; on a loaded machine they may get less of a core.
+    // Each thread's loop takes well over 0.05 s of CPU at any optimisation level.
     assert!(used > 0.05, "{used}");
     let t = CommandTime {
         wall_s: 10.0,

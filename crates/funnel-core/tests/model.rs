@@ -917,3 +917,71 @@ fn greedy_returns_do_not_credit_a_skill_with_what_a_non_greedy_successor_realise
     // Skill 4's episodes never leave the greedy policy: both rules give it the same value.
     assert!((value(&returns, 4) - value(&greedy, 4)).abs() < 1e-9);
 }
+
+/// At A (0, 0) skill 3 leaves the robot where it was (reward -0.5, 200 episodes cut off by
+/// the time limit right after it), and skill 5 reaches the goal (reward -2, 3 samples).
+/// Skill 9, far away at C (30, 30), reaches the goal at -3 and sets the floor -3 / 0.05 = -60.
+fn repeat_in_place() -> Vec<Experience> {
+    let (a, c, g) = ([0.0, 0.0], [30.0, 30.0], [20.0, 0.0]);
+    let goal = Some(Terminal::Goal);
+    let mut v = Vec::new();
+    for k in 0..200 {
+        let timeout = Some(Terminal::Timeout);
+        v.push(exp(
+            st(near(a, k), FREE),
+            3,
+            -0.5,
+            st(near(a, k + 1), FREE),
+            timeout,
+        ));
+    }
+    for k in 0..3 {
+        v.push(exp(
+            st(near(a, k + 3), FREE),
+            5,
+            -2.0,
+            st(near(g, k), FREE),
+            goal,
+        ));
+        v.push(exp(
+            st(near(c, k), FREE),
+            9,
+            -3.0,
+            st(near(g, k + 5), FREE),
+            goal,
+        ));
+    }
+    v
+}
+
+/// `GreedyReturns` bootstraps skill 3's cut-off returns from the best value at their end,
+/// skill 3's own: `v = (200 (-0.5 + 0.95 v) - 60) / 201`, so `v = -160 / 11 = -14.55`, above
+/// skill 5's `(3 * -2 - 60) / 4 = -16.5`, and the greedy policy repeats skill 3 for ever.
+/// `RepeatsFail` presumes the repeat fails: `(200 (-0.5 + 0.95 * -60) - 60) / 201 = -57.51`,
+/// and skill 5 is taken.
+#[test]
+fn repeats_fail_does_not_value_a_skill_by_repeating_it_in_place() {
+    let log = repeat_in_place();
+    let values = |rule: GreedyPrior| {
+        let cfg = FunnelParams::default().greedy_prior(rule).check().unwrap();
+        let (m, _) = FunnelModel::fit(&log, &cfg).unwrap();
+        let mut scratch = QueryScratch::default();
+        let at_a = m
+            .greedy_values(&st([0.0, 0.0], FREE), &mut scratch)
+            .unwrap()
+            .to_vec();
+        let pick = m.greedy(&st([0.0, 0.0], FREE), &mut scratch).unwrap();
+        (at_a, pick)
+    };
+    let value =
+        |vals: &[(SkillId, f64)], s: u32| vals.iter().find(|p| p.0 == SkillId(s)).unwrap().1;
+    let (greedy, pick_greedy) = values(GreedyPrior::GreedyReturns);
+    let (fails, pick_fails) = values(GreedyPrior::RepeatsFail);
+    assert_eq!(pick_greedy, Some(SkillId(3)), "{greedy:?}");
+    assert_eq!(pick_fails, Some(SkillId(5)), "{fails:?}");
+    assert!((value(&greedy, 3) - -14.55).abs() < 0.02, "{greedy:?}");
+    assert!((value(&fails, 3) - -57.51).abs() < 0.02, "{fails:?}");
+    for vals in [&greedy, &fails] {
+        assert!((value(vals, 5) - -16.5).abs() < 0.02, "{vals:?}");
+    }
+}
