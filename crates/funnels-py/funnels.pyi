@@ -146,7 +146,7 @@ class FunnelParams:
     weight_floor: float
     temperature: float
     greedy_prior_count: float
-    greedy_prior: str  # "Chain", "Once", "Returns", "GreedyReturns" or "RepeatsFail" (the default)
+    greedy_prior: str  # "Chain", "Once", "Returns", "GreedyReturns" (the default) or "RepeatsFail"
     greedy_cap: str  # "None" or "RealisedReturns"
 
     def __init__(self, values: Mapping[str, Any] | FunnelParams | None = None, **kwargs: Any) -> None: ...

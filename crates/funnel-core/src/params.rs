@@ -68,14 +68,16 @@ pub enum GreedyPrior {
     /// best greedy value at that state (Watkins' cut of the return, Sutton and Barto 2018,
     /// section 12.10). The values are then the greedy policy's own: a skill the training
     /// softmax tried again and again before escaping with another one is not credited with
-    /// the escape the greedy policy would never take (docs/DECISIONS.md, section 22).
+    /// the escape the greedy policy would never take (docs/DECISIONS.md, section 22). Default.
+    #[default]
     GreedyReturns,
     /// As `GreedyReturns`, and where a followed return ends by bootstrapping into the same
     /// funnel again (the greedy policy would repeat the skill in place, from the region it
     /// started in, and the record does not show what that repeat does), the repeat is
     /// presumed to fail: the step's return is its reward plus `gamma` times the prior's value
-    /// `v`, not the loop's own value (docs/DECISIONS.md, section 23). Default.
-    #[default]
+    /// `v`, not the loop's own value. Not the default: where the record holds no retries
+    /// (the demonstration), every skill that sometimes ends in its own region is condemned,
+    /// though retrying it works (docs/DECISIONS.md, section 23).
     RepeatsFail,
 }
 
@@ -159,7 +161,7 @@ pub struct FunnelParams {
     /// few lucky samples. 0 is the paper's greedy policy on `q`. Our choice: 1
     /// (docs/DECISIONS.md section 16).
     pub greedy_prior_count: f64,
-    /// How those pessimistic values are formed. Our choice: `RepeatsFail` (sections 19-23).
+    /// How those pessimistic values are formed. Our choice: `GreedyReturns` (sections 19-23).
     pub greedy_prior: GreedyPrior,
     /// A bound on the greedy values from the returns the experiences realised. Our choice:
     /// `None` (section 20). Left out of a written model or configuration when `None`.
@@ -195,7 +197,7 @@ impl Default for FunnelParams {
             weight_floor: 1e-9,
             temperature: 1.0,
             greedy_prior_count: 1.0,
-            greedy_prior: GreedyPrior::RepeatsFail,
+            greedy_prior: GreedyPrior::GreedyReturns,
             greedy_cap: GreedyCap::None,
         }
     }

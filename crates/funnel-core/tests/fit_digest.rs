@@ -167,7 +167,7 @@ fn every_case_at_800_experiences() {
     );
 }
 
-/// The greedy rules from realised returns, `Returns`, `GreedyReturns` and the default
+/// The greedy rules from realised returns, `Returns`, the default `GreedyReturns` and
 /// `RepeatsFail`, on the paper's parameters; they change only the greedy values
 /// (`q_greedy`), so their regions and `q` are those of the case "paper".
 #[test]
@@ -175,14 +175,14 @@ fn the_returns_greedy_rules_at_800_experiences() {
     let rule = |r: GreedyPrior| FunnelParams::default().greedy_prior(r);
     let got = digest(ChainSpec::default(), 800, rule(GreedyPrior::Returns));
     assert_eq!(got, 0x3e43_4171_1f07_4d90, "{got:#018x}");
-    let got = digest(ChainSpec::default(), 800, rule(GreedyPrior::GreedyReturns));
-    assert_eq!(got, 0xc023_b6a8_eeb9_4ff8, "{got:#018x}");
     let got = digest(ChainSpec::default(), 800, FunnelParams::default());
+    assert_eq!(got, 0xc023_b6a8_eeb9_4ff8, "{got:#018x}");
+    let got = digest(ChainSpec::default(), 800, rule(GreedyPrior::RepeatsFail));
     assert_eq!(got, 0xedb7_bf8b_6cdf_5461, "{got:#018x}");
     let data = ChainSpec::default().experiences(800, &mut ChaCha8Rng::seed_from_u64(800));
     let fit = |p: FunnelParams| FunnelModel::fit(&data, &p.check().unwrap()).unwrap().0;
     let chain = fit(rule(GreedyPrior::Chain));
-    let returns = [GreedyPrior::Returns, GreedyPrior::GreedyReturns];
+    let returns = [GreedyPrior::Returns, GreedyPrior::RepeatsFail];
     for model in returns
         .map(|r| fit(rule(r)))
         .into_iter()
