@@ -141,17 +141,28 @@ impl WeightMatrix {
             .sum()
     }
 
+    /// The groups of class `c`.
+    #[inline]
+    fn groups_of(&self, c: usize) -> &[u32] {
+        &self.cls_groups[self.cls_start[c]..self.cls_start[c + 1]]
+    }
+
+    /// The value `sum_i w_i q_i` of group `g` under `q`.
+    #[inline]
+    fn group_value(&self, g: u32, q: &[f64]) -> f64 {
+        let r = self.grp_start[g as usize]..self.grp_start[g as usize + 1];
+        self.grp_idx[r.clone()]
+            .iter()
+            .zip(&self.grp_w[r])
+            .map(|(&i, w)| w * q[i as usize])
+            .sum()
+    }
+
     /// `max_{a'} Q(z', a')` over the groups of class `c`, or 0 if there are none.
     fn v_next(&self, c: usize, q: &[f64]) -> f64 {
         let mut best = f64::NEG_INFINITY;
-        for &g in &self.cls_groups[self.cls_start[c]..self.cls_start[c + 1]] {
-            let r = self.grp_start[g as usize]..self.grp_start[g as usize + 1];
-            let v: f64 = self.grp_idx[r.clone()]
-                .iter()
-                .zip(&self.grp_w[r])
-                .map(|(&i, w)| w * q[i as usize])
-                .sum();
-            best = best.max(v);
+        for &g in self.groups_of(c) {
+            best = best.max(self.group_value(g, q));
         }
         if best.is_finite() { best } else { 0.0 }
     }
@@ -166,13 +177,8 @@ impl WeightMatrix {
     /// at the next state; ties: the first group), `None` if it has no groups.
     fn greedy_top_funnel(&self, c: usize, q: &[f64]) -> Option<u32> {
         let mut best: Option<(f64, u32)> = None;
-        for &g in &self.cls_groups[self.cls_start[c]..self.cls_start[c + 1]] {
-            let r = self.grp_start[g as usize]..self.grp_start[g as usize + 1];
-            let v: f64 = self.grp_idx[r.clone()]
-                .iter()
-                .zip(&self.grp_w[r])
-                .map(|(&i, w)| w * q[i as usize])
-                .sum();
+        for &g in self.groups_of(c) {
+            let v = self.group_value(g, q);
             if best.is_none_or(|(b, _)| v > b) {
                 best = Some((v, g));
             }

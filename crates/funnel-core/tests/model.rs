@@ -886,6 +886,20 @@ fn lucky_detour() -> Vec<Experience> {
     v
 }
 
+/// The greedy values at (0, 0) of the model fitted on `log` with greedy rule `rule`, and the
+/// greedy choice there.
+fn greedy_at_origin(
+    log: &[Experience],
+    rule: GreedyPrior,
+) -> (Vec<(SkillId, f64)>, Option<SkillId>) {
+    let cfg = FunnelParams::default().greedy_prior(rule).check().unwrap();
+    let (m, _) = FunnelModel::fit(log, &cfg).unwrap();
+    let mut scratch = QueryScratch::default();
+    let z = st([0.0, 0.0], FREE);
+    let at_a = m.greedy_values(&z, &mut scratch).unwrap().to_vec();
+    (at_a, m.greedy(&z, &mut scratch).unwrap())
+}
+
 /// `GreedyReturns` follows a recorded episode only while it did what the greedy policy does.
 /// Floor -2.9 / 0.05 = -58. At B the greedy skill is 2: (20 * -2 - 58) / 21 = -4.67 against
 /// (3 * -1 - 58) / 4 = -15.25 for skill 1. `Returns` credits skill 0 with the 3 lucky
@@ -895,17 +909,7 @@ fn lucky_detour() -> Vec<Experience> {
 #[test]
 fn greedy_returns_do_not_credit_a_skill_with_what_a_non_greedy_successor_realised() {
     let log = lucky_detour();
-    let values = |rule: GreedyPrior| {
-        let cfg = FunnelParams::default().greedy_prior(rule).check().unwrap();
-        let (m, _) = FunnelModel::fit(&log, &cfg).unwrap();
-        let mut scratch = QueryScratch::default();
-        let at_a = m
-            .greedy_values(&st([0.0, 0.0], FREE), &mut scratch)
-            .unwrap()
-            .to_vec();
-        let pick = m.greedy(&st([0.0, 0.0], FREE), &mut scratch).unwrap();
-        (at_a, pick)
-    };
+    let values = |rule: GreedyPrior| greedy_at_origin(&log, rule);
     let (returns, pick_returns) = values(GreedyPrior::Returns);
     let (greedy, pick_greedy) = values(GreedyPrior::GreedyReturns);
     assert_eq!(pick_returns, Some(SkillId(0)), "{returns:?}");
@@ -962,17 +966,7 @@ fn repeat_in_place() -> Vec<Experience> {
 #[test]
 fn repeats_fail_does_not_value_a_skill_by_repeating_it_in_place() {
     let log = repeat_in_place();
-    let values = |rule: GreedyPrior| {
-        let cfg = FunnelParams::default().greedy_prior(rule).check().unwrap();
-        let (m, _) = FunnelModel::fit(&log, &cfg).unwrap();
-        let mut scratch = QueryScratch::default();
-        let at_a = m
-            .greedy_values(&st([0.0, 0.0], FREE), &mut scratch)
-            .unwrap()
-            .to_vec();
-        let pick = m.greedy(&st([0.0, 0.0], FREE), &mut scratch).unwrap();
-        (at_a, pick)
-    };
+    let values = |rule: GreedyPrior| greedy_at_origin(&log, rule);
     let value =
         |vals: &[(SkillId, f64)], s: u32| vals.iter().find(|p| p.0 == SkillId(s)).unwrap().1;
     let (greedy, pick_greedy) = values(GreedyPrior::GreedyReturns);
