@@ -147,15 +147,18 @@ impl WeightMatrix {
         &self.cls_groups[self.cls_start[c]..self.cls_start[c + 1]]
     }
 
+    /// The funnels and weights of group `g`.
+    #[inline]
+    fn group(&self, g: u32) -> (&[u32], &[f64]) {
+        let r = self.grp_start[g as usize]..self.grp_start[g as usize + 1];
+        (&self.grp_idx[r.clone()], &self.grp_w[r])
+    }
+
     /// The value `sum_i w_i q_i` of group `g` under `q`.
     #[inline]
     fn group_value(&self, g: u32, q: &[f64]) -> f64 {
-        let r = self.grp_start[g as usize]..self.grp_start[g as usize + 1];
-        self.grp_idx[r.clone()]
-            .iter()
-            .zip(&self.grp_w[r])
-            .map(|(&i, w)| w * q[i as usize])
-            .sum()
+        let (idx, wts) = self.group(g);
+        idx.iter().zip(wts).map(|(&i, w)| w * q[i as usize]).sum()
     }
 
     /// `max_{a'} Q(z', a')` over the groups of class `c`, or 0 if there are none.
@@ -183,9 +186,8 @@ impl WeightMatrix {
                 best = Some((v, g));
             }
         }
-        let (_, g) = best?;
-        let r = self.grp_start[g as usize]..self.grp_start[g as usize + 1];
-        top_of(&self.grp_idx[r.clone()], &self.grp_w[r])
+        let (idx, wts) = self.group(best?.1);
+        top_of(idx, wts)
     }
 
     /// The target `r + gamma max_{a'} Q(z', a')` of class `c` (`r` alone without bootstrap).
