@@ -212,8 +212,8 @@ fn checkpoint_curve_is_identical_on_one_and_two_threads() {
 /// `p_gen` 0.5 and `h` 0.2 (then inside the parameters' `funnel`), each skill's origin inside
 /// the skill and its model a version 1 model file: it loads with those values where they are
 /// now, equals the same run made with this build up to that point, and ends as that build's
-/// run ended (3 checkpoints at 1.0, 6 skills). That build's greedy rule, `Returns`, is in the
-/// file.
+/// run ended (3 checkpoints at 1.0, 6 skills). That build's greedy rule, `Returns`, and its
+/// repeat limit, `None`, are in the file.
 #[test]
 fn a_version_2_run_state_resumes() {
     let funnel = FunnelParams::default().greedy_prior(GreedyPrior::Returns);
@@ -225,7 +225,8 @@ fn a_version_2_run_state_resumes() {
         .checkpoint_every(2)
         .evaluation_episodes(3)
         .p_gen(0.5)
-        .successor_threshold(0.2);
+        .successor_threshold(0.2)
+        .greedy_repeat_limit(None);
     let mut old = Trainer::load(include_str!("data/run-v2.ron")).unwrap();
     assert_eq!(old.config().params(), &p);
     assert!(matches!(
