@@ -167,8 +167,8 @@ class TrainerParams:
     skill, paper 0.1), `candidate_filter` (`"Discounted"` / `"Improving"`),
     `successor_weighting` (`"Responsibility"` / `"Literal"`), `reuse_radius` (cm or
     `None`), `greedy_repeat_limit` (how often the greedy evaluation policy executes a skill
-    from one region in an episode before it takes the next best, default 5, or `None`). A
-    bad value raises `ValueError` naming the field; the repr is a valid constructor call."""
+    from one region in an episode before it takes the next best, or `None`). A bad value
+    raises `ValueError` naming the field; the repr is a valid constructor call."""
 
     seed: int
     exploration_episodes: int

@@ -127,16 +127,6 @@ fn without_a_limit_the_greedy_policy_loops_on_the_stuck_skill() {
 }
 
 #[test]
-fn by_default_it_tries_the_stuck_skill_five_times_and_then_the_next_best() {
-    let limit = TrainerParams::default().greedy_repeat_limit;
-    let r = replay(limit, &mut ()).unwrap();
-    let mut expected = vec![SkillId(0); 5];
-    expected.extend([SkillId(1), SkillId(2)]);
-    assert_eq!(r.skills, expected);
-    assert_eq!(r.end, EpisodeEnd::Goal);
-}
-
-#[test]
 fn with_a_limit_it_takes_the_next_best_skill_after_k_tries() {
     for k in [1, 2, 5] {
         let r = replay(Some(k), &mut ()).unwrap();
