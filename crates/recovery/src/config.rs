@@ -82,8 +82,7 @@ pub struct TrainerParams {
     /// the same region within an episode; after that it takes the next best skill the gate
     /// allows there (or the best, if every allowed skill has had its `k`). Retries stay
     /// possible, an endless loop on one state does not. `None` is the paper's plain
-    /// `argmax_a Q(z, a)`. Default `Some(5)` (docs/DECISIONS.md section 24). Training
-    /// episodes are not affected.
+    /// `argmax_a Q(z, a)`. Training episodes are not affected.
     pub greedy_repeat_limit: Option<usize>,
 }
 
@@ -105,7 +104,7 @@ impl Default for TrainerParams {
             candidate_filter: CandidateFilter::Discounted,
             successor_weighting: SuccessorWeighting::Responsibility,
             reuse_radius: Some(0.5),
-            greedy_repeat_limit: Some(5),
+            greedy_repeat_limit: None,
         }
     }
 }
