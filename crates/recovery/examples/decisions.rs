@@ -112,9 +112,7 @@ fn conditions() -> Vec<Condition> {
             funnel(p, |f| f.greedy_prior_count(0.0))
         }),
         ("greedy_repeat_limit=3", |p| p.greedy_repeat_limit(Some(3))),
-        ("greedy_repeat_limit=None (paper: no limit)", |p| {
-            p.greedy_repeat_limit(None)
-        }),
+        ("greedy_repeat_limit=5", |p| p.greedy_repeat_limit(Some(5))),
         ("greedy_prior_count=3", |p| {
             funnel(p, |f| f.greedy_prior_count(3.0))
         }),
