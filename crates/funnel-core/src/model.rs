@@ -1043,7 +1043,8 @@ pub fn softmax_draw<R: Rng + ?Sized>(
     values.last().map(|&(s, _)| s)
 }
 
-fn argmax(v: &[f64]) -> usize {
+/// The index of the largest entry (ties: the first; 0 when `v` is empty).
+pub(crate) fn argmax(v: &[f64]) -> usize {
     let mut best = 0;
     for (i, &x) in v.iter().enumerate() {
         if x > v[best] {

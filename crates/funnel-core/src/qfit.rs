@@ -2,6 +2,7 @@
 
 use std::collections::HashMap;
 
+use crate::model::argmax;
 use crate::{FunnelError, GreedyPrior, QUpdate};
 
 /// Sparse experience x funnel weights, precomputed once per model update.
@@ -161,13 +162,25 @@ impl WeightMatrix {
         idx.iter().zip(wts).map(|(&i, w)| w * q[i as usize]).sum()
     }
 
+    /// The best group of class `c` under `q` and its value (ties: the first), `None` if it
+    /// has no groups.
+    fn best_group(&self, c: usize, q: &[f64]) -> Option<(f64, u32)> {
+        let mut best: Option<(f64, u32)> = None;
+        for &g in self.groups_of(c) {
+            let v = self.group_value(g, q);
+            if best.is_none_or(|(b, _)| v > b) {
+                best = Some((v, g));
+            }
+        }
+        best
+    }
+
     /// `max_{a'} Q(z', a')` over the groups of class `c`, or 0 if there are none.
     fn v_next(&self, c: usize, q: &[f64]) -> f64 {
-        let mut best = f64::NEG_INFINITY;
-        for &g in self.groups_of(c) {
-            best = best.max(self.group_value(g, q));
-        }
-        if best.is_finite() { best } else { 0.0 }
+        self.best_group(c, q)
+            .map(|(v, _)| v)
+            .filter(|v| v.is_finite())
+            .unwrap_or(0.0)
     }
 
     /// The most weighted funnel of experience `t`'s start state (`None` without inputs).
@@ -177,16 +190,9 @@ impl WeightMatrix {
     }
 
     /// The most weighted funnel of the best group of class `c` under `q` (the greedy skill's
-    /// at the next state; ties: the first group), `None` if it has no groups.
+    /// at the next state), `None` if it has no groups.
     fn greedy_top_funnel(&self, c: usize, q: &[f64]) -> Option<u32> {
-        let mut best: Option<(f64, u32)> = None;
-        for &g in self.groups_of(c) {
-            let v = self.group_value(g, q);
-            if best.is_none_or(|(b, _)| v > b) {
-                best = Some((v, g));
-            }
-        }
-        let (idx, wts) = self.group(best?.1);
+        let (idx, wts) = self.group(self.best_group(c, q)?.1);
         top_of(idx, wts)
     }
 
@@ -203,13 +209,7 @@ impl WeightMatrix {
 
 /// The funnel with the largest weight (ties: the first), `None` if there are none.
 fn top_of(idx: &[u32], w: &[f64]) -> Option<u32> {
-    let mut best: Option<(f64, u32)> = None;
-    for (&i, &wi) in idx.iter().zip(w) {
-        if best.is_none_or(|(b, _)| wi > b) {
-            best = Some((wi, i));
-        }
-    }
-    best.map(|(_, i)| i)
+    (!idx.is_empty()).then(|| idx[argmax(w)])
 }
 
 /// Pseudo-experiences added to every funnel's average by [`QUpdate::TargetAverage`]:
