@@ -148,6 +148,8 @@ class FunnelParams:
     greedy_prior_count: float
     greedy_prior: str  # "Chain", "Once", "Returns", "GreedyReturns" (the default) or "RepeatsFail"
     greedy_cap: str  # "None" or "RealisedReturns"
+    greedy_spread_penalty: float  # standard errors off the greedy values; 0 (the default) turns it off
+    greedy_timeouts: str  # "Bootstrap" (the default) or "Fail"
 
     def __init__(self, values: Mapping[str, Any] | FunnelParams | None = None, **kwargs: Any) -> None: ...
     def replace(self, **kwargs: Any) -> FunnelParams:

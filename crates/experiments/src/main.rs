@@ -10,7 +10,7 @@ use experiments::replay::EvaluateOptions;
 use experiments::run::RunOptions;
 use experiments::task::RobotKind;
 use experiments::{filmstrip, pictures, run as grid};
-use funnel_core::{GreedyCap, GreedyPrior};
+use funnel_core::{GreedyCap, GreedyPrior, GreedyTimeouts};
 
 #[derive(Parser)]
 #[command(
@@ -202,6 +202,24 @@ impl From<GreedyCapArg> for GreedyCap {
     }
 }
 
+/// `funnel.greedy_timeouts` on the command line.
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum GreedyTimeoutsArg {
+    /// `GreedyTimeouts::Bootstrap`.
+    Bootstrap,
+    /// `GreedyTimeouts::Fail`.
+    Fail,
+}
+
+impl From<GreedyTimeoutsArg> for GreedyTimeouts {
+    fn from(a: GreedyTimeoutsArg) -> Self {
+        match a {
+            GreedyTimeoutsArg::Bootstrap => Self::Bootstrap,
+            GreedyTimeoutsArg::Fail => Self::Fail,
+        }
+    }
+}
+
 impl From<GreedyPriorArg> for GreedyPrior {
     fn from(a: GreedyPriorArg) -> Self {
         match a {
@@ -288,6 +306,15 @@ struct EvaluateArgs {
     /// experiences (default: the run's own).
     #[arg(long, value_enum)]
     greedy_cap: Option<GreedyCapArg>,
+    /// Greedy values lowered by this many standard errors of their returns
+    /// (`funnel.greedy_spread_penalty`), refitted on the run's experiences (default: the
+    /// run's own).
+    #[arg(long)]
+    greedy_spread_penalty: Option<f64>,
+    /// Greedy values that end a timed-out episode as this says (`funnel.greedy_timeouts`),
+    /// refitted on the run's experiences (default: the run's own).
+    #[arg(long, value_enum)]
+    greedy_timeouts: Option<GreedyTimeoutsArg>,
     /// The task file the runs were made with (default: the shipped task their folder
     /// names; a run whose results folder recorded another task is refused).
     #[arg(long)]
@@ -443,6 +470,8 @@ impl TryFrom<EvaluateArgs> for EvaluateRequest {
             greedy_prior_count: a.greedy_prior_count,
             greedy_prior: a.greedy_prior.map(GreedyPrior::from),
             greedy_cap: a.greedy_cap.map(GreedyCap::from),
+            greedy_spread_penalty: a.greedy_spread_penalty,
+            greedy_timeouts: a.greedy_timeouts.map(GreedyTimeouts::from),
             task: a.task,
         };
         Ok(Self {

@@ -6,7 +6,8 @@ use std::ops::Range;
 use std::path::{Path, PathBuf};
 
 use funnel_core::{
-    AugmentedState, FunnelError, FunnelModel, GreedyCap, GreedyPrior, Skill, Transition,
+    AugmentedState, FunnelError, FunnelModel, GreedyCap, GreedyPrior, GreedyTimeouts, Skill,
+    Transition,
 };
 use rayon::prelude::*;
 use recovery::{EpisodeHook, EpisodeRecord, HookError, SkillLibrary, Trainer, TrainerConfig};
@@ -306,6 +307,13 @@ pub struct EvaluateOptions {
     /// Another `funnel.greedy_cap` (`None`: the model's own), refitted on the run's
     /// experiences ([`FunnelModel::with_greedy_cap`]) after the options above.
     pub greedy_cap: Option<GreedyCap>,
+    /// Another `funnel.greedy_spread_penalty` (`None`: the model's own), refitted on the
+    /// run's experiences ([`FunnelModel::with_greedy_spread_penalty`]) after the options
+    /// above.
+    pub greedy_spread_penalty: Option<f64>,
+    /// Another `funnel.greedy_timeouts` (`None`: the model's own), refitted on the run's
+    /// experiences ([`FunnelModel::with_greedy_timeouts`]) after the options above.
+    pub greedy_timeouts: Option<GreedyTimeouts>,
     /// The task file the runs were made with (`None`: the shipped task their folder names).
     pub task: Option<PathBuf>,
 }
@@ -417,6 +425,12 @@ fn greedy_model(run: &RunFiles, opts: &EvaluateOptions) -> Result<FunnelModel, F
     };
     if let Some(cap) = opts.greedy_cap {
         model = model.with_greedy_cap(cap, experiences)?;
+    }
+    if let Some(kappa) = opts.greedy_spread_penalty {
+        model = model.with_greedy_spread_penalty(kappa, experiences)?;
+    }
+    if let Some(timeouts) = opts.greedy_timeouts {
+        model = model.with_greedy_timeouts(timeouts, experiences)?;
     }
     Ok(model)
 }

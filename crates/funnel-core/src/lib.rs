@@ -22,7 +22,9 @@ pub use model::{
     FitReport, Funnel, FunnelModel, MODEL_FORMAT_VERSION, QueryScratch, Region, RegionOrigin,
     softmax_draw,
 };
-pub use params::{FunnelConfig, FunnelParams, GreedyCap, GreedyPrior, QUpdate, SkillGate};
+pub use params::{
+    FunnelConfig, FunnelParams, GreedyCap, GreedyPrior, GreedyTimeouts, QUpdate, SkillGate,
+};
 pub use state::{
     AugmentedState, Experience, MAX_STATE_DIM, Skill, SkillId, StateLayout, Terminal,
     validate_experiences,

@@ -13,7 +13,8 @@ use crate::qfit::{
 };
 use crate::{
     AugmentedState, Experience, FunnelConfig, FunnelError, FunnelParams, Gaussian, GreedyCap,
-    GreedyPrior, QUpdate, SkillGate, SkillId, StateLayout, Terminal, validate_experiences,
+    GreedyPrior, GreedyTimeouts, QUpdate, SkillGate, SkillId, StateLayout, Terminal,
+    validate_experiences,
 };
 
 /// Where a region came from.
@@ -530,7 +531,17 @@ impl FunnelModel {
             | GreedyPrior::GreedyReturns
             | GreedyPrior::RepeatsFail) => {
                 let sweeps = (cfg.gamma, cfg.tolerance, cfg.max_sweeps);
-                q = shrunk_returns(w, &q, sweeps, &continues(experiences), prior, rule);
+                let rule = (rule, cfg.greedy_spread_penalty);
+                let timed_out: Vec<bool> = match cfg.greedy_timeouts {
+                    GreedyTimeouts::Bootstrap => Vec::new(),
+                    GreedyTimeouts::Fail => experiences
+                        .iter()
+                        .map(|e| e.terminal == Some(Terminal::Timeout))
+                        .collect(),
+                };
+                let continues = continues(experiences);
+                let episodes = (continues.as_slice(), timed_out.as_slice());
+                q = shrunk_returns(w, &q, sweeps, episodes, prior, rule);
             }
             GreedyPrior::Chain => {
                 for (v, f) in q.iter_mut().zip(&self.funnels) {
@@ -587,6 +598,37 @@ impl FunnelModel {
         experiences: &[Experience],
     ) -> Result<Self, FunnelError> {
         self.with_greedy_params(experiences, |p| p.greedy_cap = cap)
+    }
+
+    /// The same model with greedy values that count the time limit as this says
+    /// (`greedy_timeouts`), refitted on `experiences` as [`FunnelModel::with_greedy_prior`]
+    /// does.
+    ///
+    /// # Errors
+    /// A setting the model's rule does not take, or a log shorter than what the model has
+    /// seen or of another layout.
+    pub fn with_greedy_timeouts(
+        &self,
+        timeouts: GreedyTimeouts,
+        experiences: &[Experience],
+    ) -> Result<Self, FunnelError> {
+        self.with_greedy_params(experiences, |p| p.greedy_timeouts = timeouts)
+    }
+
+    /// The same model with another lower-confidence penalty on its greedy values
+    /// (`greedy_spread_penalty`), refitted on `experiences` as
+    /// [`FunnelModel::with_greedy_prior`] does: the greedy policy a run with that setting
+    /// would have evaluated, since it never changes the training data.
+    ///
+    /// # Errors
+    /// An invalid penalty (negative, not finite, or with a rule it does not apply to), or a
+    /// log shorter than what the model has seen or of another layout.
+    pub fn with_greedy_spread_penalty(
+        &self,
+        kappa: f64,
+        experiences: &[Experience],
+    ) -> Result<Self, FunnelError> {
+        self.with_greedy_params(experiences, |p| p.greedy_spread_penalty = kappa)
     }
 
     fn with_greedy_params(

@@ -167,10 +167,46 @@ pub struct FunnelParams {
     /// `None` (section 20). Left out of a written model or configuration when `None`.
     #[serde(skip_serializing_if = "is_no_cap")]
     pub greedy_cap: GreedyCap,
+    /// Lower-confidence greedy values: with a `greedy_prior_count` above 0 and the rules from
+    /// realised returns
+    /// ([`GreedyPrior::Returns`], [`GreedyPrior::GreedyReturns`], [`GreedyPrior::RepeatsFail`]),
+    /// each funnel's shrunk value is lowered by this many standard errors of its experiences'
+    /// returns, `kappa sd_i / sqrt(W_i + c)` (the input-weighted spread of the returns, `W_i`
+    /// the funnel's input weight, `c` the prior's count), inside the fixed point. A skill whose
+    /// outcomes vary does not become greedy on a mean that is no better than its noise.
+    /// 0 turns it off. Our choice: 0 (docs/DECISIONS.md, section 25). Left out of a written
+    /// model or configuration when 0.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub greedy_spread_penalty: f64,
+    /// How the greedy values from realised returns end an episode cut off by the time limit:
+    /// bootstrapping like the mean values (`Bootstrap`), or at the prior's floor, a failure
+    /// (`Fail`; needs a rule from realised returns). Our choice: `Bootstrap`
+    /// (docs/DECISIONS.md, section 25). Left out of a written model or configuration when
+    /// `Bootstrap`.
+    #[serde(skip_serializing_if = "is_bootstrap")]
+    pub greedy_timeouts: GreedyTimeouts,
+}
+
+/// How the greedy values end a timed-out episode (`FunnelParams::greedy_timeouts`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub enum GreedyTimeouts {
+    /// Bootstrap from the greedy value at the state where time ran out. Default.
+    #[default]
+    Bootstrap,
+    /// End at the prior's floor: the episode failed.
+    Fail,
+}
+
+fn is_bootstrap(t: &GreedyTimeouts) -> bool {
+    *t == GreedyTimeouts::Bootstrap
 }
 
 fn is_no_cap(c: &GreedyCap) -> bool {
     *c == GreedyCap::None
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 impl Default for FunnelParams {
@@ -199,6 +235,8 @@ impl Default for FunnelParams {
             greedy_prior_count: 1.0,
             greedy_prior: GreedyPrior::GreedyReturns,
             greedy_cap: GreedyCap::None,
+            greedy_spread_penalty: 0.0,
+            greedy_timeouts: GreedyTimeouts::Bootstrap,
         }
     }
 }
@@ -269,6 +307,10 @@ builder_setters! { FunnelParams {
     greedy_prior: GreedyPrior,
     /// Sets `greedy_cap`.
     greedy_cap: GreedyCap,
+    /// Sets `greedy_spread_penalty`.
+    greedy_spread_penalty: f64,
+    /// Sets `greedy_timeouts`.
+    greedy_timeouts: GreedyTimeouts,
 }}
 
 fn invalid(
@@ -344,7 +386,31 @@ impl FunnelParams {
                 "must be finite and >= 0",
             ));
         }
+        self.check_spread_penalty()?;
         Ok(FunnelConfig(self))
+    }
+
+    fn check_spread_penalty(&self) -> Result<(), FunnelError> {
+        let kappa = self.greedy_spread_penalty;
+        if !(kappa.is_finite() && kappa >= 0.0) {
+            return Err(invalid(
+                "greedy_spread_penalty",
+                kappa,
+                "must be finite and >= 0",
+            ));
+        }
+        let from_returns = matches!(
+            self.greedy_prior,
+            GreedyPrior::Returns | GreedyPrior::GreedyReturns | GreedyPrior::RepeatsFail
+        );
+        const RULES: &str = "applies only with greedy_prior Returns, GreedyReturns or RepeatsFail";
+        if kappa > 0.0 && !from_returns {
+            return Err(invalid("greedy_spread_penalty", kappa, RULES));
+        }
+        if self.greedy_timeouts == GreedyTimeouts::Fail && !from_returns {
+            return Err(invalid("greedy_timeouts", "Fail", RULES));
+        }
+        Ok(())
     }
 }
 

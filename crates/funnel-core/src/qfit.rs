@@ -276,12 +276,15 @@ pub(crate) struct Ends<'a> {
     pub(crate) floor: f64,
 }
 
-/// Buffers of [`realised_returns_into`]: per experience its return, per funnel the sums.
+/// Buffers of [`realised_returns_into`]: per experience its return, per funnel the sums
+/// and the input-weighted spread (standard deviation) of its returns.
 #[derive(Default)]
 pub(crate) struct ReturnsScratch {
     g: Vec<f64>,
     num: Vec<f64>,
+    sq: Vec<f64>,
     den: Vec<f64>,
+    spread: Vec<f64>,
 }
 
 /// [`realised_returns`] into `out` (one entry per funnel), with the episodes' ends given by
@@ -294,7 +297,13 @@ pub(crate) fn realised_returns_into(
     scratch: &mut ReturnsScratch,
     out: &mut [f64],
 ) {
-    let ReturnsScratch { g, num, den } = scratch;
+    let ReturnsScratch {
+        g,
+        num,
+        sq,
+        den,
+        spread,
+    } = scratch;
     g.clear();
     g.resize(w.len(), 0.0);
     let mut next = 0.0;
@@ -308,18 +317,25 @@ pub(crate) fn realised_returns_into(
         };
         next = g[t];
     }
-    num.clear();
-    num.resize(q.len(), 0.0);
-    den.clear();
-    den.resize(q.len(), 0.0);
+    for buf in [&mut *num, &mut *sq, &mut *den, &mut *spread] {
+        buf.clear();
+        buf.resize(q.len(), 0.0);
+    }
     for (t, gt) in g.iter().enumerate() {
         for (i, wt) in w.inputs(t) {
             num[i] += wt * gt;
+            sq[i] += wt * gt * gt;
             den[i] += wt;
         }
     }
     for (i, o) in out.iter_mut().enumerate() {
-        *o = if den[i] > 0.0 { num[i] / den[i] } else { q[i] };
+        if den[i] > 0.0 {
+            let mean = num[i] / den[i];
+            spread[i] = (sq[i] / den[i] - mean * mean).max(0.0).sqrt();
+            *o = mean;
+        } else {
+            *o = q[i];
+        }
     }
 }
 
@@ -339,24 +355,35 @@ pub(crate) fn realised_returns_into(
 /// the next). With `RepeatsFail`, a return that ends by bootstrapping into its own funnel
 /// again (see [`mark_repeats_in_place`]) bootstraps from `u` instead, marked in the same
 /// rounds and as sticky.
+///
+/// With a `spread_penalty` `kappa` above 0, each value is also lowered by `kappa sd_i /
+/// sqrt(W_i + c)`, `sd_i` the input-weighted spread of the funnel's returns in that sweep: a
+/// lower confidence bound, inside the fixed point (so bootstraps and cuts see it too).
+///
+/// `timed_out` (empty, or one flag per experience) marks the experiences whose returns end
+/// at the floor `u` instead of bootstrapping: a time limit counted as a failure.
 pub(crate) fn shrunk_returns(
     w: &WeightMatrix,
     q: &[f64],
     (gamma, tolerance, max_sweeps): (f64, f64, usize),
-    continues: &[bool],
+    (continues, timed_out): (&[bool], &[bool]),
     prior: Prior,
-    rule: GreedyPrior,
+    (rule, spread_penalty): (GreedyPrior, f64),
 ) -> Vec<f64> {
     let greedy_only = matches!(rule, GreedyPrior::GreedyReturns | GreedyPrior::RepeatsFail);
     let repeats_fail = rule == GreedyPrior::RepeatsFail;
     let mut v = q.to_vec();
     let mut follow = continues.to_vec();
-    let mut fails = vec![false; if repeats_fail { continues.len() } else { 0 }];
+    let mut fails = timed_out.to_vec();
+    if repeats_fail {
+        fails.resize(continues.len(), false);
+    }
     let mut fit = ReturnsFit {
         weight: total_weights(w, q.len(), None),
         g: vec![0.0; q.len()],
         scratch: ReturnsScratch::default(),
         sweeps_left: max_sweeps,
+        spread_penalty,
     };
     loop {
         let ends = Ends {
@@ -382,6 +409,7 @@ struct ReturnsFit {
     g: Vec<f64>,
     scratch: ReturnsScratch,
     sweeps_left: usize,
+    spread_penalty: f64,
 }
 
 impl ReturnsFit {
@@ -399,8 +427,12 @@ impl ReturnsFit {
             self.sweeps_left -= 1;
             realised_returns_into(w, v, gamma, ends, &mut self.scratch, &mut self.g);
             let mut change: f64 = 0.0;
-            for ((vi, gi), wi) in v.iter_mut().zip(&self.g).zip(&self.weight) {
-                let next = (wi * gi + prior.count * prior.value) / (wi + prior.count);
+            let spreads = &self.scratch.spread;
+            let values = v.iter_mut().zip(&self.g).zip(&self.weight).zip(spreads);
+            for (((vi, gi), wi), sd) in values {
+                let n = wi + prior.count;
+                let next =
+                    (wi * gi + prior.count * prior.value) / n - self.spread_penalty * sd / n.sqrt();
                 change = change.max((next - *vi).abs());
                 *vi = next;
             }

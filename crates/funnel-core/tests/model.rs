@@ -3,7 +3,7 @@
 
 use funnel_core::{
     AugmentedState, Experience, FunnelError, FunnelModel, FunnelParams, GreedyCap, GreedyPrior,
-    QUpdate, QueryScratch, RegionOrigin, SkillGate, SkillId, Terminal,
+    GreedyTimeouts, QUpdate, QueryScratch, RegionOrigin, SkillGate, SkillId, Terminal,
 };
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -977,5 +977,161 @@ fn repeats_fail_does_not_value_a_skill_by_repeating_it_in_place() {
     assert!((value(&fails, 3) - -57.51).abs() < 0.02, "{fails:?}");
     for vals in [&greedy, &fails] {
         assert!((value(vals, 5) - -16.5).abs() < 0.02, "{vals:?}");
+    }
+}
+
+/// At A (0, 0), skill 0 reaches the goal at -2 in 100 of 100 episodes. Skill 1, a shortcut,
+/// reaches it at -1 in 96 of 100 and otherwise ends at D (30, 30), from where skill 8 reaches
+/// the goal at -20: a return of -1 + 0.95 * -20 = -20. The floor is -20 / 0.05 = -400.
+fn risky_shortcut() -> Vec<Experience> {
+    let (a, d, g) = ([0.0, 0.0], [30.0, 30.0], [20.0, 0.0]);
+    let goal = Some(Terminal::Goal);
+    let mut v = Vec::new();
+    for k in 0..100 {
+        v.push(exp(
+            st(near(a, k), FREE),
+            0,
+            -2.0,
+            st(near(g, k), FREE),
+            goal,
+        ));
+        if k % 25 == 0 {
+            let zd = st(near(d, k / 25), FREE);
+            v.push(exp(st(near(a, k + 3), FREE), 1, -1.0, zd.clone(), None));
+            v.push(exp(zd, 8, -20.0, st(near(g, k + 1), FREE), goal));
+        } else {
+            v.push(exp(
+                st(near(a, k + 3), FREE),
+                1,
+                -1.0,
+                st(near(g, k + 2), FREE),
+                goal,
+            ));
+        }
+    }
+    v
+}
+
+/// Without the penalty skill 1's shrunk value (96 * -1 + 4 * -20 - 400) / 101 = -5.703 beats
+/// skill 0's (100 * -2 - 400) / 101 = -5.941. Skill 1's returns have mean -1.76 and spread
+/// sd = sqrt(0.96 * 0.76^2 + 0.04 * 18.24^2) = 3.723, so one standard error lowers it by
+/// 3.723 / sqrt(101) = 0.370 to -6.074, and skill 0, whose returns do not vary, is greedy.
+#[test]
+fn a_spread_penalty_keeps_a_risky_shortcut_from_outranking_a_sure_way() {
+    let log = risky_shortcut();
+    let at_a = |kappa: f64| {
+        let cfg = FunnelParams::default()
+            .greedy_spread_penalty(kappa)
+            .check()
+            .unwrap();
+        let (m, _) = FunnelModel::fit(&log, &cfg).unwrap();
+        let mut scratch = QueryScratch::default();
+        let z = st([0.0, 0.0], FREE);
+        let vals = m.greedy_values(&z, &mut scratch).unwrap().to_vec();
+        (vals, m.greedy(&z, &mut scratch).unwrap())
+    };
+    let value =
+        |vals: &[(SkillId, f64)], s: u32| vals.iter().find(|p| p.0 == SkillId(s)).unwrap().1;
+    let (plain, pick_plain) = at_a(0.0);
+    let (lower, pick_lower) = at_a(1.0);
+    assert_eq!(pick_plain, Some(SkillId(1)), "{plain:?}");
+    assert_eq!(pick_lower, Some(SkillId(0)), "{lower:?}");
+    assert!((value(&plain, 1) - -5.703).abs() < 0.002, "{plain:?}");
+    assert!((value(&lower, 1) - -6.074).abs() < 0.002, "{lower:?}");
+    for vals in [&plain, &lower] {
+        assert!((value(vals, 0) - -5.941).abs() < 0.002, "{vals:?}");
+    }
+}
+
+#[test]
+fn a_spread_penalty_is_checked() {
+    let bad = |p: FunnelParams| match p.check() {
+        Err(FunnelError::InvalidParam { field, .. }) => field,
+        other => panic!("{other:?}"),
+    };
+    let p = FunnelParams::default();
+    assert_eq!(
+        bad(p.clone().greedy_spread_penalty(-1.0)),
+        "greedy_spread_penalty"
+    );
+    assert_eq!(
+        bad(p.clone().greedy_spread_penalty(f64::NAN)),
+        "greedy_spread_penalty"
+    );
+    let chain = p.clone().greedy_prior(GreedyPrior::Chain);
+    assert_eq!(
+        bad(chain.clone().greedy_spread_penalty(1.0)),
+        "greedy_spread_penalty"
+    );
+    assert!(chain.greedy_spread_penalty(0.0).check().is_ok());
+}
+
+/// At A (0, 0), skill 0 reaches the goal at -3 in 20 episodes; skill 1 reaches it at -1 in 16
+/// of 20, and in the other 4 the time limit runs out after it at B (30, 30), from where skill
+/// 8 reaches the goal at -2 (10 samples). The floor is -3 / 0.05 = -60.
+fn timed_out_shortcut() -> Vec<Experience> {
+    let (a, b, g) = ([0.0, 0.0], [30.0, 30.0], [20.0, 0.0]);
+    let goal = Some(Terminal::Goal);
+    let mut v = Vec::new();
+    for k in 0..20 {
+        v.push(exp(
+            st(near(a, k), FREE),
+            0,
+            -3.0,
+            st(near(g, k), FREE),
+            goal,
+        ));
+        let (zn, end) = if k % 5 == 0 {
+            (st(near(b, k / 5), FREE), Some(Terminal::Timeout))
+        } else {
+            (st(near(g, k + 1), FREE), goal)
+        };
+        v.push(exp(st(near(a, k + 3), FREE), 1, -1.0, zn, end));
+    }
+    for k in 0..10 {
+        v.push(exp(
+            st(near(b, k + 20), FREE),
+            8,
+            -2.0,
+            st(near(g, k + 30), FREE),
+            goal,
+        ));
+    }
+    v
+}
+
+/// Bootstrapping, the 4 timed-out returns are -1 + 0.95 (10 * -2 - 60) / 11 = -7.91, and
+/// skill 1 gets (16 * -1 + 4 * -7.91 - 60) / 21 = -5.126, above skill 0's (20 * -3 - 60) / 21
+/// = -5.714. Counted as failures they are -1 + 0.95 * -60 = -58: skill 1 gets
+/// (16 * -1 + 4 * -58 - 60) / 21 = -14.667, and skill 0 is greedy.
+#[test]
+fn greedy_timeouts_fail_count_a_timed_out_episode_as_a_failure() {
+    let log = timed_out_shortcut();
+    let at_a = |timeouts: GreedyTimeouts| {
+        let cfg = FunnelParams::default()
+            .greedy_timeouts(timeouts)
+            .check()
+            .unwrap();
+        let (m, _) = FunnelModel::fit(&log, &cfg).unwrap();
+        let mut scratch = QueryScratch::default();
+        let z = st([0.0, 0.0], FREE);
+        let vals = m.greedy_values(&z, &mut scratch).unwrap().to_vec();
+        (vals, m.greedy(&z, &mut scratch).unwrap())
+    };
+    let value =
+        |vals: &[(SkillId, f64)], s: u32| vals.iter().find(|p| p.0 == SkillId(s)).unwrap().1;
+    let (boot, pick_boot) = at_a(GreedyTimeouts::Bootstrap);
+    let (fail, pick_fail) = at_a(GreedyTimeouts::Fail);
+    assert_eq!(pick_boot, Some(SkillId(1)), "{boot:?}");
+    assert_eq!(pick_fail, Some(SkillId(0)), "{fail:?}");
+    assert!((value(&boot, 1) - -5.126).abs() < 0.002, "{boot:?}");
+    assert!((value(&fail, 1) - -14.667).abs() < 0.002, "{fail:?}");
+    for vals in [&boot, &fail] {
+        assert!((value(vals, 0) - -5.714).abs() < 0.002, "{vals:?}");
+    }
+    let chain = FunnelParams::default().greedy_prior(GreedyPrior::Chain);
+    match chain.greedy_timeouts(GreedyTimeouts::Fail).check() {
+        Err(FunnelError::InvalidParam { field, .. }) => assert_eq!(field, "greedy_timeouts"),
+        other => panic!("{other:?}"),
     }
 }

@@ -13,14 +13,29 @@ use serde_json::{Map, Value as Json};
 use crate::convert::json_to_py;
 use crate::errors::{self, value};
 
-/// Adds to a `FunnelParams` map (the one with `greedy_prior`) `greedy_cap`, which serde
-/// leaves out at its default so that model files keep their text: Python still sees it.
+/// Adds to a `FunnelParams` map (the one with `greedy_prior`) `greedy_cap`,
+/// `greedy_spread_penalty` and `greedy_timeouts`, which serde leaves out at their defaults so that model files keep
+/// their text: Python still sees them.
 fn add_fields_left_out(m: &mut Map<String, Json>) {
-    if m.contains_key("greedy_prior")
-        && !m.contains_key("greedy_cap")
-        && let Ok(default) = serde_json::to_value(funnel_core::GreedyCap::default())
-    {
-        m.insert("greedy_cap".into(), default);
+    if !m.contains_key("greedy_prior") {
+        return;
+    }
+    let defaults = FunnelParams::default();
+    let left_out = [
+        ("greedy_cap", serde_json::to_value(defaults.greedy_cap)),
+        (
+            "greedy_spread_penalty",
+            serde_json::to_value(defaults.greedy_spread_penalty),
+        ),
+        (
+            "greedy_timeouts",
+            serde_json::to_value(defaults.greedy_timeouts),
+        ),
+    ];
+    for (field, default) in left_out {
+        if let (false, Ok(default)) = (m.contains_key(field), default) {
+            m.insert(field.into(), default);
+        }
     }
 }
 

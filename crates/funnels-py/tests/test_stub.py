@@ -47,3 +47,9 @@ def test_a_field_left_out_of_model_files_at_its_default_can_be_set():
     assert p.greedy_cap == "RealisedReturns"
     assert p.to_dict()["greedy_cap"] == "RealisedReturns"
     assert funnels.TrainerParams().to_dict()["funnel"]["greedy_cap"] == "None"
+    assert funnels.FunnelParams().greedy_spread_penalty == 0.0
+    q = funnels.FunnelParams(greedy_spread_penalty=1.0)
+    assert q.to_dict()["greedy_spread_penalty"] == 1.0
+    assert funnels.TrainerParams().to_dict()["funnel"]["greedy_spread_penalty"] == 0.0
+    assert funnels.FunnelParams().greedy_timeouts == "Bootstrap"
+    assert funnels.FunnelParams(greedy_timeouts="Fail").to_dict()["greedy_timeouts"] == "Fail"

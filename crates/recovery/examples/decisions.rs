@@ -8,7 +8,9 @@
 //! Options: `--seeds N` (20), `--exploration N` (50), `--training N` (100), `--eval M` (100),
 //! `--every K` (25), `--only PREFIX` (run the conditions whose name starts with it, besides the default), `--verbose` (one line per seed).
 
-use funnel_core::{FunnelParams, GreedyCap, GreedyPrior, QUpdate, SkillGate, error_chain};
+use funnel_core::{
+    FunnelParams, GreedyCap, GreedyPrior, GreedyTimeouts, QUpdate, SkillGate, error_chain,
+};
 use rayon::prelude::*;
 use recovery::toy::{ToyEnv, demonstration};
 use recovery::{
@@ -130,6 +132,12 @@ fn conditions() -> Vec<Condition> {
         }),
         ("greedy_cap=RealisedReturns", |p| {
             funnel(p, |f| f.greedy_cap(GreedyCap::RealisedReturns))
+        }),
+        ("greedy_spread_penalty=1", |p| {
+            funnel(p, |f| f.greedy_spread_penalty(1.0))
+        }),
+        ("greedy_timeouts=Fail", |p| {
+            funnel(p, |f| f.greedy_timeouts(GreedyTimeouts::Fail))
         }),
         ("greedy_prior_count=0, greedy_cap=RealisedReturns", |p| {
             funnel(p, |f| {
