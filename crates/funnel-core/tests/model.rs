@@ -892,7 +892,15 @@ fn greedy_at_origin(
     log: &[Experience],
     rule: GreedyPrior,
 ) -> (Vec<(SkillId, f64)>, Option<SkillId>) {
-    let cfg = FunnelParams::default().greedy_prior(rule).check().unwrap();
+    greedy_at_origin_with(log, FunnelParams::default().greedy_prior(rule))
+}
+
+/// As [`greedy_at_origin`], with the model fitted under `params`.
+fn greedy_at_origin_with(
+    log: &[Experience],
+    params: FunnelParams,
+) -> (Vec<(SkillId, f64)>, Option<SkillId>) {
+    let cfg = params.check().unwrap();
     let (m, _) = FunnelModel::fit(log, &cfg).unwrap();
     let mut scratch = QueryScratch::default();
     let z = st([0.0, 0.0], FREE);
@@ -1019,27 +1027,16 @@ fn risky_shortcut() -> Vec<Experience> {
 #[test]
 fn a_spread_penalty_keeps_a_risky_shortcut_from_outranking_a_sure_way() {
     let log = risky_shortcut();
-    let at_a = |kappa: f64| {
-        let cfg = FunnelParams::default()
-            .greedy_spread_penalty(kappa)
-            .check()
-            .unwrap();
-        let (m, _) = FunnelModel::fit(&log, &cfg).unwrap();
-        let mut scratch = QueryScratch::default();
-        let z = st([0.0, 0.0], FREE);
-        let vals = m.greedy_values(&z, &mut scratch).unwrap().to_vec();
-        (vals, m.greedy(&z, &mut scratch).unwrap())
-    };
-    let value =
-        |vals: &[(SkillId, f64)], s: u32| vals.iter().find(|p| p.0 == SkillId(s)).unwrap().1;
+    let at_a =
+        |kappa| greedy_at_origin_with(&log, FunnelParams::default().greedy_spread_penalty(kappa));
     let (plain, pick_plain) = at_a(0.0);
     let (lower, pick_lower) = at_a(1.0);
     assert_eq!(pick_plain, Some(SkillId(1)), "{plain:?}");
     assert_eq!(pick_lower, Some(SkillId(0)), "{lower:?}");
-    assert!((value(&plain, 1) - -5.703).abs() < 0.002, "{plain:?}");
-    assert!((value(&lower, 1) - -6.074).abs() < 0.002, "{lower:?}");
+    assert!((value_of(&plain, 1) - -5.703).abs() < 0.002, "{plain:?}");
+    assert!((value_of(&lower, 1) - -6.074).abs() < 0.002, "{lower:?}");
     for vals in [&plain, &lower] {
-        assert!((value(vals, 0) - -5.941).abs() < 0.002, "{vals:?}");
+        assert!((value_of(vals, 0) - -5.941).abs() < 0.002, "{vals:?}");
     }
 }
 
@@ -1107,31 +1104,25 @@ fn timed_out_shortcut() -> Vec<Experience> {
 #[test]
 fn greedy_timeouts_fail_count_a_timed_out_episode_as_a_failure() {
     let log = timed_out_shortcut();
-    let at_a = |timeouts: GreedyTimeouts| {
-        let cfg = FunnelParams::default()
-            .greedy_timeouts(timeouts)
-            .check()
-            .unwrap();
-        let (m, _) = FunnelModel::fit(&log, &cfg).unwrap();
-        let mut scratch = QueryScratch::default();
-        let z = st([0.0, 0.0], FREE);
-        let vals = m.greedy_values(&z, &mut scratch).unwrap().to_vec();
-        (vals, m.greedy(&z, &mut scratch).unwrap())
-    };
-    let value =
-        |vals: &[(SkillId, f64)], s: u32| vals.iter().find(|p| p.0 == SkillId(s)).unwrap().1;
+    let at_a =
+        |timeouts| greedy_at_origin_with(&log, FunnelParams::default().greedy_timeouts(timeouts));
     let (boot, pick_boot) = at_a(GreedyTimeouts::Bootstrap);
     let (fail, pick_fail) = at_a(GreedyTimeouts::Fail);
     assert_eq!(pick_boot, Some(SkillId(1)), "{boot:?}");
     assert_eq!(pick_fail, Some(SkillId(0)), "{fail:?}");
-    assert!((value(&boot, 1) - -5.126).abs() < 0.002, "{boot:?}");
-    assert!((value(&fail, 1) - -14.667).abs() < 0.002, "{fail:?}");
+    assert!((value_of(&boot, 1) - -5.126).abs() < 0.002, "{boot:?}");
+    assert!((value_of(&fail, 1) - -14.667).abs() < 0.002, "{fail:?}");
     for vals in [&boot, &fail] {
-        assert!((value(vals, 0) - -5.714).abs() < 0.002, "{vals:?}");
+        assert!((value_of(vals, 0) - -5.714).abs() < 0.002, "{vals:?}");
     }
     let chain = FunnelParams::default().greedy_prior(GreedyPrior::Chain);
     match chain.greedy_timeouts(GreedyTimeouts::Fail).check() {
         Err(FunnelError::InvalidParam { field, .. }) => assert_eq!(field, "greedy_timeouts"),
         other => panic!("{other:?}"),
     }
+}
+
+/// The value of skill `s` among `vals`.
+fn value_of(vals: &[(SkillId, f64)], s: u32) -> f64 {
+    vals.iter().find(|p| p.0 == SkillId(s)).unwrap().1
 }
