@@ -81,6 +81,17 @@ pub enum GreedyPrior {
     RepeatsFail,
 }
 
+impl GreedyPrior {
+    /// Whether the rule forms the greedy values from realised returns (`Returns`,
+    /// `GreedyReturns`, `RepeatsFail`).
+    pub fn from_returns(self) -> bool {
+        matches!(
+            self,
+            Self::Returns | Self::GreedyReturns | Self::RepeatsFail
+        )
+    }
+}
+
 /// A bound on the greedy values from what the experiences realised
 /// (`FunnelParams::greedy_cap`, docs/DECISIONS.md, section 20).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -386,11 +397,13 @@ impl FunnelParams {
                 "must be finite and >= 0",
             ));
         }
-        self.check_spread_penalty()?;
+        self.check_return_options()?;
         Ok(FunnelConfig(self))
     }
 
-    fn check_spread_penalty(&self) -> Result<(), FunnelError> {
+    /// `greedy_spread_penalty` and `greedy_timeouts`, which only the rules from realised
+    /// returns take.
+    fn check_return_options(&self) -> Result<(), FunnelError> {
         let kappa = self.greedy_spread_penalty;
         if !(kappa.is_finite() && kappa >= 0.0) {
             return Err(invalid(
@@ -399,10 +412,7 @@ impl FunnelParams {
                 "must be finite and >= 0",
             ));
         }
-        let from_returns = matches!(
-            self.greedy_prior,
-            GreedyPrior::Returns | GreedyPrior::GreedyReturns | GreedyPrior::RepeatsFail
-        );
+        let from_returns = self.greedy_prior.from_returns();
         const RULES: &str = "applies only with greedy_prior Returns, GreedyReturns or RepeatsFail";
         if kappa > 0.0 && !from_returns {
             return Err(invalid("greedy_spread_penalty", kappa, RULES));

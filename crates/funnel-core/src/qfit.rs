@@ -276,15 +276,12 @@ pub(crate) struct Ends<'a> {
     pub(crate) floor: f64,
 }
 
-/// Buffers of [`realised_returns_into`]: per experience its return, per funnel the sums
-/// and the input-weighted spread (standard deviation) of its returns.
+/// Buffers of [`realised_returns_into`]: per experience its return, per funnel the sums.
 #[derive(Default)]
 pub(crate) struct ReturnsScratch {
     g: Vec<f64>,
     num: Vec<f64>,
-    sq: Vec<f64>,
     den: Vec<f64>,
-    spread: Vec<f64>,
 }
 
 /// [`realised_returns`] into `out` (one entry per funnel), with the episodes' ends given by
@@ -297,13 +294,7 @@ pub(crate) fn realised_returns_into(
     scratch: &mut ReturnsScratch,
     out: &mut [f64],
 ) {
-    let ReturnsScratch {
-        g,
-        num,
-        sq,
-        den,
-        spread,
-    } = scratch;
+    let ReturnsScratch { g, num, den } = scratch;
     g.clear();
     g.resize(w.len(), 0.0);
     let mut next = 0.0;
@@ -317,25 +308,37 @@ pub(crate) fn realised_returns_into(
         };
         next = g[t];
     }
-    for buf in [&mut *num, &mut *sq, &mut *den, &mut *spread] {
-        buf.clear();
-        buf.resize(q.len(), 0.0);
-    }
+    num.clear();
+    num.resize(q.len(), 0.0);
+    den.clear();
+    den.resize(q.len(), 0.0);
     for (t, gt) in g.iter().enumerate() {
         for (i, wt) in w.inputs(t) {
             num[i] += wt * gt;
-            sq[i] += wt * gt * gt;
             den[i] += wt;
         }
     }
     for (i, o) in out.iter_mut().enumerate() {
-        if den[i] > 0.0 {
-            let mean = num[i] / den[i];
-            spread[i] = (sq[i] / den[i] - mean * mean).max(0.0).sqrt();
-            *o = mean;
-        } else {
-            *o = q[i];
+        *o = if den[i] > 0.0 { num[i] / den[i] } else { q[i] };
+    }
+}
+
+/// Per funnel, the input-weighted standard deviation of the returns the last
+/// [`realised_returns_into`] on `scratch` computed, around their means `mean` (its output),
+/// into `out`; 0 for a funnel without input weight.
+fn returns_spread_into(w: &WeightMatrix, scratch: &ReturnsScratch, mean: &[f64], out: &mut [f64]) {
+    out.fill(0.0);
+    for (t, gt) in scratch.g.iter().enumerate() {
+        for (i, wt) in w.inputs(t) {
+            out[i] += wt * gt * gt;
         }
+    }
+    for ((o, m), den) in out.iter_mut().zip(mean).zip(&scratch.den) {
+        *o = if *den > 0.0 {
+            (*o / den - m * m).max(0.0).sqrt()
+        } else {
+            0.0
+        };
     }
 }
 
@@ -381,6 +384,7 @@ pub(crate) fn shrunk_returns(
     let mut fit = ReturnsFit {
         weight: total_weights(w, q.len(), None),
         g: vec![0.0; q.len()],
+        spread: vec![0.0; q.len()],
         scratch: ReturnsScratch::default(),
         sweeps_left: max_sweeps,
         spread_penalty,
@@ -407,6 +411,8 @@ pub(crate) fn shrunk_returns(
 struct ReturnsFit {
     weight: Vec<f64>,
     g: Vec<f64>,
+    /// The spread of each funnel's returns, computed only with a penalty (else all 0).
+    spread: Vec<f64>,
     scratch: ReturnsScratch,
     sweeps_left: usize,
     spread_penalty: f64,
@@ -426,9 +432,15 @@ impl ReturnsFit {
         while self.sweeps_left > 0 {
             self.sweeps_left -= 1;
             realised_returns_into(w, v, gamma, ends, &mut self.scratch, &mut self.g);
+            if self.spread_penalty > 0.0 {
+                returns_spread_into(w, &self.scratch, &self.g, &mut self.spread);
+            }
             let mut change: f64 = 0.0;
-            let spreads = &self.scratch.spread;
-            let values = v.iter_mut().zip(&self.g).zip(&self.weight).zip(spreads);
+            let values = v
+                .iter_mut()
+                .zip(&self.g)
+                .zip(&self.weight)
+                .zip(&self.spread);
             for (((vi, gi), wi), sd) in values {
                 let n = wi + prior.count;
                 let next =
