@@ -150,6 +150,7 @@ class FunnelParams:
     greedy_cap: str  # "None" or "RealisedReturns"
     greedy_spread_penalty: float  # standard errors off the greedy values; 0 (the default) turns it off
     greedy_timeouts: str  # "Bootstrap" (the default) or "Fail"
+    greedy_retry_values: int  # retry values per funnel, 0 to 16; 0 (the default) turns them off
 
     def __init__(self, values: Mapping[str, Any] | FunnelParams | None = None, **kwargs: Any) -> None: ...
     def replace(self, **kwargs: Any) -> FunnelParams:
@@ -242,7 +243,9 @@ class FunnelModel:
     def fit_report(self) -> dict[str, Any] | None:
         """What the fit or update that made this model did (`None` when loaded)."""
     def greedy(self, z: State) -> int | None:
-        """The greedy skill at `z` (`None` if the model has no funnels)."""
+        """The greedy skill at `z` (`None` if the model has no funnels), by first-try values:
+        with `greedy_retry_values`, the trainer's greedy policy also values the skills an
+        episode already executed by their `q_retries`."""
     def sample(self, z: State, seed: int) -> int | None:
         """A skill from the softmax policy at `z`, drawn from a ChaCha8 stream seeded by
         `seed` (the same draw as Rust with `ChaCha8Rng::seed_from_u64(seed)`)."""
@@ -259,7 +262,8 @@ class FunnelModel:
         """Every region: `mean` (d,), `cov` (d, d), `origin` (`"clustered"` with `samples`
         or `"novel"` with `experience`)."""
     def funnels(self) -> list[dict[str, Any]]:
-        """Every funnel: `region`, `skill`, `reward`, `q`, `q_greedy`."""
+        """Every funnel: `region`, `skill`, `reward`, `q`, `q_greedy`, and `q_retries` when
+        the model has retry values (`greedy_retry_values`)."""
     def skills(self) -> list[int]:
         """Skill ids with at least one funnel, ascending."""
     @property

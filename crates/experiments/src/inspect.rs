@@ -50,9 +50,13 @@ pub fn summary(model: &FunnelModel) -> String {
     }
     let _ = writeln!(s, "\nfunnels:");
     for (i, f) in model.funnels().iter().enumerate() {
-        let greedy = f
+        let mut greedy = f
             .q_greedy
             .map_or(String::new(), |g| format!("  greedy {g:>9.3}"));
+        if !f.q_retries.is_empty() {
+            let tries: Vec<String> = f.q_retries.iter().map(|v| format!("{v:.3}")).collect();
+            greedy.push_str(&format!("  retries {}", tries.join(" ")));
+        }
         let _ = writeln!(
             s,
             "  F{i:<3} R{:<3} {:<4} r {:>9.3}  q {:>9.3}{greedy}",

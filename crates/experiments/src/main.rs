@@ -315,6 +315,11 @@ struct EvaluateArgs {
     /// refitted on the run's experiences (default: the run's own).
     #[arg(long, value_enum)]
     greedy_timeouts: Option<GreedyTimeoutsArg>,
+    /// Greedy values and a greedy policy with this many retry values per funnel
+    /// (`funnel.greedy_retry_values`; 0: a retry is valued like a first try), refitted on
+    /// the run's experiences (default: the run's own).
+    #[arg(long)]
+    greedy_retry_values: Option<usize>,
     /// The task file the runs were made with (default: the shipped task their folder
     /// names; a run whose results folder recorded another task is refused).
     #[arg(long)]
@@ -472,6 +477,7 @@ impl TryFrom<EvaluateArgs> for EvaluateRequest {
             greedy_cap: a.greedy_cap.map(GreedyCap::from),
             greedy_spread_penalty: a.greedy_spread_penalty,
             greedy_timeouts: a.greedy_timeouts.map(GreedyTimeouts::from),
+            greedy_retry_values: a.greedy_retry_values,
             task: a.task,
         };
         Ok(Self {

@@ -314,6 +314,9 @@ pub struct EvaluateOptions {
     /// Another `funnel.greedy_timeouts` (`None`: the model's own), refitted on the run's
     /// experiences ([`FunnelModel::with_greedy_timeouts`]) after the options above.
     pub greedy_timeouts: Option<GreedyTimeouts>,
+    /// Another `funnel.greedy_retry_values` (`None`: the model's own), refitted on the
+    /// run's experiences ([`FunnelModel::with_greedy_retry_values`]) after the options above.
+    pub greedy_retry_values: Option<usize>,
     /// The task file the runs were made with (`None`: the shipped task their folder names).
     pub task: Option<PathBuf>,
 }
@@ -431,6 +434,9 @@ fn greedy_model(run: &RunFiles, opts: &EvaluateOptions) -> Result<FunnelModel, F
     }
     if let Some(timeouts) = opts.greedy_timeouts {
         model = model.with_greedy_timeouts(timeouts, experiences)?;
+    }
+    if let Some(n) = opts.greedy_retry_values {
+        model = model.with_greedy_retry_values(n, experiences)?;
     }
     Ok(model)
 }

@@ -58,6 +58,12 @@ pub struct Funnel {
     /// when that is 0, and then the greedy policy uses `q`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub q_greedy: Option<f64>,
+    /// Greedy values of executing the funnel again in an episode that already executed it
+    /// (`FunnelParams::greedy_retry_values`): entry `k - 1` for the `(k + 1)`-th try, the
+    /// last one also for every later try. Empty otherwise, and then a retry is valued like
+    /// a first try.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub q_retries: Vec<f64>,
 }
 
 /// What a model update did.
@@ -241,6 +247,7 @@ impl FunnelModel {
                 reward: 0.0,
                 q: 0.0,
                 q_greedy: None,
+                q_retries: Vec::new(),
             })
             .collect();
         let mut model = Self {
@@ -386,6 +393,7 @@ impl FunnelModel {
                     reward: 0.0,
                     q: 0.0,
                     q_greedy: None,
+                    q_retries: Vec::new(),
                 });
             }
             e.z_next.features_into(with_mode, &mut feat_next);
@@ -475,7 +483,10 @@ impl FunnelModel {
         // A count of 0 is valid whenever the model's other parameters were.
         if let Ok(config) = params.check() {
             self.config = config;
-            self.funnels.iter_mut().for_each(|f| f.q_greedy = None);
+            self.funnels.iter_mut().for_each(|f| {
+                f.q_greedy = None;
+                f.q_retries.clear();
+            });
         }
         self
     }
@@ -508,8 +519,12 @@ impl FunnelModel {
         experiences: &[Experience],
     ) -> Result<(), FunnelError> {
         let cfg = &self.config;
+        let mut retry_values = None;
         if cfg.greedy_prior_count == 0.0 {
-            self.funnels.iter_mut().for_each(|f| f.q_greedy = None);
+            self.funnels.iter_mut().for_each(|f| {
+                f.q_greedy = None;
+                f.q_retries.clear();
+            });
             return Ok(());
         }
         let r_min = w.reward.iter().copied().fold(0.0f64, f64::min);
@@ -531,7 +546,7 @@ impl FunnelModel {
             | GreedyPrior::GreedyReturns
             | GreedyPrior::RepeatsFail) => {
                 let sweeps = (cfg.gamma, cfg.tolerance, cfg.max_sweeps);
-                let rule = (rule, cfg.greedy_spread_penalty);
+                let rule = (rule, cfg.greedy_spread_penalty, cfg.greedy_retry_values);
                 let timed_out: Vec<bool> = match cfg.greedy_timeouts {
                     GreedyTimeouts::Bootstrap => Vec::new(),
                     GreedyTimeouts::Fail => experiences
@@ -541,7 +556,7 @@ impl FunnelModel {
                 };
                 let continues = continues(experiences);
                 let episodes = (continues.as_slice(), timed_out.as_slice());
-                q = shrunk_returns(w, &q, sweeps, episodes, prior, rule);
+                (q, retry_values) = shrunk_returns(w, &q, sweeps, episodes, prior, rule);
             }
             GreedyPrior::Chain => {
                 for (v, f) in q.iter_mut().zip(&self.funnels) {
@@ -559,8 +574,13 @@ impl FunnelModel {
                 )?;
             }
         }
-        for (f, v) in self.funnels.iter_mut().zip(q) {
+        let nf = self.funnels.len();
+        for (i, (f, v)) in self.funnels.iter_mut().zip(q).enumerate() {
             f.q_greedy = Some(v);
+            f.q_retries.clear();
+            if let Some(r) = &retry_values {
+                f.q_retries.extend(r.iter().skip(i).step_by(nf));
+            }
         }
         Ok(())
     }
@@ -615,6 +635,21 @@ impl FunnelModel {
         self.with_greedy_params(experiences, |p| p.greedy_timeouts = timeouts)
     }
 
+    /// The same model with this many retry values per funnel (`greedy_retry_values`),
+    /// refitted on `experiences` as [`FunnelModel::with_greedy_prior`] does: the greedy policy
+    /// a run with that setting would have evaluated, since it never changes the training data.
+    ///
+    /// # Errors
+    /// A number the model's rule does not take or above 16, or a log shorter than what the
+    /// model has seen or of another layout.
+    pub fn with_greedy_retry_values(
+        &self,
+        n: usize,
+        experiences: &[Experience],
+    ) -> Result<Self, FunnelError> {
+        self.with_greedy_params(experiences, |p| p.greedy_retry_values = n)
+    }
+
     /// The same model with another lower-confidence penalty on its greedy values
     /// (`greedy_spread_penalty`), refitted on `experiences` as
     /// [`FunnelModel::with_greedy_prior`] does: the greedy policy a run with that setting
@@ -650,7 +685,10 @@ impl FunnelModel {
         validate_experiences(log, Some(self.layout))?;
         let mut next = self.clone();
         next.config = params.check()?;
-        next.funnels.iter_mut().for_each(|f| f.q_greedy = None);
+        next.funnels.iter_mut().for_each(|f| {
+            f.q_greedy = None;
+            f.q_retries.clear();
+        });
         next.update_inner(log)?;
         Ok(next)
     }
@@ -940,14 +978,44 @@ impl FunnelModel {
         z: &AugmentedState,
         scratch: &mut QueryScratch,
     ) -> Result<Option<SkillId>, FunnelError> {
-        let values = self.greedy_values(z, scratch)?;
-        let mut best: Option<(SkillId, f64)> = None;
-        for &(s, v) in values {
-            if best.is_none_or(|(_, b)| v > b) {
-                best = Some((s, v));
+        Ok(best_skill(self.greedy_values(z, scratch)?))
+    }
+
+    /// The greedy values at `z` in an episode that has executed skill `s` from region `r`
+    /// `executed(r, s)` times: such a funnel is valued by its retry value for that many
+    /// tries ([`Funnel::q_retries`], the last one for any more) where it has them, every
+    /// other as in [`FunnelModel::greedy_values`].
+    #[track_caller]
+    pub fn greedy_values_after<'s>(
+        &self,
+        z: &AugmentedState,
+        executed: impl Fn(usize, SkillId) -> usize,
+        scratch: &'s mut QueryScratch,
+    ) -> Result<&'s [(SkillId, f64)], FunnelError> {
+        let executed = &executed;
+        self.values_into(z, self.config.gate, scratch, move |f| {
+            let tries = if f.q_retries.is_empty() {
+                0
+            } else {
+                executed(f.region, f.skill).min(f.q_retries.len())
+            };
+            match tries {
+                0 => f.q_greedy.unwrap_or(f.q),
+                k => f.q_retries[k - 1],
             }
-        }
-        Ok(best.map(|(s, _)| s))
+        })
+    }
+
+    /// The greedy skill under [`FunnelModel::greedy_values_after`] (ties: the first), `None`
+    /// if the model has no funnels.
+    #[track_caller]
+    pub fn greedy_after(
+        &self,
+        z: &AugmentedState,
+        executed: impl Fn(usize, SkillId) -> usize,
+        scratch: &mut QueryScratch,
+    ) -> Result<Option<SkillId>, FunnelError> {
+        Ok(best_skill(self.greedy_values_after(z, executed, scratch)?))
     }
 
     /// Draws a skill from the softmax policy `pi(a|z) ∝ exp(Q(z, a) / T)` over the selectable
@@ -1031,9 +1099,10 @@ impl FunnelModel {
             if !f.q.is_finite()
                 || !f.reward.is_finite()
                 || f.q_greedy.is_some_and(|v| !v.is_finite())
+                || f.q_retries.iter().any(|v| !v.is_finite())
             {
                 return Err(bad(format!(
-                    "funnel {i} has a non-finite q, q_greedy or reward"
+                    "funnel {i} has a non-finite q, q_greedy, q_retries or reward"
                 )));
             }
             if !seen.insert((f.region, f.skill)) {
@@ -1083,6 +1152,17 @@ pub fn softmax_draw<R: Rng + ?Sized>(
         }
     }
     values.last().map(|&(s, _)| s)
+}
+
+/// The skill of the largest value (ties: the first), `None` if there are none.
+fn best_skill(values: &[(SkillId, f64)]) -> Option<SkillId> {
+    let mut best: Option<(SkillId, f64)> = None;
+    for &(s, v) in values {
+        if best.is_none_or(|(_, b)| v > b) {
+            best = Some((s, v));
+        }
+    }
+    best.map(|(s, _)| s)
 }
 
 /// The index of the largest entry (ties: the first; 0 when `v` is empty).

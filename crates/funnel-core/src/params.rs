@@ -196,6 +196,25 @@ pub struct FunnelParams {
     /// `Bootstrap`.
     #[serde(skip_serializing_if = "is_bootstrap")]
     pub greedy_timeouts: GreedyTimeouts,
+    /// Retry values per funnel, for a greedy policy that remembers what its episode
+    /// executed: with `n` above 0, a funnel executed for the `k`-th time in an episode (`k`
+    /// from 2) is valued by its retry value `min(k - 1, n)`, fitted on the experiences that
+    /// executed it for the `k`-th time (`n`: and later) in their episode, by their most
+    /// weighted input, and shrunk towards the value one try earlier by the prior's count (a
+    /// funnel never retried in the record keeps its first-try value). The first-try value
+    /// comes from the first executions alone, and a return that bootstraps values each
+    /// funnel by the tries its episode has made so far, as the greedy policy does
+    /// ([`crate::FunnelModel::greedy_after`]). A skill whose retries failed in the record is
+    /// then not chosen again and again, and one whose retries worked still is. Needs
+    /// `Returns` or `GreedyReturns`, a `greedy_prior_count` above 0 and no spread penalty;
+    /// at most 16. 0 turns it off. Our choice: 0 (docs/DECISIONS.md, section 26). Left out of
+    /// a written model or configuration when 0.
+    #[serde(skip_serializing_if = "is_zero_usize")]
+    pub greedy_retry_values: usize,
+}
+
+fn is_zero_usize(n: &usize) -> bool {
+    *n == 0
 }
 
 /// How the greedy values end a timed-out episode (`FunnelParams::greedy_timeouts`).
@@ -207,6 +226,9 @@ pub enum GreedyTimeouts {
     /// End at the prior's floor: the episode failed.
     Fail,
 }
+
+/// The largest `FunnelParams::greedy_retry_values`.
+const MAX_RETRY_VALUES: usize = 16;
 
 fn is_bootstrap(t: &GreedyTimeouts) -> bool {
     *t == GreedyTimeouts::Bootstrap
@@ -248,6 +270,7 @@ impl Default for FunnelParams {
             greedy_cap: GreedyCap::None,
             greedy_spread_penalty: 0.0,
             greedy_timeouts: GreedyTimeouts::Bootstrap,
+            greedy_retry_values: 0,
         }
     }
 }
@@ -322,6 +345,8 @@ builder_setters! { FunnelParams {
     greedy_spread_penalty: f64,
     /// Sets `greedy_timeouts`.
     greedy_timeouts: GreedyTimeouts,
+    /// Sets `greedy_retry_values`.
+    greedy_retry_values: usize,
 }}
 
 fn invalid(
@@ -401,8 +426,8 @@ impl FunnelParams {
         Ok(FunnelConfig(self))
     }
 
-    /// `greedy_spread_penalty` and `greedy_timeouts`, which only the rules from realised
-    /// returns take.
+    /// `greedy_spread_penalty`, `greedy_timeouts` and `greedy_retry_values`, which only the rules
+    /// from realised returns take.
     fn check_return_options(&self) -> Result<(), FunnelError> {
         let kappa = self.greedy_spread_penalty;
         if !(kappa.is_finite() && kappa >= 0.0) {
@@ -419,6 +444,30 @@ impl FunnelParams {
         }
         if self.greedy_timeouts == GreedyTimeouts::Fail && !from_returns {
             return Err(invalid("greedy_timeouts", "Fail", RULES));
+        }
+        let n = self.greedy_retry_values;
+        if n > MAX_RETRY_VALUES {
+            return Err(invalid("greedy_retry_values", n, "must be at most 16"));
+        }
+        if n > 0 {
+            let rule_takes_it = matches!(
+                self.greedy_prior,
+                GreedyPrior::Returns | GreedyPrior::GreedyReturns
+            );
+            if !rule_takes_it || self.greedy_prior_count == 0.0 {
+                return Err(invalid(
+                    "greedy_retry_values",
+                    n,
+                    "applies only with greedy_prior Returns or GreedyReturns and a greedy_prior_count above 0",
+                ));
+            }
+            if kappa > 0.0 {
+                return Err(invalid(
+                    "greedy_retry_values",
+                    n,
+                    "does not combine with a greedy_spread_penalty above 0",
+                ));
+            }
         }
         Ok(())
     }

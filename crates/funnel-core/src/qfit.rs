@@ -261,40 +261,150 @@ pub(crate) fn realised_returns(
         follow: continues,
         fails: &[],
         floor: 0.0,
+        retries: None,
     };
-    realised_returns_into(w, q, gamma, ends, &mut scratch, &mut out);
+    realised_returns_into(w, (q, &[]), gamma, ends, &mut scratch, &mut out);
     out
 }
 
 /// Where the returns of [`realised_returns_into`] go on and how they end: experience `t`'s
 /// return goes on into `t + 1` where `follow[t]`; otherwise it bootstraps from the fitted
-/// target, or, where `fails[t]` (missing entries are false), from `floor`.
+/// target, or, where `fails[t]` (missing entries are false), from `floor`. With `retries`,
+/// a bootstrap values the funnels its episode executed so far by their retry values, and the
+/// experiences that retried a funnel are averaged apart.
 #[derive(Clone, Copy)]
 pub(crate) struct Ends<'a> {
     pub(crate) follow: &'a [bool],
     pub(crate) fails: &'a [bool],
     pub(crate) floor: f64,
+    pub(crate) retries: Option<&'a Retries>,
 }
 
-/// Buffers of [`realised_returns_into`]: per experience its return, per funnel the sums.
+/// Buffers of [`realised_returns_into`]: per experience its return, per funnel the sums
+/// (those of the retries apart, with [`Ends::retries`]).
 #[derive(Default)]
 pub(crate) struct ReturnsScratch {
     g: Vec<f64>,
     num: Vec<f64>,
     den: Vec<f64>,
+    num_re: Vec<f64>,
+    den_re: Vec<f64>,
+}
+
+/// The record's retries (`FunnelParams::greedy_retry_values`): per experience the funnel
+/// it executed (its most weighted input), the first experience of its episode, and which
+/// try of that funnel in the episode it was (0 for the first, at most `levels`).
+pub(crate) struct Retries {
+    top: Vec<Option<u32>>,
+    start: Vec<usize>,
+    level: Vec<usize>,
+    levels: usize,
+    funnels: usize,
+}
+
+impl Retries {
+    /// The tries of the episodes that `continues` delimits (experience `t + 1` goes on from
+    /// `t` where `continues[t]`), counted up to `levels`, over `funnels` funnels.
+    pub(crate) fn new(w: &WeightMatrix, continues: &[bool], levels: usize, funnels: usize) -> Self {
+        let n = w.len();
+        let top: Vec<Option<u32>> = (0..n).map(|t| w.top_input(t)).collect();
+        let mut start = Vec::with_capacity(n);
+        let mut level = Vec::with_capacity(n);
+        let mut first = 0;
+        for t in 0..n {
+            if t > 0 && !continues[t - 1] {
+                first = t;
+            }
+            start.push(first);
+            let before = match top[t] {
+                Some(_) => top[first..t].iter().filter(|&&f| f == top[t]).count(),
+                None => 0,
+            };
+            level.push(before.min(levels));
+        }
+        Self {
+            top,
+            start,
+            level,
+            levels,
+            funnels,
+        }
+    }
+
+    /// The retry level of funnel `f` after experience `t`: how often its episode executed it
+    /// up to and including `t`, at most `levels`.
+    fn tries(&self, t: usize, f: u32) -> usize {
+        let done = self.top[self.start[t]..=t]
+            .iter()
+            .filter(|&&g| g == Some(f));
+        done.count().min(self.levels)
+    }
+
+    /// Funnel `f`'s value after experience `t`: its first-try value in `v`, or the retry
+    /// value of its level in `v_re` (level `k` at `(k - 1) * funnels + f`).
+    fn value(&self, t: usize, f: u32, (v, v_re): (&[f64], &[f64])) -> f64 {
+        match self.tries(t, f) {
+            0 => v[f as usize],
+            k => v_re[(k - 1) * self.funnels + f as usize],
+        }
+    }
+
+    /// `max_{a'}` over the groups at experience `t`'s next state, the funnels valued as
+    /// [`Retries::value`] says; 0 if there are none or the best is not finite.
+    fn v_next(&self, w: &WeightMatrix, t: usize, vals: (&[f64], &[f64])) -> f64 {
+        let mut best: Option<f64> = None;
+        for &g in w.groups_of(w.class[t] as usize) {
+            let (idx, wts) = w.group(g);
+            let v: f64 = idx
+                .iter()
+                .zip(wts)
+                .map(|(&i, wt)| wt * self.value(t, i, vals))
+                .sum();
+            if best.is_none_or(|b| v > b) {
+                best = Some(v);
+            }
+        }
+        best.filter(|v| v.is_finite()).unwrap_or(0.0)
+    }
+
+    /// Experience `t`'s target `r + gamma max_{a'} Q(z', a')` after its episode so far.
+    fn target(&self, w: &WeightMatrix, t: usize, vals: (&[f64], &[f64]), gamma: f64) -> f64 {
+        let c = w.class[t] as usize;
+        w.cls_reward[c]
+            + if w.cls_bootstrap[c] {
+                gamma * self.v_next(w, t, vals)
+            } else {
+                0.0
+            }
+    }
+
+    /// The value of experience `t + 1`'s skill at its start, after experience `t`.
+    fn next_input_value(&self, w: &WeightMatrix, t: usize, vals: (&[f64], &[f64])) -> f64 {
+        w.inputs(t + 1)
+            .map(|(i, wt)| wt * self.value(t, i as u32, vals))
+            .sum()
+    }
 }
 
 /// [`realised_returns`] into `out` (one entry per funnel), with the episodes' ends given by
-/// `ends`, reusing `scratch`.
+/// `ends`, reusing `scratch`. `q` is `(v, v_re)`: the values, and the retry values that
+/// [`Ends::retries`] reads (empty without; level by level). With retries, `out` averages
+/// the first tries and the scratch's `num_re`/`den_re` sum the retries, level by level.
 pub(crate) fn realised_returns_into(
     w: &WeightMatrix,
-    q: &[f64],
+    q: (&[f64], &[f64]),
     gamma: f64,
     ends: Ends<'_>,
     scratch: &mut ReturnsScratch,
     out: &mut [f64],
 ) {
-    let ReturnsScratch { g, num, den } = scratch;
+    let ReturnsScratch {
+        g,
+        num,
+        den,
+        num_re,
+        den_re,
+    } = scratch;
     g.clear();
     g.resize(w.len(), 0.0);
     let mut next = 0.0;
@@ -303,23 +413,41 @@ pub(crate) fn realised_returns_into(
             w.reward[t] + gamma * next
         } else if ends.fails.get(t) == Some(&true) {
             w.reward[t] + gamma * ends.floor
+        } else if let Some(r) = ends.retries {
+            r.target(w, t, q, gamma)
         } else {
-            w.class_target(w.class[t] as usize, q, gamma)
+            w.class_target(w.class[t] as usize, q.0, gamma)
         };
         next = g[t];
     }
-    num.clear();
-    num.resize(q.len(), 0.0);
-    den.clear();
-    den.resize(q.len(), 0.0);
+    let nf = q.0.len();
+    for buf in [&mut *num, &mut *den] {
+        buf.clear();
+        buf.resize(nf, 0.0);
+    }
+    if let Some(r) = ends.retries {
+        for buf in [&mut *num_re, &mut *den_re] {
+            buf.clear();
+            buf.resize(r.levels * nf, 0.0);
+        }
+    }
     for (t, gt) in g.iter().enumerate() {
+        let level = ends.retries.map_or(0, |r| r.level[t]);
+        let (n, d, at) = match level {
+            0 => (&mut *num, &mut *den, 0),
+            k => (&mut *num_re, &mut *den_re, (k - 1) * nf),
+        };
         for (i, wt) in w.inputs(t) {
-            num[i] += wt * gt;
-            den[i] += wt;
+            n[at + i] += wt * gt;
+            d[at + i] += wt;
         }
     }
     for (i, o) in out.iter_mut().enumerate() {
-        *o = if den[i] > 0.0 { num[i] / den[i] } else { q[i] };
+        *o = if den[i] > 0.0 {
+            num[i] / den[i]
+        } else {
+            q.0[i]
+        };
     }
 }
 
@@ -365,16 +493,25 @@ fn returns_spread_into(w: &WeightMatrix, scratch: &ReturnsScratch, mean: &[f64],
 ///
 /// `timed_out` (empty, or one flag per experience) marks the experiences whose returns end
 /// at the floor `u` instead of bootstrapping: a time limit counted as a failure.
+///
+/// With `retries` levels above 0 (`FunnelParams::greedy_retry_values`; no spread penalty),
+/// the experiences that executed a funnel for the `k`-th time in their episode (`k` from 2)
+/// are left out of its value and form its retry value of level `min(k - 1, retries)`
+/// instead, `v_k,i = (W_k,i g_k,i + c v_k-1,i) / (W_k,i + c)` (shrunk towards the level
+/// below, so a level the record never reached keeps it), and every bootstrap and cut values
+/// each funnel by the tries its episode made so far. Returns the values and, with retries,
+/// the retry values, level by level (`(k - 1) * funnels + i`).
 pub(crate) fn shrunk_returns(
     w: &WeightMatrix,
     q: &[f64],
     (gamma, tolerance, max_sweeps): (f64, f64, usize),
     (continues, timed_out): (&[bool], &[bool]),
     prior: Prior,
-    (rule, spread_penalty): (GreedyPrior, f64),
-) -> Vec<f64> {
+    (rule, spread_penalty, retries): (GreedyPrior, f64, usize),
+) -> (Vec<f64>, Option<Vec<f64>>) {
     let greedy_only = matches!(rule, GreedyPrior::GreedyReturns | GreedyPrior::RepeatsFail);
     let repeats_fail = rule == GreedyPrior::RepeatsFail;
+    let retries = (retries > 0).then(|| Retries::new(w, continues, retries, q.len()));
     let mut v = q.to_vec();
     let mut follow = continues.to_vec();
     let mut fails = timed_out.to_vec();
@@ -385,6 +522,7 @@ pub(crate) fn shrunk_returns(
         weight: total_weights(w, q.len(), None),
         g: vec![0.0; q.len()],
         spread: vec![0.0; q.len()],
+        v_re: retries.as_ref().map_or(Vec::new(), |r| q.repeat(r.levels)),
         scratch: ReturnsScratch::default(),
         sweeps_left: max_sweeps,
         spread_penalty,
@@ -394,17 +532,21 @@ pub(crate) fn shrunk_returns(
             follow: &follow,
             fails: &fails,
             floor: prior.value,
+            retries: retries.as_ref(),
         };
         fit.converge(w, &mut v, ends, (gamma, tolerance), prior);
         if !greedy_only || fit.sweeps_left == 0 {
-            return v;
+            break;
         }
-        let cut = cut_non_greedy_steps(w, &v, &mut follow);
+        let vals = (v.as_slice(), fit.v_re.as_slice());
+        let cut = cut_non_greedy_steps(w, vals, retries.as_ref(), &mut follow);
         let marked = repeats_fail && mark_repeats_in_place(w, &v, &follow, &mut fails);
         if !cut && !marked {
-            return v;
+            break;
         }
     }
+    let v_re = retries.is_some().then_some(fit.v_re);
+    (v, v_re)
 }
 
 /// The buffers and the remaining sweep budget of [`shrunk_returns`].
@@ -413,6 +555,8 @@ struct ReturnsFit {
     g: Vec<f64>,
     /// The spread of each funnel's returns, computed only with a penalty (else all 0).
     spread: Vec<f64>,
+    /// The retry values, with [`Ends::retries`] (else empty).
+    v_re: Vec<f64>,
     scratch: ReturnsScratch,
     sweeps_left: usize,
     spread_penalty: f64,
@@ -431,16 +575,18 @@ impl ReturnsFit {
     ) {
         while self.sweeps_left > 0 {
             self.sweeps_left -= 1;
-            realised_returns_into(w, v, gamma, ends, &mut self.scratch, &mut self.g);
+            let vals = (&*v, self.v_re.as_slice());
+            realised_returns_into(w, vals, gamma, ends, &mut self.scratch, &mut self.g);
             if self.spread_penalty > 0.0 {
                 returns_spread_into(w, &self.scratch, &self.g, &mut self.spread);
             }
+            let weight = if ends.retries.is_some() {
+                &self.scratch.den
+            } else {
+                &self.weight
+            };
             let mut change: f64 = 0.0;
-            let values = v
-                .iter_mut()
-                .zip(&self.g)
-                .zip(&self.weight)
-                .zip(&self.spread);
+            let values = v.iter_mut().zip(&self.g).zip(weight).zip(&self.spread);
             for (((vi, gi), wi), sd) in values {
                 let n = wi + prior.count;
                 let next =
@@ -448,20 +594,57 @@ impl ReturnsFit {
                 change = change.max((next - *vi).abs());
                 *vi = next;
             }
+            if ends.retries.is_some() {
+                change = change.max(self.shrink_retries(v, prior.count));
+            }
             if change < tolerance {
                 return;
             }
         }
     }
+
+    /// `v_k,i = (W_k,i g_k,i + c v_k-1,i) / (W_k,i + c)` from the retries' sums of the last
+    /// returns, level by level (level 0 is `v`); the largest change.
+    fn shrink_retries(&mut self, v: &[f64], count: f64) -> f64 {
+        let nf = v.len();
+        let mut change: f64 = 0.0;
+        for at in (0..self.v_re.len()).step_by(nf.max(1)) {
+            for (i, &first) in v.iter().enumerate() {
+                let below = if at == 0 {
+                    first
+                } else {
+                    self.v_re[at - nf + i]
+                };
+                let (num, den) = (self.scratch.num_re[at + i], self.scratch.den_re[at + i]);
+                let next = (num + count * below) / (den + count);
+                change = change.max((next - self.v_re[at + i]).abs());
+                self.v_re[at + i] = next;
+            }
+        }
+        change
+    }
 }
 
 /// Clears `follow[t]` where the next skill after experience `t` is not a greedy one under
 /// `v` at the state where it started (its value below the best selectable value there; ties
-/// are greedy). Returns whether any flag was cleared.
-fn cut_non_greedy_steps(w: &WeightMatrix, v: &[f64], follow: &mut [bool]) -> bool {
+/// are greedy), the funnels valued after the episode so far with `retries`. Returns whether
+/// any flag was cleared.
+fn cut_non_greedy_steps(
+    w: &WeightMatrix,
+    vals: (&[f64], &[f64]),
+    retries: Option<&Retries>,
+    follow: &mut [bool],
+) -> bool {
     let mut cut = false;
     for (t, f) in follow.iter_mut().enumerate() {
-        if *f && w.q_input(t + 1, v) < w.v_next(w.class[t] as usize, v) {
+        if !*f {
+            continue;
+        }
+        let below = match retries {
+            Some(r) => r.next_input_value(w, t, vals) < r.v_next(w, t, vals),
+            None => w.q_input(t + 1, vals.0) < w.v_next(w.class[t] as usize, vals.0),
+        };
+        if below {
             *f = false;
             cut = true;
         }

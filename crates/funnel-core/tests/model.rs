@@ -1126,3 +1126,136 @@ fn greedy_timeouts_fail_count_a_timed_out_episode_as_a_failure() {
 fn value_of(vals: &[(SkillId, f64)], s: u32) -> f64 {
     vals.iter().find(|p| p.0 == SkillId(s)).unwrap().1
 }
+
+/// At A (0, 0) skill 0 reaches the goal in 10 episodes; in 10 others it leaves the robot at
+/// A, is tried again there and leaves it at A once more, and the time runs out. Skill 1
+/// goes from A to M (10, 0) in 10 episodes of its own, and skill 2 from M to the goal. Every
+/// reward is -1, so the floor is -1 / 0.05 = -20.
+fn retried_in_place() -> Vec<Experience> {
+    let (a, m, g) = ([0.0, 0.0], [10.0, 0.0], [20.0, 0.0]);
+    let goal = Some(Terminal::Goal);
+    let mut v = Vec::new();
+    for k in 0..10 {
+        v.push(exp(
+            st(near(a, k), FREE),
+            0,
+            -1.0,
+            st(near(g, k), FREE),
+            goal,
+        ));
+        let again = st(near(a, k + 10), FREE);
+        v.push(exp(st(near(a, k + 20), FREE), 0, -1.0, again.clone(), None));
+        let end = st(near(a, k + 30), FREE);
+        v.push(exp(again, 0, -1.0, end, Some(Terminal::Timeout)));
+        v.push(exp(
+            st(near(a, k + 40), FREE),
+            1,
+            -1.0,
+            st(near(m, k), FREE),
+            None,
+        ));
+        v.push(exp(
+            st(near(m, k + 10), FREE),
+            2,
+            -1.0,
+            st(near(g, k + 10), FREE),
+            goal,
+        ));
+    }
+    v
+}
+
+/// Skill 2 at M: `(10 * -1 - 20) / 11 = -2.727`; skill 1 bootstraps from it: `(10 (-1 +
+/// 0.95 * -2.727) - 20) / 11 = -5.083`. With one value per funnel, skill 0's 30 experiences
+/// (10 at the goal, 10 followed into the retry, 10 retries that bootstrap from skill 0
+/// itself) give `v = (-39.5 + 18.525 v - 20) / 31`, `v = -4.770`: skill 0 is greedy, before
+/// and after a try. With a retry value, the 10 retries form it and end in skill 1's value:
+/// `-1 + 0.95 * -5.083 = -5.829`, and so do the first tries they followed (cut there, skill
+/// 1 being greedy after one try); skill 0 gets `(-10 + 10 * -5.829 - 20) / 21 = -4.204` for
+/// a first try and `(10 * -5.829 - 4.204) / 11 = -5.681` for a retry, below skill 1.
+#[test]
+fn retry_values_value_a_retry_by_what_the_records_retries_realised() {
+    let log = retried_in_place();
+    let fit = |n: usize| {
+        let cfg = FunnelParams::default()
+            .greedy_retry_values(n)
+            .check()
+            .unwrap();
+        FunnelModel::fit(&log, &cfg).unwrap().0
+    };
+    let mut scratch = QueryScratch::default();
+    let z = st([0.0, 0.0], FREE);
+    let tried_0 = |_: usize, s: SkillId| usize::from(s == SkillId(0));
+    let one = fit(0);
+    let first = one.greedy_values(&z, &mut scratch).unwrap().to_vec();
+    assert!((value_of(&first, 0) - -4.770).abs() < 0.002, "{first:?}");
+    assert!((value_of(&first, 1) - -5.083).abs() < 0.002, "{first:?}");
+    assert_eq!(
+        one.greedy_after(&z, tried_0, &mut scratch).unwrap(),
+        Some(SkillId(0))
+    );
+    let two = fit(1);
+    let first = two.greedy_values(&z, &mut scratch).unwrap().to_vec();
+    let again = two
+        .greedy_values_after(&z, tried_0, &mut scratch)
+        .unwrap()
+        .to_vec();
+    assert!((value_of(&first, 0) - -4.204).abs() < 0.002, "{first:?}");
+    assert!((value_of(&again, 0) - -5.681).abs() < 0.002, "{again:?}");
+    assert!((value_of(&again, 1) - -5.083).abs() < 0.002, "{again:?}");
+    assert_eq!(two.greedy(&z, &mut scratch).unwrap(), Some(SkillId(0)));
+    assert_eq!(
+        two.greedy_after(&z, tried_0, &mut scratch).unwrap(),
+        Some(SkillId(1))
+    );
+    // A second level has no third tries to learn from: it keeps the level below.
+    let three = fit(2);
+    let f0 = three
+        .funnels()
+        .iter()
+        .find(|f| f.skill == SkillId(0))
+        .unwrap();
+    assert_eq!(f0.q_retries.len(), 2);
+    assert!((f0.q_retries[0] - -5.681).abs() < 0.002, "{f0:?}");
+    assert!((f0.q_retries[1] - f0.q_retries[0]).abs() < 1e-9, "{f0:?}");
+    // The retry values are written with the model and read back.
+    let back = FunnelModel::from_ron(&two.to_ron().unwrap()).unwrap();
+    assert_eq!(back.funnels(), two.funnels());
+    assert!(one.funnels().iter().all(|f| f.q_retries.is_empty()));
+}
+
+#[test]
+fn retry_values_are_checked() {
+    let bad = |p: FunnelParams| match p.check() {
+        Err(FunnelError::InvalidParam { field, .. }) => field,
+        other => panic!("{other:?}"),
+    };
+    let p = FunnelParams::default();
+    assert_eq!(
+        bad(p.clone().greedy_retry_values(17)),
+        "greedy_retry_values"
+    );
+    let with = |q: FunnelParams| q.greedy_retry_values(1);
+    assert_eq!(
+        bad(with(p.clone().greedy_prior(GreedyPrior::Chain))),
+        "greedy_retry_values"
+    );
+    assert_eq!(
+        bad(with(p.clone().greedy_prior(GreedyPrior::RepeatsFail))),
+        "greedy_retry_values"
+    );
+    assert_eq!(
+        bad(with(p.clone().greedy_prior_count(0.0))),
+        "greedy_retry_values"
+    );
+    assert_eq!(
+        bad(with(p.clone().greedy_spread_penalty(1.0))),
+        "greedy_retry_values"
+    );
+    assert!(
+        with(p.clone().greedy_prior(GreedyPrior::Returns))
+            .check()
+            .is_ok()
+    );
+    assert!(p.greedy_retry_values(16).check().is_ok());
+}

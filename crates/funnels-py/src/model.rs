@@ -245,7 +245,8 @@ impl PyFunnelModel {
         Ok(out)
     }
 
-    /// The funnels: dicts with `region`, `skill`, `reward`, `q` and `q_greedy`.
+    /// The funnels: dicts with `region`, `skill`, `reward`, `q` and `q_greedy`, and
+    /// `q_retries` when the model has retry values.
     fn funnels(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
         to_py(py, &self.model.funnels())
     }

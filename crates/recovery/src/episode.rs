@@ -257,9 +257,11 @@ pub(crate) struct Generation<'a> {
 /// How a policy episode selects skills.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(crate) enum Selection {
-    /// `argmax_a Q(z, a)` over the skills the model's gate allows; with a repeat limit `k`,
-    /// a skill already executed `k` times from the current region in this episode is passed
-    /// over for the next best, unless every allowed skill has been.
+    /// `argmax_a Q(z, a)` over the skills the model's gate allows (with retry values,
+    /// `funnel.greedy_retry_values`, a skill already executed from the current region in
+    /// this episode is valued by them); with a repeat limit `k`, a skill already executed `k`
+    /// times from the current region in this episode is passed over for the next best,
+    /// unless every allowed skill has been.
     Greedy {
         /// `TrainerParams::greedy_repeat_limit`.
         repeat_limit: Option<usize>,
@@ -297,9 +299,12 @@ impl RepeatCounts {
     }
 }
 
-/// The greedy choice under a repeat limit: the best allowed skill that was executed fewer
-/// than `limit` times from the current region in this episode, or the best allowed skill if
-/// every one was. Ties go to the first skill, as in [`FunnelModel::greedy`].
+/// The greedy choice after what the episode executed: the skills are valued by
+/// [`FunnelModel::greedy_values_after`] (a funnel executed from its region before in this
+/// episode by its retry value, where the model has one), and under a repeat limit the best
+/// allowed skill that was executed fewer than `limit` times from the current region is
+/// taken, or the best allowed skill if every one was. Ties go to the first skill, as in
+/// [`FunnelModel::greedy`].
 fn greedy_with_limit(
     model: &FunnelModel,
     z: &AugmentedState,
@@ -308,7 +313,7 @@ fn greedy_with_limit(
     scratch: &mut QueryScratch,
 ) -> Result<Option<SkillId>, FunnelError> {
     let region = model.current_region(z, scratch)?;
-    let values = model.greedy_values(z, scratch)?;
+    let values = model.greedy_values_after(z, |r, s| counts.get(r, s), scratch)?;
     let better = |best: Option<(SkillId, f64)>, v: f64| best.is_none_or(|(_, b)| v > b);
     let (mut fresh, mut any) = (None, None);
     for &(s, v) in values {
@@ -372,11 +377,13 @@ fn select(
     rng: &mut ChaCha8Rng,
     scratch: &mut QueryScratch,
 ) -> Result<SkillId, RecoveryError> {
+    let retries = model.config().greedy_retry_values > 0;
     let pick = match selection {
-        Selection::Greedy { repeat_limit: None } => model.greedy(z, scratch)?,
-        Selection::Greedy {
-            repeat_limit: Some(k),
-        } => greedy_with_limit(model, z, k, counts, scratch)?,
+        Selection::Greedy { repeat_limit: None } if !retries => model.greedy(z, scratch)?,
+        Selection::Greedy { repeat_limit } => {
+            let limit = repeat_limit.unwrap_or(usize::MAX);
+            greedy_with_limit(model, z, limit, counts, scratch)?
+        }
         Selection::Softmax => model.sample(z, rng, scratch)?,
         Selection::SoftmaxAll => {
             let values = model.q_values_with(z, SkillGate::Literal, scratch)?;

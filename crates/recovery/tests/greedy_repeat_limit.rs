@@ -6,6 +6,9 @@
 //!                  S (0,0) --a1--> M (10,0) --a2--> goal
 //!   in the world:  S (0,0) --a0--> S (stuck)                    (an endless loop on S)
 //! ```
+//!
+//! and on a model whose data also hold retries of a0 at S that stayed there
+//! (`funnel.greedy_retry_values`).
 
 use funnel_core::{
     AugmentedState, Experience, FunnelModel, FunnelParams, Skill, SkillEnvironment, SkillId,
@@ -46,6 +49,32 @@ fn model() -> FunnelModel {
     }
     let config = FunnelParams::default().check().unwrap();
     FunnelModel::fit(&data, &config).unwrap().0
+}
+
+/// The data of `funnel-core`'s `retry_values_value_a_retry_by_what_the_records_retries_realised`
+/// on this task: a0 reaches the goal from S in 10 episodes and in 10 others stays at S twice
+/// before the time runs out; a1 (S to M) and a2 (M to the goal) 10 times each, apart. With
+/// one value per funnel a0 is valued -4.770 above a1's -5.083, before and after a try; with
+/// a retry value, a0's first try is valued -4.204 and its retry -5.681, below a1.
+fn model_with_retries(retry_values: usize) -> FunnelModel {
+    let mut data = Vec::new();
+    for k in 0..10 {
+        data.push(exp(S, 0, G, true, k));
+        let again = z(S, k + 10, 1);
+        let mut first = exp(S, 0, S, false, k + 10);
+        first.z_next = again.clone();
+        let mut retry = exp(S, 0, S, false, k + 20);
+        retry.z = again;
+        retry.terminal = Some(Terminal::Timeout);
+        data.extend([first, retry]);
+        data.push(exp(S, 1, M, false, k + 30));
+        data.push(exp(M, 2, G, true, k + 30));
+    }
+    let params = FunnelParams {
+        greedy_retry_values: retry_values,
+        ..FunnelParams::default()
+    };
+    FunnelModel::fit(&data, &params.check().unwrap()).unwrap().0
 }
 
 fn library() -> SkillLibrary {
@@ -106,17 +135,37 @@ fn replay<H: EpisodeHook<StuckWorld>>(
     limit: Option<usize>,
     hook: &mut H,
 ) -> Result<recovery::EpisodeRecord, RecoveryError> {
+    replay_model(&model(), limit, hook)
+}
+
+fn replay_model<H: EpisodeHook<StuckWorld>>(
+    model: &FunnelModel,
+    limit: Option<usize>,
+    hook: &mut H,
+) -> Result<recovery::EpisodeRecord, RecoveryError> {
     let trainer = Trainer::new(config(None), library().demonstration().to_vec()).unwrap();
     let mut world = StuckWorld { at: S };
     trainer.replay_evaluation(
         &mut world,
-        &model(),
+        model,
         &mut library(),
         &config(limit),
         0,
         0,
         hook,
     )
+}
+
+#[test]
+fn with_retry_values_the_greedy_policy_leaves_a_skill_whose_retries_failed_in_the_record() {
+    let looping = replay_model(&model_with_retries(0), None, &mut ()).unwrap();
+    assert_eq!(looping.skills, vec![SkillId(0); 12]);
+    let r = replay_model(&model_with_retries(1), None, &mut ()).unwrap();
+    assert_eq!(r.skills, vec![SkillId(0), SkillId(1), SkillId(2)]);
+    assert_eq!(r.end, EpisodeEnd::Goal);
+    // Under a repeat limit too, a retry is valued by its retry value.
+    let limited = replay_model(&model_with_retries(1), Some(5), &mut ()).unwrap();
+    assert_eq!(limited.skills, r.skills);
 }
 
 #[test]
