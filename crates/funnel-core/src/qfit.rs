@@ -134,11 +134,17 @@ impl WeightMatrix {
 
     #[inline]
     fn q_input(&self, t: usize, q: &[f64]) -> f64 {
+        self.q_input_by(t, |i| q[i])
+    }
+
+    /// [`WeightMatrix::q_input`] with funnel `i` valued `value(i)`.
+    #[inline]
+    fn q_input_by(&self, t: usize, value: impl Fn(usize) -> f64) -> f64 {
         let r = self.in_start[t]..self.in_start[t + 1];
         self.in_idx[r.clone()]
             .iter()
             .zip(&self.in_w[r])
-            .map(|(&i, w)| w * q[i as usize])
+            .map(|(&i, w)| w * value(i as usize))
             .sum()
     }
 
@@ -155,19 +161,27 @@ impl WeightMatrix {
         (&self.grp_idx[r.clone()], &self.grp_w[r])
     }
 
-    /// The value `sum_i w_i q_i` of group `g` under `q`.
+    /// The value `sum_i w_i value(i)` of group `g`.
     #[inline]
-    fn group_value(&self, g: u32, q: &[f64]) -> f64 {
+    fn group_value(&self, g: u32, value: impl Fn(usize) -> f64) -> f64 {
         let (idx, wts) = self.group(g);
-        idx.iter().zip(wts).map(|(&i, w)| w * q[i as usize]).sum()
+        idx.iter()
+            .zip(wts)
+            .map(|(&i, w)| w * value(i as usize))
+            .sum()
     }
 
     /// The best group of class `c` under `q` and its value (ties: the first), `None` if it
     /// has no groups.
     fn best_group(&self, c: usize, q: &[f64]) -> Option<(f64, u32)> {
+        self.best_group_by(c, |i| q[i])
+    }
+
+    /// [`WeightMatrix::best_group`] with funnel `i` valued `value(i)`.
+    fn best_group_by(&self, c: usize, value: impl Fn(usize) -> f64 + Copy) -> Option<(f64, u32)> {
         let mut best: Option<(f64, u32)> = None;
         for &g in self.groups_of(c) {
-            let v = self.group_value(g, q);
+            let v = self.group_value(g, value);
             if best.is_none_or(|(b, _)| v > b) {
                 best = Some((v, g));
             }
@@ -177,7 +191,12 @@ impl WeightMatrix {
 
     /// `max_{a'} Q(z', a')` over the groups of class `c`, or 0 if there are none.
     fn v_next(&self, c: usize, q: &[f64]) -> f64 {
-        self.best_group(c, q)
+        self.v_next_by(c, |i| q[i])
+    }
+
+    /// [`WeightMatrix::v_next`] with funnel `i` valued `value(i)`.
+    fn v_next_by(&self, c: usize, value: impl Fn(usize) -> f64 + Copy) -> f64 {
+        self.best_group_by(c, value)
             .map(|(v, _)| v)
             .filter(|v| v.is_finite())
             .unwrap_or(0.0)
@@ -198,9 +217,14 @@ impl WeightMatrix {
 
     /// The target `r + gamma max_{a'} Q(z', a')` of class `c` (`r` alone without bootstrap).
     fn class_target(&self, c: usize, q: &[f64], gamma: f64) -> f64 {
+        self.class_target_by(c, |i| q[i], gamma)
+    }
+
+    /// [`WeightMatrix::class_target`] with funnel `i` valued `value(i)`.
+    fn class_target_by(&self, c: usize, value: impl Fn(usize) -> f64 + Copy, gamma: f64) -> f64 {
         self.cls_reward[c]
             + if self.cls_bootstrap[c] {
-                gamma * self.v_next(c, q)
+                gamma * self.v_next_by(c, value)
             } else {
                 0.0
             }
@@ -342,47 +366,27 @@ impl Retries {
 
     /// Funnel `f`'s value after experience `t`: its first-try value in `v`, or the retry
     /// value of its level in `v_re` (level `k` at `(k - 1) * funnels + f`).
-    fn value(&self, t: usize, f: u32, (v, v_re): (&[f64], &[f64])) -> f64 {
-        match self.tries(t, f) {
-            0 => v[f as usize],
-            k => v_re[(k - 1) * self.funnels + f as usize],
+    fn value(&self, t: usize, f: usize, (v, v_re): (&[f64], &[f64])) -> f64 {
+        match self.tries(t, f as u32) {
+            0 => v[f],
+            k => v_re[(k - 1) * self.funnels + f],
         }
     }
 
     /// `max_{a'}` over the groups at experience `t`'s next state, the funnels valued as
     /// [`Retries::value`] says; 0 if there are none or the best is not finite.
     fn v_next(&self, w: &WeightMatrix, t: usize, vals: (&[f64], &[f64])) -> f64 {
-        let mut best: Option<f64> = None;
-        for &g in w.groups_of(w.class[t] as usize) {
-            let (idx, wts) = w.group(g);
-            let v: f64 = idx
-                .iter()
-                .zip(wts)
-                .map(|(&i, wt)| wt * self.value(t, i, vals))
-                .sum();
-            if best.is_none_or(|b| v > b) {
-                best = Some(v);
-            }
-        }
-        best.filter(|v| v.is_finite()).unwrap_or(0.0)
+        w.v_next_by(w.class[t] as usize, |i| self.value(t, i, vals))
     }
 
     /// Experience `t`'s target `r + gamma max_{a'} Q(z', a')` after its episode so far.
     fn target(&self, w: &WeightMatrix, t: usize, vals: (&[f64], &[f64]), gamma: f64) -> f64 {
-        let c = w.class[t] as usize;
-        w.cls_reward[c]
-            + if w.cls_bootstrap[c] {
-                gamma * self.v_next(w, t, vals)
-            } else {
-                0.0
-            }
+        w.class_target_by(w.class[t] as usize, |i| self.value(t, i, vals), gamma)
     }
 
     /// The value of experience `t + 1`'s skill at its start, after experience `t`.
     fn next_input_value(&self, w: &WeightMatrix, t: usize, vals: (&[f64], &[f64])) -> f64 {
-        w.inputs(t + 1)
-            .map(|(i, wt)| wt * self.value(t, i as u32, vals))
-            .sum()
+        w.q_input_by(t + 1, |i| self.value(t, i, vals))
     }
 }
 
