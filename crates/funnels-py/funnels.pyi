@@ -150,7 +150,7 @@ class FunnelParams:
     greedy_cap: str  # "None" or "RealisedReturns"
     greedy_spread_penalty: float  # standard errors off the greedy values; 0 (the default) turns it off
     greedy_timeouts: str  # "Bootstrap" (the default) or "Fail"
-    greedy_retry_values: int  # retry values per funnel, 0 to 16; 0 (the default) turns them off
+    greedy_retry_values: int  # retry values per funnel, 0 to 16 (default 1); 0 turns them off
 
     def __init__(self, values: Mapping[str, Any] | FunnelParams | None = None, **kwargs: Any) -> None: ...
     def replace(self, **kwargs: Any) -> FunnelParams:
@@ -244,8 +244,18 @@ class FunnelModel:
         """What the fit or update that made this model did (`None` when loaded)."""
     def greedy(self, z: State) -> int | None:
         """The greedy skill at `z` (`None` if the model has no funnels), by first-try values:
-        with `greedy_retry_values`, the trainer's greedy policy also values the skills an
-        episode already executed by their `q_retries`."""
+        a policy that has executed skills in its episode ranks them with `greedy_after`."""
+    def greedy_after(self, z: State, tries: dict[tuple[int, int], int]) -> int | None:
+        """The greedy skill at `z` after what the episode executed, as the trainer's greedy
+        policy chooses it: `tries[(region, skill)]` is how often the episode executed `skill`
+        from `region` (the `current_region` of the state it started from), and a funnel
+        executed before is valued by its retry value (`q_retries`, `greedy_retry_values`).
+        A key that is not a pair of non-negative integers, or a count that is not one,
+        raises `ValueError`."""
+    def greedy_values_after(
+        self, z: State, tries: dict[tuple[int, int], int]
+    ) -> dict[int, float]:
+        """The values `greedy_after` ranks at `z` with `tries`."""
     def sample(self, z: State, seed: int) -> int | None:
         """A skill from the softmax policy at `z`, drawn from a ChaCha8 stream seeded by
         `seed` (the same draw as Rust with `ChaCha8Rng::seed_from_u64(seed)`)."""

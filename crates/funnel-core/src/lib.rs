@@ -23,7 +23,8 @@ pub use model::{
     softmax_draw,
 };
 pub use params::{
-    FunnelConfig, FunnelParams, GreedyCap, GreedyPrior, GreedyTimeouts, QUpdate, SkillGate,
+    FunnelConfig, FunnelParams, GreedyCap, GreedyPrior, GreedyTimeouts, QUpdate,
+    RETRY_VALUES_FIELD, SkillGate, written_retry_values,
 };
 pub use state::{
     AugmentedState, Experience, MAX_STATE_DIM, Skill, SkillId, StateLayout, Terminal,

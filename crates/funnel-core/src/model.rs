@@ -13,8 +13,8 @@ use crate::qfit::{
 };
 use crate::{
     AugmentedState, Experience, FunnelConfig, FunnelError, FunnelParams, Gaussian, GreedyCap,
-    GreedyPrior, GreedyTimeouts, QUpdate, SkillGate, SkillId, StateLayout, Terminal,
-    validate_experiences,
+    GreedyPrior, GreedyTimeouts, QUpdate, RETRY_VALUES_FIELD, SkillGate, SkillId, StateLayout,
+    Terminal, validate_experiences, written_retry_values,
 };
 
 /// Where a region came from.
@@ -98,8 +98,10 @@ pub struct QueryScratch {
 /// heuristic's `successor_threshold` and `p_gen` (a model does not use them; they are dropped).
 pub const MODEL_FORMAT_VERSION: u32 = 2;
 
-/// The fields a version 1 model file's parameters held besides today's [`FunnelParams`].
-const VERSION_1_ONLY: &[&str] = &["successor_threshold", "p_gen"];
+/// The fields taken out of a model file's parameters before they are read: the two a version
+/// 1 file held besides today's [`FunnelParams`] (`successor_threshold`, `p_gen`), and
+/// `greedy_retry_values` ([`crate::written_retry_values`]).
+const TAKEN_OUT: &[&str] = &["successor_threshold", "p_gen", RETRY_VALUES_FIELD];
 
 /// The learned multimodal transition model with its values.
 ///
@@ -142,7 +144,13 @@ impl Serialize for StoredParams {
 
 impl<'de> Deserialize<'de> for StoredParams {
     fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        let (params, version_1_only) = take_fields(d, "FunnelParams", Within::Top, VERSION_1_ONLY)?;
+        let (mut params, taken): (FunnelParams, Taken) =
+            take_fields(d, "FunnelParams", Within::Top, TAKEN_OUT)?;
+        let (retries, version_1_only): (Taken, Taken) = taken
+            .into_iter()
+            .partition(|(k, _)| *k == RETRY_VALUES_FIELD);
+        params.greedy_retry_values = written_retry_values(retries.first().map(|(_, v)| *v))
+            .map_err(serde::de::Error::custom)?;
         Ok(Self {
             params,
             version_1_only,
@@ -546,7 +554,7 @@ impl FunnelModel {
             | GreedyPrior::GreedyReturns
             | GreedyPrior::RepeatsFail) => {
                 let sweeps = (cfg.gamma, cfg.tolerance, cfg.max_sweeps);
-                let rule = (rule, cfg.greedy_spread_penalty, cfg.greedy_retry_values);
+                let rule = (rule, cfg.greedy_spread_penalty, cfg.retry_levels());
                 let timed_out: Vec<bool> = match cfg.greedy_timeouts {
                     GreedyTimeouts::Bootstrap => Vec::new(),
                     GreedyTimeouts::Fail => experiences

@@ -205,16 +205,14 @@ pub struct FunnelParams {
     /// comes from the first executions alone, and a return that bootstraps values each
     /// funnel by the tries its episode has made so far, as the greedy policy does
     /// ([`crate::FunnelModel::greedy_after`]). A skill whose retries failed in the record is
-    /// then not chosen again and again, and one whose retries worked still is. Needs
-    /// `Returns` or `GreedyReturns`, a `greedy_prior_count` above 0 and no spread penalty;
-    /// at most 16. 0 turns it off. Our choice: 0 (docs/DECISIONS.md, section 26). Left out of
-    /// a written model or configuration when 0.
-    #[serde(skip_serializing_if = "is_zero_usize")]
+    /// then not chosen again and again, and one whose retries worked still is. At most 16;
+    /// 0 turns it off. It takes effect under `Returns` or `GreedyReturns` with a
+    /// `greedy_prior_count` above 0 and no spread penalty, and every other rule values a
+    /// retry like a first try ([`FunnelParams::retry_levels`]). Our choice: 1
+    /// (docs/DECISIONS.md, section 26). Always written: a file a program wrote without it
+    /// comes from a build that left it out when 0, and reads as 0
+    /// ([`written_retry_values`]).
     pub greedy_retry_values: usize,
-}
-
-fn is_zero_usize(n: &usize) -> bool {
-    *n == 0
 }
 
 /// How the greedy values end a timed-out episode (`FunnelParams::greedy_timeouts`).
@@ -229,6 +227,27 @@ pub enum GreedyTimeouts {
 
 /// The largest `FunnelParams::greedy_retry_values`.
 const MAX_RETRY_VALUES: usize = 16;
+
+/// The name of `FunnelParams::greedy_retry_values` in files.
+pub const RETRY_VALUES_FIELD: &str = "greedy_retry_values";
+
+/// `greedy_retry_values` as a file a program wrote gives it (a model file, a run state, a
+/// results folder's experiment), taken out of its parameters unparsed: this build always
+/// writes it, and the builds before it left it out when 0 (their default), so a file without
+/// it ran with 0. A configuration a person writes is read as written, with the default (1)
+/// where it is left out.
+///
+/// # Errors
+/// A value that is not a whole number from 0 to 16, said with the field's name.
+pub fn written_retry_values(taken: Option<f64>) -> Result<usize, String> {
+    match taken {
+        None => Ok(0),
+        Some(v) if v >= 0.0 && v.fract() == 0.0 && v <= MAX_RETRY_VALUES as f64 => Ok(v as usize),
+        Some(v) => Err(format!(
+            "`{RETRY_VALUES_FIELD}`: {v} is not a whole number from 0 to {MAX_RETRY_VALUES}"
+        )),
+    }
+}
 
 fn is_bootstrap(t: &GreedyTimeouts) -> bool {
     *t == GreedyTimeouts::Bootstrap
@@ -270,7 +289,7 @@ impl Default for FunnelParams {
             greedy_cap: GreedyCap::None,
             greedy_spread_penalty: 0.0,
             greedy_timeouts: GreedyTimeouts::Bootstrap,
-            greedy_retry_values: 0,
+            greedy_retry_values: 1,
         }
     }
 }
@@ -426,8 +445,8 @@ impl FunnelParams {
         Ok(FunnelConfig(self))
     }
 
-    /// `greedy_spread_penalty`, `greedy_timeouts` and `greedy_retry_values`, which only the rules
-    /// from realised returns take.
+    /// `greedy_spread_penalty` and `greedy_timeouts`, which only the rules from realised
+    /// returns take, and `greedy_retry_values`.
     fn check_return_options(&self) -> Result<(), FunnelError> {
         let kappa = self.greedy_spread_penalty;
         if !(kappa.is_finite() && kappa >= 0.0) {
@@ -449,27 +468,22 @@ impl FunnelParams {
         if n > MAX_RETRY_VALUES {
             return Err(invalid("greedy_retry_values", n, "must be at most 16"));
         }
-        if n > 0 {
-            let rule_takes_it = matches!(
-                self.greedy_prior,
-                GreedyPrior::Returns | GreedyPrior::GreedyReturns
-            );
-            if !rule_takes_it || self.greedy_prior_count == 0.0 {
-                return Err(invalid(
-                    "greedy_retry_values",
-                    n,
-                    "applies only with greedy_prior Returns or GreedyReturns and a greedy_prior_count above 0",
-                ));
-            }
-            if kappa > 0.0 {
-                return Err(invalid(
-                    "greedy_retry_values",
-                    n,
-                    "does not combine with a greedy_spread_penalty above 0",
-                ));
-            }
-        }
         Ok(())
+    }
+
+    /// The retry values the fit and the greedy policy use: `greedy_retry_values` under
+    /// `Returns` or `GreedyReturns` with a `greedy_prior_count` above 0 and no spread
+    /// penalty, and 0 (a retry valued like a first try) under every other rule.
+    pub fn retry_levels(&self) -> usize {
+        let rule_takes_it = matches!(
+            self.greedy_prior,
+            GreedyPrior::Returns | GreedyPrior::GreedyReturns
+        );
+        if rule_takes_it && self.greedy_prior_count > 0.0 && self.greedy_spread_penalty == 0.0 {
+            self.greedy_retry_values
+        } else {
+            0
+        }
     }
 }
 

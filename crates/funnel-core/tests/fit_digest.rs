@@ -9,9 +9,13 @@
 //! the RON text holds; with that line removed the new digests equal the old ones), and again
 //! once the model file became version 2 without `successor_threshold` and `p_gen` (with the
 //! version and those two lines put back, the new digests equal the previous ones, the 100k
-//! case included); the project's committed experiment results depend on these models staying
-//! the same. The cases fit with `greedy_prior: Chain`, the rule of those digests; the
-//! default `Returns` has a case of its own.
+//! case included), and again once every model file writes `greedy_retry_values` (with the
+//! line `greedy_retry_values: 0,` taken out of the text, the new digests equal the previous
+//! ones, the 10k and 100k cases included); the project's committed experiment results depend
+//! on these models staying the same. The cases fit with `greedy_prior: Chain`, the rule of
+//! those digests, and no retry values (which `Chain` does not use); the rules from realised
+//! returns have cases of their own, with retry values off as their digests were computed
+//! and with the default's one retry value.
 
 use funnel_core::algorithm1::algorithm1;
 use funnel_core::synthetic::ChainSpec;
@@ -80,7 +84,11 @@ fn cases() -> Vec<(&'static str, ChainSpec, FunnelParams)> {
         error_rate: 0.1,
         noise: 1.5,
     };
-    let p = || FunnelParams::default().greedy_prior(GreedyPrior::Chain);
+    let p = || {
+        FunnelParams::default()
+            .greedy_prior(GreedyPrior::Chain)
+            .greedy_retry_values(0)
+    };
     let gradient = p().q_update(QUpdate::BatchGradient);
     vec![
         ("paper", chain, p()),
@@ -144,41 +152,48 @@ fn every_case_at_800_experiences() {
     check_all(
         800,
         &[
-            0x7e29_5226_9e6d_c2a0,
-            0x009f_9d5b_4f80_5ac6,
-            0xb1de_ebfe_e4ed_8181,
-            0xacab_0377_c24e_2481,
-            0xf010_2bf8_c8aa_0fd0,
-            0xd390_c24c_203f_44ef,
-            0xf276_c673_685e_1af1,
-            0x06ba_c476_e719_b8dd,
-            0x7e84_0a39_0447_3a09,
-            0x7daf_b231_d6ed_d777,
-            0x30a6_975c_b780_070d,
-            0x4b1e_1280_72fd_6e83,
+            0x15b4_206c_4dc2_98e0,
+            0x0dcc_8d97_7e7a_25d2,
+            0x2924_e5c9_0bde_b635,
+            0x4dfe_948f_b17f_d3c5,
+            0xffa8_5557_2e87_41d4,
+            0x9e3c_b941_b1ed_ed0f,
+            0x3820_3df1_a13b_43b1,
+            0xb2b1_e916_d071_a59d,
+            0x1fc1_0951_6bfe_fbd1,
+            0x622c_30e4_e2f9_1253,
+            0x3abf_f296_ee62_4c69,
+            0x5615_dea2_6683_9c77,
             0xb7f3_0f9c_ffa7_02a2,
-            0x4365_affd_b903_5441,
-            0x60e7_6f31_ed3a_15b5,
-            0x3489_eea0_8b77_6c0c,
-            0xfd69_80b5_b06e_e589,
-            0xdf0c_e415_f1ab_8957,
-            0x938f_1ca4_5dc9_8ea5,
+            0x8aac_7cd2_a6cb_b34d,
+            0xeb47_f850_da0e_4559,
+            0xd239_af52_d811_8730,
+            0x6281_6d0c_9618_1991,
+            0x203c_46a4_64e6_e967,
+            0x3b10_1559_a56b_6229,
         ],
     );
 }
 
 /// The greedy rules from realised returns, `Returns`, the default `GreedyReturns` and
-/// `RepeatsFail`, on the paper's parameters; they change only the greedy values
-/// (`q_greedy`), so their regions and `q` are those of the case "paper".
+/// `RepeatsFail`, on the paper's parameters, without retry values and (the first two) with
+/// the default's one; they change only the greedy values (`q_greedy`, `q_retries`), so their
+/// regions and `q` are those of the case "paper".
 #[test]
 fn the_returns_greedy_rules_at_800_experiences() {
-    let rule = |r: GreedyPrior| FunnelParams::default().greedy_prior(r);
+    let off = || FunnelParams::default().greedy_retry_values(0);
+    let rule = |r: GreedyPrior| off().greedy_prior(r);
     let got = digest(ChainSpec::default(), 800, rule(GreedyPrior::Returns));
-    assert_eq!(got, 0x3e43_4171_1f07_4d90, "{got:#018x}");
-    let got = digest(ChainSpec::default(), 800, FunnelParams::default());
-    assert_eq!(got, 0xc023_b6a8_eeb9_4ff8, "{got:#018x}");
+    assert_eq!(got, 0x3e67_ffa2_da04_3458, "{got:#018x}");
+    let got = digest(ChainSpec::default(), 800, off());
+    assert_eq!(got, 0xa369_2686_301f_8aa0, "{got:#018x}");
     let got = digest(ChainSpec::default(), 800, rule(GreedyPrior::RepeatsFail));
-    assert_eq!(got, 0xedb7_bf8b_6cdf_5461, "{got:#018x}");
+    assert_eq!(got, 0x5f18_5cb1_a700_083d, "{got:#018x}");
+    let returns_1 = rule(GreedyPrior::Returns).greedy_retry_values(1);
+    let got = digest(ChainSpec::default(), 800, returns_1);
+    assert_eq!(got, 0xd591_0dd7_e11e_5bbe, "{got:#018x}");
+    let got = digest(ChainSpec::default(), 800, FunnelParams::default());
+    assert_eq!(got, 0xb981_c10a_2191_b346, "{got:#018x}");
     let data = ChainSpec::default().experiences(800, &mut ChaCha8Rng::seed_from_u64(800));
     let fit = |p: FunnelParams| FunnelModel::fit(&data, &p.check().unwrap()).unwrap().0;
     let chain = fit(rule(GreedyPrior::Chain));
@@ -203,28 +218,30 @@ fn every_case_at_10k_experiences_and_100k() {
     check_all(
         10_000,
         &[
-            0x0ef8_791d_7e37_a7b9,
-            0xe034_af48_0c86_8f6f,
-            0xe9ca_6a69_2d5e_bff0,
-            0x87eb_5bb3_d16e_d1ea,
-            0xd52d_aefd_5dfc_0e11,
-            0xa2d4_a283_61b8_5a68,
-            0x25db_24fe_ae99_074f,
-            0x8af2_fb23_94c1_6643,
-            0xb42a_6ca2_0179_2213,
-            0x7cfb_bff5_eaf3_308a,
-            0x7ba4_82f6_a338_8314,
-            0x091f_f92f_d9cf_be6c,
+            0x1ec1_2740_d026_87f9,
+            0x9ab7_6835_436b_2b1b,
+            0xb27f_7b66_f6f0_75ac,
+            0xfbde_160e_04f6_c16e,
+            0x73e4_e4f3_60db_79e5,
+            0xd644_8a7b_5217_f788,
+            0xe4d5_4bb5_1e5c_f60f,
+            0x558e_790c_a474_4403,
+            0xd58c_87ef_a273_005b,
+            0xfd81_89c4_8485_577e,
+            0x5677_63d4_bf07_b690,
+            0xa092_420b_9d00_78d8,
             0xdb42_6b89_c0a0_9fc8,
-            0x50ed_092d_ace4_8e51,
-            0xbaa1_ccdd_7f00_45e4,
-            0x0de3_8b45_d241_7f29,
-            0x1248_6034_64c7_a07a,
-            0x6031_3024_f623_1ad0,
-            0xdf8d_8ea5_271e_ecdc,
+            0xbe47_ca80_e1d8_d9ed,
+            0x648c_9b70_31de_0c18,
+            0x2d50_8d58_af9e_b365,
+            0x208f_4015_adf4_d1e2,
+            0xb757_cce9_5505_d160,
+            0x5a54_0dc7_6017_cc20,
         ],
     );
-    let p = FunnelParams::default().greedy_prior(GreedyPrior::Chain);
+    let p = FunnelParams::default()
+        .greedy_prior(GreedyPrior::Chain)
+        .greedy_retry_values(0);
     let got = digest(ChainSpec::default(), 100_000, p);
-    assert_eq!(got, 0xd150_aebc_1cd6_2bb3, "100k: {got:#018x}");
+    assert_eq!(got, 0xabeb_7c9a_f8b7_a073, "100k: {got:#018x}");
 }

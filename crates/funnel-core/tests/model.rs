@@ -379,7 +379,33 @@ fn version_1_model_files_are_read() {
         .collect();
     assert_eq!(old, FunnelModel::from_ron(&v2).unwrap());
     assert_eq!(old.config().greedy_prior, GreedyPrior::Chain);
-    assert_eq!(old.to_ron().unwrap().trim_end(), v2.trim_end());
+    assert_eq!(old.config().greedy_retry_values, 0);
+    let written = old.to_ron().unwrap();
+    let line = "        greedy_retry_values: 0,\n";
+    assert!(written.contains(line), "{written}");
+    assert_eq!(written.replacen(line, "", 1).trim_end(), v2.trim_end());
+}
+
+/// Model files always say their retry values; those of earlier builds left them out when 0
+/// (their default): such a file reads with 0, not today's default, and a value that is no
+/// count is refused.
+#[test]
+fn a_model_file_without_retry_values_was_written_with_them_off() {
+    let cfg = FunnelParams::default().check().unwrap();
+    let (m, _) = FunnelModel::fit(&retried_in_place(), &cfg).unwrap();
+    let text = m.to_ron().unwrap();
+    assert_eq!(FunnelModel::from_ron(&text).unwrap(), m);
+    let line = "greedy_retry_values: 1,";
+    assert!(text.contains(line), "{text}");
+    let old = FunnelModel::from_ron(&text.replacen(line, "", 1)).unwrap();
+    assert_eq!(old.config().greedy_retry_values, 0);
+    let half = text.replacen(line, "greedy_retry_values: 0.5,", 1);
+    match FunnelModel::from_ron(&half) {
+        Err(FunnelError::ModelParse { message, .. }) => {
+            assert!(message.contains("`greedy_retry_values`: 0.5"), "{message}")
+        }
+        other => panic!("{other:?}"),
+    }
 }
 
 #[test]
@@ -1225,37 +1251,19 @@ fn retry_values_value_a_retry_by_what_the_records_retries_realised() {
 }
 
 #[test]
-fn retry_values_are_checked() {
-    let bad = |p: FunnelParams| match p.check() {
-        Err(FunnelError::InvalidParam { field, .. }) => field,
-        other => panic!("{other:?}"),
-    };
+fn retry_values_are_checked_and_apply_to_the_rules_from_returns() {
     let p = FunnelParams::default();
-    assert_eq!(
-        bad(p.clone().greedy_retry_values(17)),
-        "greedy_retry_values"
-    );
-    let with = |q: FunnelParams| q.greedy_retry_values(1);
-    assert_eq!(
-        bad(with(p.clone().greedy_prior(GreedyPrior::Chain))),
-        "greedy_retry_values"
-    );
-    assert_eq!(
-        bad(with(p.clone().greedy_prior(GreedyPrior::RepeatsFail))),
-        "greedy_retry_values"
-    );
-    assert_eq!(
-        bad(with(p.clone().greedy_prior_count(0.0))),
-        "greedy_retry_values"
-    );
-    assert_eq!(
-        bad(with(p.clone().greedy_spread_penalty(1.0))),
-        "greedy_retry_values"
-    );
-    assert!(
-        with(p.clone().greedy_prior(GreedyPrior::Returns))
-            .check()
-            .is_ok()
-    );
-    assert!(p.greedy_retry_values(16).check().is_ok());
+    match p.clone().greedy_retry_values(17).check() {
+        Err(FunnelError::InvalidParam { field, .. }) => assert_eq!(field, "greedy_retry_values"),
+        other => panic!("{other:?}"),
+    }
+    assert!(p.clone().greedy_retry_values(16).check().is_ok());
+    assert_eq!(p.retry_levels(), 1);
+    let levels = |q: FunnelParams| q.greedy_retry_values(2).check().unwrap().retry_levels();
+    assert_eq!(levels(p.clone().greedy_prior(GreedyPrior::Returns)), 2);
+    assert_eq!(levels(p.clone().greedy_prior(GreedyPrior::Chain)), 0);
+    assert_eq!(levels(p.clone().greedy_prior(GreedyPrior::Once)), 0);
+    assert_eq!(levels(p.clone().greedy_prior(GreedyPrior::RepeatsFail)), 0);
+    assert_eq!(levels(p.clone().greedy_prior_count(0.0)), 0);
+    assert_eq!(levels(p.greedy_spread_penalty(1.0)), 0);
 }

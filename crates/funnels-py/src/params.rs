@@ -14,8 +14,8 @@ use crate::convert::json_to_py;
 use crate::errors::{self, value};
 
 /// Adds to a `FunnelParams` map (the one with `greedy_prior`) `greedy_cap`,
-/// `greedy_spread_penalty`, `greedy_timeouts` and `greedy_retry_values`, which serde leaves
-/// out at their defaults so that model files keep their text: Python still sees them.
+/// `greedy_spread_penalty` and `greedy_timeouts`, which serde leaves out at their defaults
+/// so that model files keep their text: Python still sees them.
 fn add_fields_left_out(m: &mut Map<String, Json>) {
     if !m.contains_key("greedy_prior") {
         return;
@@ -30,10 +30,6 @@ fn add_fields_left_out(m: &mut Map<String, Json>) {
         (
             "greedy_timeouts",
             serde_json::to_value(defaults.greedy_timeouts),
-        ),
-        (
-            "greedy_retry_values",
-            serde_json::to_value(defaults.greedy_retry_values),
         ),
     ];
     for (field, default) in left_out {

@@ -137,3 +137,55 @@ def test_bad_layouts_params_and_queries_raise(tmp_path):
     (tmp_path / "log.csv").write_text("skill,reward\n0,1\n")
     with pytest.raises(ValueError, match="header"):
         funnels.FunnelModel.fit_log(tmp_path / "log.csv")
+
+
+def near(p, k):
+    """The Rust tests' `near`: points on a golden-angle spiral within 0.2 of `p`."""
+    a, r = k * 2.399963, 0.2 * ((k % 5) + 1) / 5
+    return [p[0] + r * np.cos(a), p[1] + r * np.sin(a)]
+
+
+def retried_in_place(params=None):
+    """funnel-core's `retried_in_place`: at A skill 0 reaches the goal in 10 episodes and in
+    10 others leaves the robot at A twice until the time runs out; skill 1 goes from A to M
+    and skill 2 from M to the goal, 10 episodes each; every reward -1."""
+    A, M, G = [0.0, 0.0], [10.0, 0.0], [20.0, 0.0]
+    free = [1.0, 1.0]
+    rows = []  # (z, a, z', goal, timeout)
+    for k in range(10):
+        rows.append((near(A, k), 0, near(G, k), True, False))
+        again = near(A, k + 10)
+        rows.append((near(A, k + 20), 0, again, False, False))
+        rows.append((again, 0, near(A, k + 30), False, True))
+        rows.append((near(A, k + 40), 1, near(M, k), False, False))
+        rows.append((near(M, k + 10), 2, near(G, k + 10), True, False))
+    z = np.array([p + free for p, *_ in rows])
+    z_next = np.array([q + free for _, _, q, *_ in rows])
+    a = np.array([s for _, s, *_ in rows], dtype=np.int64)
+    done = np.array([g for *_, g, _ in rows])
+    timeout = np.array([t for *_, t in rows])
+    n = len(rows)
+    return funnels.FunnelModel.fit(
+        z, a, -np.ones(n), z_next, done, LAYOUT, params, timeout=timeout, duration=np.ones(n)
+    )
+
+
+def test_greedy_after_values_a_retry_by_the_records_retries():
+    # The hand-computed values of funnel-core's test: -4.204 for a first try of skill 0,
+    # -5.681 for a retry, below skill 1's -5.083.
+    model = retried_in_place()
+    z = np.array([0.0, 0.0, 1.0, 1.0])
+    region = model.current_region(z)
+    assert model.greedy(z) == 0 and model.greedy_after(z, {}) == 0
+    assert abs(model.greedy_values(z)[0] - -4.204) < 0.002
+    again = model.greedy_values_after(z, {(region, 0): 1})
+    assert abs(again[0] - -5.681) < 0.002 and abs(again[1] - -5.083) < 0.002
+    assert model.greedy_after(z, {(region, 0): 1}) == 1
+    assert model.greedy_after(z, {(region + 1, 0): 3}) == 0  # tries from another region
+    # One value per funnel (-4.770 for skill 0): the retry ranks skill 0 again.
+    one = retried_in_place({"greedy_retry_values": 0})
+    assert one.greedy_after(z, {(region, 0): 1}) == 0
+    with pytest.raises(ValueError, match=r"tries: key \(-1, 0\)"):
+        model.greedy_after(z, {(-1, 0): 1})
+    with pytest.raises(ValueError, match=r"tries\[\(0, 0\)\]: -2"):
+        model.greedy_after(z, {(0, 0): -2})

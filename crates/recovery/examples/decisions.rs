@@ -136,8 +136,8 @@ fn conditions() -> Vec<Condition> {
         ("greedy_spread_penalty=1", |p| {
             funnel(p, |f| f.greedy_spread_penalty(1.0))
         }),
-        ("greedy_retry_values=1", |p| {
-            funnel(p, |f| f.greedy_retry_values(1))
+        ("greedy_retry_values=0", |p| {
+            funnel(p, |f| f.greedy_retry_values(0))
         }),
         ("greedy_retry_values=2", |p| {
             funnel(p, |f| f.greedy_retry_values(2))

@@ -2,7 +2,7 @@
 //! [`TrainerConfig`], the only type the [`crate::Trainer`] accepts.
 
 use funnel_core::migrate::{Within, take_fields};
-use funnel_core::{FunnelConfig, FunnelParams};
+use funnel_core::{FunnelConfig, FunnelParams, RETRY_VALUES_FIELD, written_retry_values};
 use serde::{Deserialize, Deserializer, Serialize};
 
 use crate::{CandidateFilter, RecoveryError, SuccessorWeighting};
@@ -147,6 +147,10 @@ funnel_core::builder_setters! { TrainerParams {
 /// The fields older builds kept in [`TrainerParams::funnel`] (as `FunnelParams` fields).
 pub const MOVED_FROM_FUNNEL: &[&str] = &["successor_threshold", "p_gen"];
 
+/// The fields taken out of `funnel` in a file a program wrote: those of [`MOVED_FROM_FUNNEL`],
+/// and `greedy_retry_values` ([`funnel_core::written_retry_values`]).
+const WRITTEN_FUNNEL_FIELDS: &[&str] = &["successor_threshold", "p_gen", RETRY_VALUES_FIELD];
+
 /// Reads [`FunnelParams`] as a person writes them ([`TrainerParams::funnel`], or a funnel
 /// configuration file on its own), refusing the fields of [`MOVED_FROM_FUNNEL`] with
 /// [`moved_message`]. For `#[serde(deserialize_with = ...)]`.
@@ -172,18 +176,24 @@ pub fn moved_message(field: &str) -> String {
 impl TrainerParams {
     /// Reads trainer parameters from a file this or an older build wrote: older builds kept
     /// `successor_threshold` and `p_gen` inside `funnel`; their values are moved to the top
-    /// level (where a file also gives one at the top level, the value in `funnel` wins). For files a program wrote (run states, results folders), as
+    /// level (where a file also gives one at the top level, the value in `funnel` wins), and
+    /// `funnel.greedy_retry_values` is 0 where the file leaves it out
+    /// ([`funnel_core::written_retry_values`]). For files a program wrote (run states, results folders), as
     /// `#[serde(deserialize_with = "TrainerParams::deserialize_any_version")]`; a
     /// configuration a person writes is read with `Deserialize`, which refuses the old place.
     pub fn deserialize_any_version<'de, D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        let (mut params, moved): (Self, _) =
-            take_fields(d, "", Within::Field("funnel"), MOVED_FROM_FUNNEL)?;
-        for (field, value) in moved {
+        let (mut params, taken): (Self, _) =
+            take_fields(d, "", Within::Field("funnel"), WRITTEN_FUNNEL_FIELDS)?;
+        let mut retries = None;
+        for (field, value) in taken {
             match field {
                 "p_gen" => params.p_gen = value,
-                _ => params.successor_threshold = value,
+                "successor_threshold" => params.successor_threshold = value,
+                _ => retries = Some(value),
             }
         }
+        params.funnel.greedy_retry_values =
+            written_retry_values(retries).map_err(serde::de::Error::custom)?;
         Ok(params)
     }
 }
@@ -396,10 +406,31 @@ mod tests {
             .funnel(FunnelParams::default().gamma(0.9))
             .p_gen(0.0)
             .successor_threshold(0.2);
-        assert_eq!(old, want);
+        // Builds before retry values were on by default left them out when 0.
+        let off = want
+            .clone()
+            .funnel(want.funnel.clone().greedy_retry_values(0));
+        assert_eq!(old, off);
         let text = ron::ser::to_string(&want).unwrap();
+        assert!(text.contains("greedy_retry_values:1"), "{text}");
         assert_eq!(read(&text), want);
         assert_eq!(ron::from_str::<TrainerParams>(&text).unwrap(), want);
+    }
+
+    #[test]
+    fn retry_values_left_out_of_a_written_file_were_off_and_of_a_configuration_are_the_default() {
+        let read = |text: &str| {
+            let mut de = ron::Deserializer::from_str(text).unwrap();
+            TrainerParams::deserialize_any_version(&mut de).map(|p| p.funnel.greedy_retry_values)
+        };
+        assert_eq!(read("(funnel: (gamma: 0.9))").unwrap(), 0);
+        assert_eq!(read("(funnel: (greedy_retry_values: 2))").unwrap(), 2);
+        let err = read("(funnel: (greedy_retry_values: 1.5))")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("`greedy_retry_values`: 1.5"), "{err}");
+        let person: TrainerParams = ron::from_str("(funnel: (gamma: 0.9))").unwrap();
+        assert_eq!(person.funnel.greedy_retry_values, 1);
     }
 
     #[test]

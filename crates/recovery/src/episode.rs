@@ -377,7 +377,7 @@ fn select(
     rng: &mut ChaCha8Rng,
     scratch: &mut QueryScratch,
 ) -> Result<SkillId, RecoveryError> {
-    let retries = model.config().greedy_retry_values > 0;
+    let retries = model.config().retry_levels() > 0;
     let pick = match selection {
         Selection::Greedy { repeat_limit: None } if !retries => model.greedy(z, scratch)?,
         Selection::Greedy { repeat_limit } => {
