@@ -428,6 +428,7 @@ impl FunnelModel {
         let mut rewards = RewardAverages::new(nf);
         let mut buf = Vec::new();
         let all_skills: Vec<usize> = (0..self.by_skill.len()).collect();
+        let failure = cfg.gamma * value_floor(experiences, cfg.gamma);
         for (t, e) in experiences.iter().enumerate() {
             e.z.features_into(with_mode, &mut feat);
             self.region_log_densities_into(&feat, &mut log_r);
@@ -447,10 +448,11 @@ impl FunnelModel {
                 &mut buf,
             );
             w.push_input(&buf);
-            let bootstrap = match e.terminal {
-                None => true,
-                Some(Terminal::Goal) => false,
-                Some(Terminal::Timeout) => cfg.bootstrap_timeouts,
+            let (bootstrap, target_reward) = match e.terminal {
+                None => (true, e.reward),
+                Some(Terminal::Goal) => (false, e.reward),
+                Some(Terminal::Timeout) if cfg.fail_timeouts => (false, e.reward + failure),
+                Some(Terminal::Timeout) => (cfg.bootstrap_timeouts, e.reward),
             };
             if bootstrap {
                 e.z_next.features_into(with_mode, &mut feat_next);
@@ -474,7 +476,7 @@ impl FunnelModel {
                     w.push_next_group(&buf);
                 }
             }
-            w.finish_experience(e.reward, bootstrap);
+            w.finish_experience(target_reward, bootstrap);
         }
         for (i, f) in self.funnels.iter_mut().enumerate() {
             f.reward = rewards.mean(i);
@@ -535,10 +537,9 @@ impl FunnelModel {
             });
             return Ok(());
         }
-        let r_min = w.reward.iter().copied().fold(0.0f64, f64::min);
         let prior = Prior {
             count: cfg.greedy_prior_count,
-            value: r_min / (1.0 - cfg.gamma),
+            value: value_floor(experiences, cfg.gamma),
         };
         let shrink = |means: Vec<f64>| -> Vec<f64> {
             let weight = total_weights(w, means.len(), None);
@@ -556,6 +557,8 @@ impl FunnelModel {
                 let sweeps = (cfg.gamma, cfg.tolerance, cfg.max_sweeps);
                 let rule = (rule, cfg.greedy_spread_penalty, cfg.retry_levels());
                 let timed_out: Vec<bool> = match cfg.greedy_timeouts {
+                    // With `fail_timeouts` the targets already end timeouts at the floor.
+                    _ if cfg.fail_timeouts => Vec::new(),
                     GreedyTimeouts::Bootstrap => Vec::new(),
                     GreedyTimeouts::Fail => experiences
                         .iter()
@@ -1186,6 +1189,13 @@ pub(crate) fn argmax(v: &[f64]) -> usize {
 
 /// Per experience, whether the next one continues its episode: it is not terminal and the
 /// next experience starts where it ended.
+/// The lowest possible value, the worst reward seen (or 0) received forever:
+/// `min(0, min_t r_t) / (1 - gamma)`.
+fn value_floor(experiences: &[Experience], gamma: f64) -> f64 {
+    let r_min = experiences.iter().map(|e| e.reward).fold(0.0f64, f64::min);
+    r_min / (1.0 - gamma)
+}
+
 fn continues(experiences: &[Experience]) -> Vec<bool> {
     experiences
         .iter()

@@ -213,6 +213,15 @@ pub struct FunnelParams {
     /// comes from a build that left it out when 0, and reads as 0
     /// ([`written_retry_values`]).
     pub greedy_retry_values: usize,
+    /// A timeout as a failure in the learner's objective: an experience cut off by the time
+    /// limit does not bootstrap, and its target is its reward plus `gamma` times the floor
+    /// `v = min(0, worst reward) / (1 - gamma)` (the worst reward forever), in the mean
+    /// values `q` the training policy ranks and in every greedy value (then
+    /// `greedy_timeouts` has nothing left to do). Needs `bootstrap_timeouts`. Our choice:
+    /// false (docs/DECISIONS.md, section 27). Left out of a written model or configuration
+    /// when false.
+    #[serde(skip_serializing_if = "is_false")]
+    pub fail_timeouts: bool,
 }
 
 /// How the greedy values end a timed-out episode (`FunnelParams::greedy_timeouts`).
@@ -253,6 +262,10 @@ fn is_bootstrap(t: &GreedyTimeouts) -> bool {
     *t == GreedyTimeouts::Bootstrap
 }
 
+fn is_false(b: &bool) -> bool {
+    !*b
+}
+
 fn is_no_cap(c: &GreedyCap) -> bool {
     *c == GreedyCap::None
 }
@@ -290,6 +303,7 @@ impl Default for FunnelParams {
             greedy_spread_penalty: 0.0,
             greedy_timeouts: GreedyTimeouts::Bootstrap,
             greedy_retry_values: 1,
+            fail_timeouts: false,
         }
     }
 }
@@ -366,6 +380,8 @@ builder_setters! { FunnelParams {
     greedy_timeouts: GreedyTimeouts,
     /// Sets `greedy_retry_values`.
     greedy_retry_values: usize,
+    /// Sets `fail_timeouts`.
+    fail_timeouts: bool,
 }}
 
 fn invalid(
@@ -434,6 +450,13 @@ impl FunnelParams {
             ));
         }
         positive("temperature", self.temperature)?;
+        if self.fail_timeouts && !self.bootstrap_timeouts {
+            return Err(invalid(
+                "fail_timeouts",
+                true,
+                "needs bootstrap_timeouts true (false ends a timeout at 0, not at the floor)",
+            ));
+        }
         if !(self.greedy_prior_count.is_finite() && self.greedy_prior_count >= 0.0) {
             return Err(invalid(
                 "greedy_prior_count",

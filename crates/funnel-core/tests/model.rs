@@ -131,6 +131,38 @@ fn timeouts_bootstrap_only_when_asked() {
     }
 }
 
+#[test]
+fn fail_timeouts_end_a_timed_out_experience_at_the_floor_in_the_mean_values() {
+    // The last experience from B times out. Floor v = -2 / (1 - 0.95) = -40, so its target is
+    // -2 + 0.95 * -40 = -40 and the other 11 of (B, a1) keep -2: q_B = (11 * -2 - 40) / 12 =
+    // -31 / 6, q_A = -1 + 0.95 q_B. Bootstrapped (the default), q_B stays near -2.
+    let mut v = chain();
+    let last = v.len() - 1;
+    v[last].terminal = Some(Terminal::Timeout);
+    let q_at = |params: FunnelParams| {
+        let cfg = params.tolerance(1e-12).check().unwrap();
+        let (model, _) = FunnelModel::fit(&v, &cfg).unwrap();
+        let mut s = QueryScratch::default();
+        let mut q = |p: [f64; 2], k: u32| {
+            let q = model.q_value(&st(p, FREE), SkillId(k), &mut s);
+            q.unwrap().unwrap()
+        };
+        (q([0.0, 0.0], 0), q([10.0, 0.0], 1))
+    };
+    let (qa, qb) = q_at(FunnelParams::default().fail_timeouts(true));
+    assert!((qb + 31.0 / 6.0).abs() < 1e-8, "q_B = {qb}");
+    assert!((qa - (-1.0 - 0.95 * 31.0 / 6.0)).abs() < 1e-8, "q_A = {qa}");
+    let (_, qb_boot) = q_at(FunnelParams::default());
+    assert!(qb_boot > -3.0, "bootstrapped q_B = {qb_boot}");
+    let both = FunnelParams::default()
+        .fail_timeouts(true)
+        .bootstrap_timeouts(false);
+    match both.check() {
+        Err(FunnelError::InvalidParam { field, .. }) => assert_eq!(field, "fail_timeouts"),
+        other => panic!("fail_timeouts without bootstrap_timeouts: {other:?}"),
+    }
+}
+
 /// Start S --a0--> B (60%), E1 (25%: same pose as B, blocked contact) or E2 (15%: overshoot,
 /// 6 cm away, free). From B, a1 reaches the goal; from E1, a1 stays stuck and a2 frees it to B;
 /// from E2, a3 returns to B. a2 from B does nothing.

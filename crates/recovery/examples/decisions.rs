@@ -85,6 +85,9 @@ fn conditions() -> Vec<Condition> {
         ("bootstrap_timeouts=false", |p| {
             funnel(p, |f| f.bootstrap_timeouts(false))
         }),
+        ("fail_timeouts=true", |p| {
+            funnel(p, |f| f.fail_timeouts(true))
+        }),
         ("candidate_filter=Improving", |p| {
             p.candidate_filter(CandidateFilter::Improving)
         }),
