@@ -23,8 +23,9 @@ pub use model::{
     softmax_draw,
 };
 pub use params::{
-    FunnelConfig, FunnelParams, GreedyCap, GreedyPrior, GreedyTimeouts, QUpdate,
-    RETRY_VALUES_FIELD, SkillGate, written_retry_values,
+    FAIL_TIMEOUTS_FIELD, FunnelConfig, FunnelParams, GreedyCap, GreedyPrior, GreedyTimeouts,
+    QUpdate, RETRY_VALUES_FIELD, SkillGate, WRITTEN_FIELDS, set_written_fields,
+    written_retry_values,
 };
 pub use state::{
     AugmentedState, Experience, MAX_STATE_DIM, Skill, SkillId, StateLayout, Terminal,

@@ -10,7 +10,67 @@ use serde::de::value::MapAccessDeserializer;
 use serde::de::{DeserializeSeed, Deserializer, IntoDeserializer, MapAccess, Visitor};
 
 /// Fields taken out of a struct: their names and values, in the order they were read.
-pub type Taken = Vec<(&'static str, f64)>;
+pub type Taken = Vec<(&'static str, Scalar)>;
+
+/// The value of a field taken out: a number or a bool, as the file wrote it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Scalar {
+    /// A number (integers read as `f64`).
+    Number(f64),
+    /// `true` or `false`.
+    Bool(bool),
+}
+
+impl Scalar {
+    /// The number.
+    ///
+    /// # Errors
+    /// A bool, said with the field's name.
+    pub fn number(self, field: &str) -> Result<f64, String> {
+        match self {
+            Scalar::Number(v) => Ok(v),
+            Scalar::Bool(b) => Err(format!("`{field}`: {b} is not a number")),
+        }
+    }
+
+    /// The bool.
+    ///
+    /// # Errors
+    /// A number, said with the field's name.
+    pub fn boolean(self, field: &str) -> Result<bool, String> {
+        match self {
+            Scalar::Bool(b) => Ok(b),
+            Scalar::Number(v) => Err(format!("`{field}`: {v} is not true or false")),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for Scalar {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        d.deserialize_any(ScalarVisitor)
+    }
+}
+
+struct ScalarVisitor;
+
+impl Visitor<'_> for ScalarVisitor {
+    type Value = Scalar;
+    fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("a number or a bool")
+    }
+    fn visit_bool<E>(self, v: bool) -> Result<Scalar, E> {
+        Ok(Scalar::Bool(v))
+    }
+    fn visit_i64<E>(self, v: i64) -> Result<Scalar, E> {
+        Ok(Scalar::Number(v as f64))
+    }
+    fn visit_u64<E>(self, v: u64) -> Result<Scalar, E> {
+        Ok(Scalar::Number(v as f64))
+    }
+    fn visit_f64<E>(self, v: f64) -> Result<Scalar, E> {
+        Ok(Scalar::Number(v))
+    }
+}
 
 /// Where [`take_fields`] looks for the fields to take out.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -22,7 +82,7 @@ pub enum Within {
 }
 
 /// Reads a `T` from the struct `d` holds (its RON struct name `name`, or `""` for none),
-/// after taking out the numeric fields named in `keys` found where `within` says. Returns the
+/// after taking out the number or bool fields named in `keys` found where `within` says. Returns the
 /// `T` and the fields taken out; `T` never sees them, so a `deny_unknown_fields` type reads a
 /// file that still holds them.
 pub fn take_fields<'de, D, T>(
@@ -101,7 +161,7 @@ impl<'de, A: MapAccess<'de>> MapAccess<'de> for Without<'_, A> {
         while let Some(key) = self.map.next_key::<String>()? {
             match self.take.keys.iter().find(|k| **k == key) {
                 Some(k) => {
-                    let v = self.map.next_value::<f64>()?;
+                    let v = self.map.next_value::<Scalar>()?;
                     self.take.taken.push((k, v));
                 }
                 None => return seed.deserialize(key.into_deserializer()).map(Some),

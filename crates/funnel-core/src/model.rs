@@ -13,8 +13,8 @@ use crate::qfit::{
 };
 use crate::{
     AugmentedState, Experience, FunnelConfig, FunnelError, FunnelParams, Gaussian, GreedyCap,
-    GreedyPrior, GreedyTimeouts, QUpdate, RETRY_VALUES_FIELD, SkillGate, SkillId, StateLayout,
-    Terminal, validate_experiences, written_retry_values,
+    GreedyPrior, GreedyTimeouts, QUpdate, SkillGate, SkillId, StateLayout, Terminal,
+    WRITTEN_FIELDS, set_written_fields, validate_experiences,
 };
 
 /// Where a region came from.
@@ -100,8 +100,13 @@ pub const MODEL_FORMAT_VERSION: u32 = 2;
 
 /// The fields taken out of a model file's parameters before they are read: the two a version
 /// 1 file held besides today's [`FunnelParams`] (`successor_threshold`, `p_gen`), and
-/// `greedy_retry_values` ([`crate::written_retry_values`]).
-const TAKEN_OUT: &[&str] = &["successor_threshold", "p_gen", RETRY_VALUES_FIELD];
+/// those of [`crate::WRITTEN_FIELDS`] ([`crate::set_written_fields`]).
+const TAKEN_OUT: &[&str] = &[
+    "successor_threshold",
+    "p_gen",
+    WRITTEN_FIELDS[0],
+    WRITTEN_FIELDS[1],
+];
 
 /// The learned multimodal transition model with its values.
 ///
@@ -146,11 +151,10 @@ impl<'de> Deserialize<'de> for StoredParams {
     fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
         let (mut params, taken): (FunnelParams, Taken) =
             take_fields(d, "FunnelParams", Within::Top, TAKEN_OUT)?;
-        let (retries, version_1_only): (Taken, Taken) = taken
+        let (written, version_1_only): (Taken, Taken) = taken
             .into_iter()
-            .partition(|(k, _)| *k == RETRY_VALUES_FIELD);
-        params.greedy_retry_values = written_retry_values(retries.first().map(|(_, v)| *v))
-            .map_err(serde::de::Error::custom)?;
+            .partition(|(k, _)| WRITTEN_FIELDS.contains(k));
+        set_written_fields(&mut params, &written).map_err(serde::de::Error::custom)?;
         Ok(Self {
             params,
             version_1_only,

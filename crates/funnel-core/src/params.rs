@@ -4,6 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::FunnelError;
+use crate::migrate::Scalar;
 
 /// Form of the Q update swept over all experiences (docs/DECISIONS.md, section 4).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -218,9 +219,9 @@ pub struct FunnelParams {
     /// `v = min(0, worst reward) / (1 - gamma)` (the worst reward forever), in the mean
     /// values `q` the training policy ranks and in every greedy value (then
     /// `greedy_timeouts` has nothing left to do). Needs `bootstrap_timeouts`. Our choice:
-    /// false (docs/DECISIONS.md, section 27). Left out of a written model or configuration
-    /// when false.
-    #[serde(skip_serializing_if = "is_false")]
+    /// true (docs/DECISIONS.md, section 27). Always written: a file a program wrote without
+    /// it comes from a build before it, which had no such option, and reads as false
+    /// ([`set_written_fields`]).
     pub fail_timeouts: bool,
 }
 
@@ -258,12 +259,40 @@ pub fn written_retry_values(taken: Option<f64>) -> Result<usize, String> {
     }
 }
 
-fn is_bootstrap(t: &GreedyTimeouts) -> bool {
-    *t == GreedyTimeouts::Bootstrap
+/// The name of `FunnelParams::fail_timeouts` in files.
+pub const FAIL_TIMEOUTS_FIELD: &str = "fail_timeouts";
+
+/// The fields of [`FunnelParams`] whose absence from a file a program wrote means the value
+/// of the builds before them, not today's default: [`RETRY_VALUES_FIELD`] and
+/// [`FAIL_TIMEOUTS_FIELD`]. Readers of such files take them out unparsed
+/// ([`crate::migrate::take_fields`]) and give them to [`set_written_fields`].
+pub const WRITTEN_FIELDS: [&str; 2] = [RETRY_VALUES_FIELD, FAIL_TIMEOUTS_FIELD];
+
+/// Sets the fields of [`WRITTEN_FIELDS`] in `params` from those taken out of a file a program
+/// wrote (other names in `taken` are left alone): `greedy_retry_values` as
+/// [`written_retry_values`] says, `fail_timeouts` false where the file leaves it out (this
+/// build always writes it, and the builds before it had no such option).
+///
+/// # Errors
+/// A value of the wrong kind or range, said with the field's name.
+pub fn set_written_fields(
+    params: &mut FunnelParams,
+    taken: &[(&'static str, Scalar)],
+) -> Result<(), String> {
+    let find = |field: &str| taken.iter().find(|(k, _)| *k == field).map(|(_, v)| *v);
+    let retries = find(RETRY_VALUES_FIELD)
+        .map(|v| v.number(RETRY_VALUES_FIELD))
+        .transpose()?;
+    params.greedy_retry_values = written_retry_values(retries)?;
+    params.fail_timeouts = match find(FAIL_TIMEOUTS_FIELD) {
+        Some(v) => v.boolean(FAIL_TIMEOUTS_FIELD)?,
+        None => false,
+    };
+    Ok(())
 }
 
-fn is_false(b: &bool) -> bool {
-    !*b
+fn is_bootstrap(t: &GreedyTimeouts) -> bool {
+    *t == GreedyTimeouts::Bootstrap
 }
 
 fn is_no_cap(c: &GreedyCap) -> bool {
@@ -303,7 +332,7 @@ impl Default for FunnelParams {
             greedy_spread_penalty: 0.0,
             greedy_timeouts: GreedyTimeouts::Bootstrap,
             greedy_retry_values: 1,
-            fail_timeouts: false,
+            fail_timeouts: true,
         }
     }
 }

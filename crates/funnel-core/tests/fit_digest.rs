@@ -11,11 +11,14 @@
 //! version and those two lines put back, the new digests equal the previous ones, the 100k
 //! case included), and again once every model file writes `greedy_retry_values` (with the
 //! line `greedy_retry_values: 0,` taken out of the text, the new digests equal the previous
-//! ones, the 10k and 100k cases included); the project's committed experiment results depend
-//! on these models staying the same. The cases fit with `greedy_prior: Chain`, the rule of
-//! those digests, and no retry values (which `Chain` does not use); the rules from realised
-//! returns have cases of their own, with retry values off as their digests were computed
-//! and with the default's one retry value.
+//! ones, the 10k and 100k cases included), and again once every model file writes
+//! `fail_timeouts` (with that line taken out of the text, the new digests equal the previous
+//! ones, all three sizes and the default's `fail_timeouts: true` included: the synthetic chain
+//! has no timeouts); the project's committed experiment results depend on these models
+//! staying the same. The cases fit with `greedy_prior: Chain`, the rule of those digests, no
+//! retry values (which `Chain` does not use) and `fail_timeouts: false`; the rules from
+//! realised returns have cases of their own, with retry values off as their digests were
+//! computed and with the default's one retry value.
 
 use funnel_core::algorithm1::algorithm1;
 use funnel_core::synthetic::ChainSpec;
@@ -88,6 +91,7 @@ fn cases() -> Vec<(&'static str, ChainSpec, FunnelParams)> {
         FunnelParams::default()
             .greedy_prior(GreedyPrior::Chain)
             .greedy_retry_values(0)
+            .fail_timeouts(false)
     };
     let gradient = p().q_update(QUpdate::BatchGradient);
     vec![
@@ -152,25 +156,25 @@ fn every_case_at_800_experiences() {
     check_all(
         800,
         &[
-            0x15b4_206c_4dc2_98e0,
-            0x0dcc_8d97_7e7a_25d2,
-            0x2924_e5c9_0bde_b635,
-            0x4dfe_948f_b17f_d3c5,
-            0xffa8_5557_2e87_41d4,
-            0x9e3c_b941_b1ed_ed0f,
-            0x3820_3df1_a13b_43b1,
-            0xb2b1_e916_d071_a59d,
-            0x1fc1_0951_6bfe_fbd1,
-            0x622c_30e4_e2f9_1253,
-            0x3abf_f296_ee62_4c69,
-            0x5615_dea2_6683_9c77,
+            0x5e29_29e7_7e2b_86bc,
+            0x556a_17d6_60f7_54ce,
+            0x10d6_686a_873b_e959,
+            0x26bc_fe5c_5cc0_d869,
+            0xe753_0707_dfe3_6d38,
+            0x23e0_f2a6_0433_019b,
+            0x790f_aafc_b4e9_63dd,
+            0x046f_c58d_d030_7b59,
+            0xb7ec_0fa5_95b7_3e0d,
+            0xe9f3_4462_38f6_a75f,
+            0x9668_a0c6_4273_1f15,
+            0x2952_19d8_c361_62db,
             0xb7f3_0f9c_ffa7_02a2,
-            0x8aac_7cd2_a6cb_b34d,
-            0xeb47_f850_da0e_4559,
-            0xd239_af52_d811_8730,
-            0x6281_6d0c_9618_1991,
-            0x203c_46a4_64e6_e967,
-            0x3b10_1559_a56b_6229,
+            0x80b4_f3f5_b58a_8d09,
+            0x102c_e240_6ca5_ef3d,
+            0x144d_a2c1_ec14_c854,
+            0x4db5_0dea_b435_646d,
+            0x7960_3f01_3bc4_432b,
+            0x6175_2a6b_cee0_312d,
         ],
     );
 }
@@ -181,19 +185,23 @@ fn every_case_at_800_experiences() {
 /// regions and `q` are those of the case "paper".
 #[test]
 fn the_returns_greedy_rules_at_800_experiences() {
-    let off = || FunnelParams::default().greedy_retry_values(0);
+    let off = || {
+        FunnelParams::default()
+            .greedy_retry_values(0)
+            .fail_timeouts(false)
+    };
     let rule = |r: GreedyPrior| off().greedy_prior(r);
     let got = digest(ChainSpec::default(), 800, rule(GreedyPrior::Returns));
-    assert_eq!(got, 0x3e67_ffa2_da04_3458, "{got:#018x}");
+    assert_eq!(got, 0x61ec_3c5f_e24a_256c, "{got:#018x}");
     let got = digest(ChainSpec::default(), 800, off());
-    assert_eq!(got, 0xa369_2686_301f_8aa0, "{got:#018x}");
+    assert_eq!(got, 0x7b7f_2aa2_e1f3_7f74, "{got:#018x}");
     let got = digest(ChainSpec::default(), 800, rule(GreedyPrior::RepeatsFail));
-    assert_eq!(got, 0x5f18_5cb1_a700_083d, "{got:#018x}");
+    assert_eq!(got, 0x2299_7af2_fc40_0c89, "{got:#018x}");
     let returns_1 = rule(GreedyPrior::Returns).greedy_retry_values(1);
     let got = digest(ChainSpec::default(), 800, returns_1);
-    assert_eq!(got, 0xd591_0dd7_e11e_5bbe, "{got:#018x}");
+    assert_eq!(got, 0x66b5_faae_7dc2_9c72, "{got:#018x}");
     let got = digest(ChainSpec::default(), 800, FunnelParams::default());
-    assert_eq!(got, 0xb981_c10a_2191_b346, "{got:#018x}");
+    assert_eq!(got, 0x6b3e_e75d_9eb2_5b77, "{got:#018x}");
     let data = ChainSpec::default().experiences(800, &mut ChaCha8Rng::seed_from_u64(800));
     let fit = |p: FunnelParams| FunnelModel::fit(&data, &p.check().unwrap()).unwrap().0;
     let chain = fit(rule(GreedyPrior::Chain));
@@ -218,30 +226,31 @@ fn every_case_at_10k_experiences_and_100k() {
     check_all(
         10_000,
         &[
-            0x1ec1_2740_d026_87f9,
-            0x9ab7_6835_436b_2b1b,
-            0xb27f_7b66_f6f0_75ac,
-            0xfbde_160e_04f6_c16e,
-            0x73e4_e4f3_60db_79e5,
-            0xd644_8a7b_5217_f788,
-            0xe4d5_4bb5_1e5c_f60f,
-            0x558e_790c_a474_4403,
-            0xd58c_87ef_a273_005b,
-            0xfd81_89c4_8485_577e,
-            0x5677_63d4_bf07_b690,
-            0xa092_420b_9d00_78d8,
+            0x0c9f_6e16_e3b6_6c2d,
+            0x8efd_89f2_b838_4687,
+            0x1e0c_627b_b377_8988,
+            0x1959_7748_4462_04e2,
+            0x7117_835f_4eb7_28d9,
+            0x7147_c167_8e5b_3f9c,
+            0x9164_0a3e_22c8_ac2b,
+            0x01e5_a0c6_c036_2e8f,
+            0xace9_fdbc_1517_847f,
+            0x092e_bbac_b0f9_e5b2,
+            0xb8ab_c874_9266_967c,
+            0xd97e_f2d6_d95d_eb64,
             0xdb42_6b89_c0a0_9fc8,
-            0xbe47_ca80_e1d8_d9ed,
-            0x648c_9b70_31de_0c18,
-            0x2d50_8d58_af9e_b365,
-            0x208f_4015_adf4_d1e2,
-            0xb757_cce9_5505_d160,
-            0x5a54_0dc7_6017_cc20,
+            0x37c9_cfb6_01cf_e319,
+            0xa745_249f_327f_188c,
+            0xf375_b141_3319_d891,
+            0x7e98_8f6c_ab85_201e,
+            0x5aa5_6cab_e8b9_0f2c,
+            0x89a5_926f_31c1_50e4,
         ],
     );
     let p = FunnelParams::default()
         .greedy_prior(GreedyPrior::Chain)
-        .greedy_retry_values(0);
+        .greedy_retry_values(0)
+        .fail_timeouts(false);
     let got = digest(ChainSpec::default(), 100_000, p);
-    assert_eq!(got, 0xabeb_7c9a_f8b7_a073, "100k: {got:#018x}");
+    assert_eq!(got, 0xfbbd_1b85_eea6_17ef, "100k: {got:#018x}");
 }

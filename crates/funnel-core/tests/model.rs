@@ -112,6 +112,7 @@ fn timeouts_bootstrap_only_when_asked() {
     v[last].terminal = Some(Terminal::Timeout);
     for (boot, expect_changed) in [(false, false), (true, true)] {
         let cfg = FunnelParams::default()
+            .fail_timeouts(false)
             .bootstrap_timeouts(boot)
             .tolerance(1e-12)
             .check()
@@ -135,7 +136,7 @@ fn timeouts_bootstrap_only_when_asked() {
 fn fail_timeouts_end_a_timed_out_experience_at_the_floor_in_the_mean_values() {
     // The last experience from B times out. Floor v = -2 / (1 - 0.95) = -40, so its target is
     // -2 + 0.95 * -40 = -40 and the other 11 of (B, a1) keep -2: q_B = (11 * -2 - 40) / 12 =
-    // -31 / 6, q_A = -1 + 0.95 q_B. Bootstrapped (the default), q_B stays near -2.
+    // -31 / 6, q_A = -1 + 0.95 q_B (the default). Bootstrapped, q_B stays near -2.
     let mut v = chain();
     let last = v.len() - 1;
     v[last].terminal = Some(Terminal::Timeout);
@@ -149,10 +150,10 @@ fn fail_timeouts_end_a_timed_out_experience_at_the_floor_in_the_mean_values() {
         };
         (q([0.0, 0.0], 0), q([10.0, 0.0], 1))
     };
-    let (qa, qb) = q_at(FunnelParams::default().fail_timeouts(true));
+    let (qa, qb) = q_at(FunnelParams::default());
     assert!((qb + 31.0 / 6.0).abs() < 1e-8, "q_B = {qb}");
     assert!((qa - (-1.0 - 0.95 * 31.0 / 6.0)).abs() < 1e-8, "q_A = {qa}");
-    let (_, qb_boot) = q_at(FunnelParams::default());
+    let (_, qb_boot) = q_at(FunnelParams::default().fail_timeouts(false));
     assert!(qb_boot > -3.0, "bootstrapped q_B = {qb_boot}");
     let both = FunnelParams::default()
         .fail_timeouts(true)
@@ -412,10 +413,11 @@ fn version_1_model_files_are_read() {
     assert_eq!(old, FunnelModel::from_ron(&v2).unwrap());
     assert_eq!(old.config().greedy_prior, GreedyPrior::Chain);
     assert_eq!(old.config().greedy_retry_values, 0);
+    assert!(!old.config().fail_timeouts);
     let written = old.to_ron().unwrap();
-    let line = "        greedy_retry_values: 0,\n";
-    assert!(written.contains(line), "{written}");
-    assert_eq!(written.replacen(line, "", 1).trim_end(), v2.trim_end());
+    let lines = "        greedy_retry_values: 0,\n        fail_timeouts: false,\n";
+    assert!(written.contains(lines), "{written}");
+    assert_eq!(written.replacen(lines, "", 1).trim_end(), v2.trim_end());
 }
 
 /// Model files always say their retry values; those of earlier builds left them out when 0
@@ -435,6 +437,29 @@ fn a_model_file_without_retry_values_was_written_with_them_off() {
     match FunnelModel::from_ron(&half) {
         Err(FunnelError::ModelParse { message, .. }) => {
             assert!(message.contains("`greedy_retry_values`: 0.5"), "{message}")
+        }
+        other => panic!("{other:?}"),
+    }
+}
+
+#[test]
+fn a_model_file_without_fail_timeouts_was_written_with_them_off() {
+    let fit = |p: FunnelParams| FunnelModel::fit(&chain(), &p.check().unwrap()).unwrap().0;
+    let m = fit(FunnelParams::default());
+    let text = m.to_ron().unwrap();
+    assert_eq!(FunnelModel::from_ron(&text).unwrap(), m);
+    let line = "fail_timeouts: true,";
+    assert!(text.contains(line), "{text}");
+    let old = FunnelModel::from_ron(&text.replacen(line, "", 1)).unwrap();
+    assert!(!old.config().fail_timeouts);
+    let off = fit(FunnelParams::default().fail_timeouts(false));
+    let off_text = off.to_ron().unwrap();
+    assert!(off_text.contains("fail_timeouts: false,"), "{off_text}");
+    assert_eq!(FunnelModel::from_ron(&off_text).unwrap(), off);
+    let number = text.replacen(line, "fail_timeouts: 0,", 1);
+    match FunnelModel::from_ron(&number) {
+        Err(FunnelError::ModelParse { message, .. }) => {
+            assert!(message.contains("`fail_timeouts`: 0 is not"), "{message}")
         }
         other => panic!("{other:?}"),
     }
@@ -944,13 +969,14 @@ fn lucky_detour() -> Vec<Experience> {
     v
 }
 
-/// The greedy values at (0, 0) of the model fitted on `log` with greedy rule `rule`, and the
-/// greedy choice there.
+/// The greedy values at (0, 0) of the model fitted on `log` with greedy rule `rule` and
+/// timeouts that bootstrap (`fail_timeouts: false`), and the greedy choice there.
 fn greedy_at_origin(
     log: &[Experience],
     rule: GreedyPrior,
 ) -> (Vec<(SkillId, f64)>, Option<SkillId>) {
-    greedy_at_origin_with(log, FunnelParams::default().greedy_prior(rule))
+    let params = FunnelParams::default().fail_timeouts(false);
+    greedy_at_origin_with(log, params.greedy_prior(rule))
 }
 
 /// As [`greedy_at_origin`], with the model fitted under `params`.
@@ -1158,14 +1184,21 @@ fn timed_out_shortcut() -> Vec<Experience> {
 /// Bootstrapping, the 4 timed-out returns are -1 + 0.95 (10 * -2 - 60) / 11 = -7.91, and
 /// skill 1 gets (16 * -1 + 4 * -7.91 - 60) / 21 = -5.126, above skill 0's (20 * -3 - 60) / 21
 /// = -5.714. Counted as failures they are -1 + 0.95 * -60 = -58: skill 1 gets
-/// (16 * -1 + 4 * -58 - 60) / 21 = -14.667, and skill 0 is greedy.
+/// (16 * -1 + 4 * -58 - 60) / 21 = -14.667, and skill 0 is greedy. `fail_timeouts` (the
+/// default) gives the greedy values the same numbers, whatever `greedy_timeouts` says.
 #[test]
 fn greedy_timeouts_fail_count_a_timed_out_episode_as_a_failure() {
     let log = timed_out_shortcut();
-    let at_a =
-        |timeouts| greedy_at_origin_with(&log, FunnelParams::default().greedy_timeouts(timeouts));
+    let booting = FunnelParams::default().fail_timeouts(false);
+    let at_a = |timeouts| greedy_at_origin_with(&log, booting.clone().greedy_timeouts(timeouts));
     let (boot, pick_boot) = at_a(GreedyTimeouts::Bootstrap);
     let (fail, pick_fail) = at_a(GreedyTimeouts::Fail);
+    for timeouts in [GreedyTimeouts::Bootstrap, GreedyTimeouts::Fail] {
+        let params = FunnelParams::default().greedy_timeouts(timeouts);
+        let (vals, pick) = greedy_at_origin_with(&log, params);
+        assert_eq!(pick, Some(SkillId(0)), "{vals:?}");
+        assert!((value_of(&vals, 1) - -14.667).abs() < 0.002, "{vals:?}");
+    }
     assert_eq!(pick_boot, Some(SkillId(1)), "{boot:?}");
     assert_eq!(pick_fail, Some(SkillId(0)), "{fail:?}");
     assert!((value_of(&boot, 1) - -5.126).abs() < 0.002, "{boot:?}");
@@ -1237,6 +1270,7 @@ fn retry_values_value_a_retry_by_what_the_records_retries_realised() {
     let fit = |n: usize| {
         let cfg = FunnelParams::default()
             .greedy_retry_values(n)
+            .fail_timeouts(false)
             .check()
             .unwrap();
         FunnelModel::fit(&log, &cfg).unwrap().0

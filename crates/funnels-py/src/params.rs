@@ -14,8 +14,7 @@ use crate::convert::json_to_py;
 use crate::errors::{self, value};
 
 /// Adds to a `FunnelParams` map (the one with `greedy_prior`) `greedy_cap`,
-/// `greedy_spread_penalty`, `greedy_timeouts` and `fail_timeouts`, which serde leaves out at
-/// their defaults
+/// `greedy_spread_penalty` and `greedy_timeouts`, which serde leaves out at their defaults
 /// so that model files keep their text: Python still sees them.
 fn add_fields_left_out(m: &mut Map<String, Json>) {
     if !m.contains_key("greedy_prior") {
@@ -31,10 +30,6 @@ fn add_fields_left_out(m: &mut Map<String, Json>) {
         (
             "greedy_timeouts",
             serde_json::to_value(defaults.greedy_timeouts),
-        ),
-        (
-            "fail_timeouts",
-            serde_json::to_value(defaults.fail_timeouts),
         ),
     ];
     for (field, default) in left_out {

@@ -172,8 +172,8 @@ def retried_in_place(params=None):
 
 def test_greedy_after_values_a_retry_by_the_records_retries():
     # The hand-computed values of funnel-core's test: -4.204 for a first try of skill 0,
-    # -5.681 for a retry, below skill 1's -5.083.
-    model = retried_in_place()
+    # -5.681 for a retry, below skill 1's -5.083 (timeouts that bootstrap).
+    model = retried_in_place({"fail_timeouts": False})
     z = np.array([0.0, 0.0, 1.0, 1.0])
     region = model.current_region(z)
     assert model.greedy(z) == 0 and model.greedy_after(z, {}) == 0
@@ -183,7 +183,7 @@ def test_greedy_after_values_a_retry_by_the_records_retries():
     assert model.greedy_after(z, {(region, 0): 1}) == 1
     assert model.greedy_after(z, {(region + 1, 0): 3}) == 0  # tries from another region
     # One value per funnel (-4.770 for skill 0): the retry ranks skill 0 again.
-    one = retried_in_place({"greedy_retry_values": 0})
+    one = retried_in_place({"greedy_retry_values": 0, "fail_timeouts": False})
     assert one.greedy_after(z, {(region, 0): 1}) == 0
     with pytest.raises(ValueError, match=r"tries: key \(-1, 0\)"):
         model.greedy_after(z, {(-1, 0): 1})

@@ -1,8 +1,8 @@
 //! The run configuration: [`TrainerParams`] (plain data, serde, defaults) is checked into a
 //! [`TrainerConfig`], the only type the [`crate::Trainer`] accepts.
 
-use funnel_core::migrate::{Within, take_fields};
-use funnel_core::{FunnelConfig, FunnelParams, RETRY_VALUES_FIELD, written_retry_values};
+use funnel_core::migrate::{Scalar, Within, take_fields};
+use funnel_core::{FunnelConfig, FunnelParams, WRITTEN_FIELDS, set_written_fields};
 use serde::{Deserialize, Deserializer, Serialize};
 
 use crate::{CandidateFilter, RecoveryError, SuccessorWeighting};
@@ -148,8 +148,13 @@ funnel_core::builder_setters! { TrainerParams {
 pub const MOVED_FROM_FUNNEL: &[&str] = &["successor_threshold", "p_gen"];
 
 /// The fields taken out of `funnel` in a file a program wrote: those of [`MOVED_FROM_FUNNEL`],
-/// and `greedy_retry_values` ([`funnel_core::written_retry_values`]).
-const WRITTEN_FUNNEL_FIELDS: &[&str] = &["successor_threshold", "p_gen", RETRY_VALUES_FIELD];
+/// and those of [`funnel_core::WRITTEN_FIELDS`] ([`funnel_core::set_written_fields`]).
+const WRITTEN_FUNNEL_FIELDS: &[&str] = &[
+    "successor_threshold",
+    "p_gen",
+    WRITTEN_FIELDS[0],
+    WRITTEN_FIELDS[1],
+];
 
 /// Reads [`FunnelParams`] as a person writes them ([`TrainerParams::funnel`], or a funnel
 /// configuration file on its own), refusing the fields of [`MOVED_FROM_FUNNEL`] with
@@ -177,23 +182,23 @@ impl TrainerParams {
     /// Reads trainer parameters from a file this or an older build wrote: older builds kept
     /// `successor_threshold` and `p_gen` inside `funnel`; their values are moved to the top
     /// level (where a file also gives one at the top level, the value in `funnel` wins), and
-    /// `funnel.greedy_retry_values` is 0 where the file leaves it out
-    /// ([`funnel_core::written_retry_values`]). For files a program wrote (run states, results folders), as
+    /// where the file leaves them out `funnel.greedy_retry_values` is 0 and
+    /// `funnel.fail_timeouts` false, the values of the builds before them
+    /// ([`funnel_core::set_written_fields`]). For files a program wrote (run states, results folders), as
     /// `#[serde(deserialize_with = "TrainerParams::deserialize_any_version")]`; a
     /// configuration a person writes is read with `Deserialize`, which refuses the old place.
     pub fn deserialize_any_version<'de, D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
         let (mut params, taken): (Self, _) =
             take_fields(d, "", Within::Field("funnel"), WRITTEN_FUNNEL_FIELDS)?;
-        let mut retries = None;
-        for (field, value) in taken {
+        let number = |field: &str, v: Scalar| v.number(field).map_err(serde::de::Error::custom);
+        for &(field, value) in &taken {
             match field {
-                "p_gen" => params.p_gen = value,
-                "successor_threshold" => params.successor_threshold = value,
-                _ => retries = Some(value),
+                "p_gen" => params.p_gen = number(field, value)?,
+                "successor_threshold" => params.successor_threshold = number(field, value)?,
+                _ => {}
             }
         }
-        params.funnel.greedy_retry_values =
-            written_retry_values(retries).map_err(serde::de::Error::custom)?;
+        set_written_fields(&mut params.funnel, &taken).map_err(serde::de::Error::custom)?;
         Ok(params)
     }
 }
@@ -406,10 +411,14 @@ mod tests {
             .funnel(FunnelParams::default().gamma(0.9))
             .p_gen(0.0)
             .successor_threshold(0.2);
-        // Builds before retry values were on by default left them out when 0.
-        let off = want
-            .clone()
-            .funnel(want.funnel.clone().greedy_retry_values(0));
+        // Builds before retry values were on by default left them out when 0, and had no
+        // `fail_timeouts`.
+        let off = want.clone().funnel(
+            want.funnel
+                .clone()
+                .greedy_retry_values(0)
+                .fail_timeouts(false),
+        );
         assert_eq!(old, off);
         let text = ron::ser::to_string(&want).unwrap();
         assert!(text.contains("greedy_retry_values:1"), "{text}");
@@ -431,6 +440,39 @@ mod tests {
         assert!(err.contains("`greedy_retry_values`: 1.5"), "{err}");
         let person: TrainerParams = ron::from_str("(funnel: (gamma: 0.9))").unwrap();
         assert_eq!(person.funnel.greedy_retry_values, 1);
+    }
+
+    #[test]
+    fn fail_timeouts_left_out_of_a_written_file_were_off_and_of_a_configuration_are_the_default() {
+        let read = |text: &str| {
+            let mut de = ron::Deserializer::from_str(text).unwrap();
+            TrainerParams::deserialize_any_version(&mut de).map(|p| p.funnel.fail_timeouts)
+        };
+        assert!(!read("(funnel: (gamma: 0.9))").unwrap());
+        assert!(read("(funnel: (fail_timeouts: true))").unwrap());
+        let err = read("(funnel: (fail_timeouts: 1))")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("`fail_timeouts`: 1 is not true or false"),
+            "{err}"
+        );
+        let err = read("(funnel: (p_gen: true))").unwrap_err().to_string();
+        assert!(err.contains("`p_gen`: true is not a number"), "{err}");
+        let person: TrainerParams = ron::from_str("(funnel: (gamma: 0.9))").unwrap();
+        assert!(person.funnel.fail_timeouts);
+        let written = ron::to_string(&TrainerParams::default()).unwrap();
+        assert!(read(&written).unwrap(), "{written}");
+        let off = TrainerParams::default().funnel(FunnelParams::default().fail_timeouts(false));
+        let written = ron::to_string(&off).unwrap();
+        assert!(written.contains("fail_timeouts:false"), "{written}");
+        assert!(!read(&written).unwrap());
+        assert!(
+            !ron::from_str::<TrainerParams>(&written)
+                .unwrap()
+                .funnel
+                .fail_timeouts
+        );
     }
 
     #[test]

@@ -55,8 +55,28 @@ fn model() -> FunnelModel {
 /// on this task: a0 reaches the goal from S in 10 episodes and in 10 others stays at S twice
 /// before the time runs out; a1 (S to M) and a2 (M to the goal) 10 times each, apart. With
 /// one value per funnel a0 is valued -4.770 above a1's -5.083, before and after a try; with
-/// a retry value, a0's first try is valued -4.204 and its retry -5.681, below a1.
+/// a retry value, a0's first try is valued -4.204 and its retry -5.681, below a1. These are
+/// the values of timeouts that bootstrap; with `fail_timeouts` see
+/// [`model_with_failed_timeouts`].
 fn model_with_retries(retry_values: usize) -> FunnelModel {
+    let params = FunnelParams {
+        greedy_retry_values: retry_values,
+        fail_timeouts: false,
+        ..FunnelParams::default()
+    };
+    retry_model(params)
+}
+
+/// The data of [`model_with_retries`] with timeouts that fail (the default) and `n` retry
+/// values. Without them the 10 timed-out retries end at the floor -20, and so do the first
+/// tries they followed: a0 is valued `(10 * -1 + 20 * -20 - 20) / 31 = -13.87`, below a1's
+/// -5.083, before a try. With one, the first tries are cut where a1 is greedy after one try,
+/// and a0's first try keeps -4.204.
+fn model_with_failed_timeouts(retry_values: usize) -> FunnelModel {
+    retry_model(FunnelParams::default().greedy_retry_values(retry_values))
+}
+
+fn retry_model(params: FunnelParams) -> FunnelModel {
     let mut data = Vec::new();
     for k in 0..10 {
         data.push(exp(S, 0, G, true, k));
@@ -70,10 +90,6 @@ fn model_with_retries(retry_values: usize) -> FunnelModel {
         data.push(exp(S, 1, M, false, k + 30));
         data.push(exp(M, 2, G, true, k + 30));
     }
-    let params = FunnelParams {
-        greedy_retry_values: retry_values,
-        ..FunnelParams::default()
-    };
     FunnelModel::fit(&data, &params.check().unwrap()).unwrap().0
 }
 
@@ -166,6 +182,10 @@ fn with_retry_values_the_greedy_policy_leaves_a_skill_whose_retries_failed_in_th
     // Under a repeat limit too, a retry is valued by its retry value.
     let limited = replay_model(&model_with_retries(1), Some(5), &mut ()).unwrap();
     assert_eq!(limited.skills, r.skills);
+    let failed = replay_model(&model_with_failed_timeouts(0), None, &mut ()).unwrap();
+    assert_eq!(failed.skills, vec![SkillId(1), SkillId(2)]);
+    let default = replay_model(&model_with_failed_timeouts(1), None, &mut ()).unwrap();
+    assert_eq!(default.skills, r.skills);
 }
 
 #[test]

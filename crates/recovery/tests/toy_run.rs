@@ -214,12 +214,14 @@ fn checkpoint_curve_is_identical_on_one_and_two_threads() {
 /// now, equals the same run made with this build up to that point, and ends as that build's
 /// run ended (3 checkpoints at 1.0, 6 skills). That build's greedy rule, `Returns`, and its
 /// repeat limit, `None`, are in the file (and in the parameters, whatever the default); its
-/// retry values, 0, are left out of it, and read as 0 whatever the default.
+/// retry values, 0, are left out of it, and read as 0 whatever the default, and it had no
+/// `fail_timeouts`, which reads as false.
 #[test]
 fn a_version_2_run_state_resumes() {
     let funnel = FunnelParams::default()
         .greedy_prior(GreedyPrior::Returns)
-        .greedy_retry_values(0);
+        .greedy_retry_values(0)
+        .fail_timeouts(false);
     let p = TrainerParams::default()
         .funnel(funnel)
         .seed(3)
