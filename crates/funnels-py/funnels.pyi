@@ -151,7 +151,7 @@ class FunnelParams:
     greedy_spread_penalty: float  # standard errors off the greedy values; 0 (the default) turns it off
     greedy_timeouts: str  # "Bootstrap" (the default) or "Fail"
     greedy_retry_values: int  # retry values per funnel, 0 to 16 (default 1); 0 turns them off
-    fail_timeouts: bool  # a timeout as a failure in q and the greedy values (default True)
+    fail_timeouts: bool  # a timeout as a failure in q and the greedy values (default False)
 
     def __init__(self, values: Mapping[str, Any] | FunnelParams | None = None, **kwargs: Any) -> None: ...
     def replace(self, **kwargs: Any) -> FunnelParams:

@@ -219,7 +219,7 @@ pub struct FunnelParams {
     /// `v = min(0, worst reward) / (1 - gamma)` (the worst reward forever), in the mean
     /// values `q` the training policy ranks and in every greedy value (then
     /// `greedy_timeouts` has nothing left to do). Needs `bootstrap_timeouts`. Our choice:
-    /// true (docs/DECISIONS.md, section 27). Always written: a file a program wrote without
+    /// false (docs/DECISIONS.md, section 27). Always written: a file a program wrote without
     /// it comes from a build before it, which had no such option, and reads as false
     /// ([`set_written_fields`]).
     pub fail_timeouts: bool,
@@ -332,7 +332,7 @@ impl Default for FunnelParams {
             greedy_spread_penalty: 0.0,
             greedy_timeouts: GreedyTimeouts::Bootstrap,
             greedy_retry_values: 1,
-            fail_timeouts: true,
+            fail_timeouts: false,
         }
     }
 }

@@ -13,8 +13,8 @@
 //! line `greedy_retry_values: 0,` taken out of the text, the new digests equal the previous
 //! ones, the 10k and 100k cases included), and again once every model file writes
 //! `fail_timeouts` (with that line taken out of the text, the new digests equal the previous
-//! ones, all three sizes and the default's `fail_timeouts: true` included: the synthetic chain
-//! has no timeouts); the project's committed experiment results depend on these models
+//! ones, all three sizes, also with `fail_timeouts: true`: the synthetic chain has no
+//! timeouts); the project's committed experiment results depend on these models
 //! staying the same. The cases fit with `greedy_prior: Chain`, the rule of those digests, no
 //! retry values (which `Chain` does not use) and `fail_timeouts: false`; the rules from
 //! realised returns have cases of their own, with retry values off as their digests were
@@ -201,7 +201,7 @@ fn the_returns_greedy_rules_at_800_experiences() {
     let got = digest(ChainSpec::default(), 800, returns_1);
     assert_eq!(got, 0x66b5_faae_7dc2_9c72, "{got:#018x}");
     let got = digest(ChainSpec::default(), 800, FunnelParams::default());
-    assert_eq!(got, 0x6b3e_e75d_9eb2_5b77, "{got:#018x}");
+    assert_eq!(got, 0xf339_aaa6_6efd_1ada, "{got:#018x}");
     let data = ChainSpec::default().experiences(800, &mut ChaCha8Rng::seed_from_u64(800));
     let fit = |p: FunnelParams| FunnelModel::fit(&data, &p.check().unwrap()).unwrap().0;
     let chain = fit(rule(GreedyPrior::Chain));

@@ -136,7 +136,7 @@ fn timeouts_bootstrap_only_when_asked() {
 fn fail_timeouts_end_a_timed_out_experience_at_the_floor_in_the_mean_values() {
     // The last experience from B times out. Floor v = -2 / (1 - 0.95) = -40, so its target is
     // -2 + 0.95 * -40 = -40 and the other 11 of (B, a1) keep -2: q_B = (11 * -2 - 40) / 12 =
-    // -31 / 6, q_A = -1 + 0.95 q_B (the default). Bootstrapped, q_B stays near -2.
+    // -31 / 6, q_A = -1 + 0.95 q_B. Bootstrapped (the default), q_B stays near -2.
     let mut v = chain();
     let last = v.len() - 1;
     v[last].terminal = Some(Terminal::Timeout);
@@ -150,7 +150,7 @@ fn fail_timeouts_end_a_timed_out_experience_at_the_floor_in_the_mean_values() {
         };
         (q([0.0, 0.0], 0), q([10.0, 0.0], 1))
     };
-    let (qa, qb) = q_at(FunnelParams::default());
+    let (qa, qb) = q_at(FunnelParams::default().fail_timeouts(true));
     assert!((qb + 31.0 / 6.0).abs() < 1e-8, "q_B = {qb}");
     assert!((qa - (-1.0 - 0.95 * 31.0 / 6.0)).abs() < 1e-8, "q_A = {qa}");
     let (_, qb_boot) = q_at(FunnelParams::default().fail_timeouts(false));
@@ -445,7 +445,7 @@ fn a_model_file_without_retry_values_was_written_with_them_off() {
 #[test]
 fn a_model_file_without_fail_timeouts_was_written_with_them_off() {
     let fit = |p: FunnelParams| FunnelModel::fit(&chain(), &p.check().unwrap()).unwrap().0;
-    let m = fit(FunnelParams::default());
+    let m = fit(FunnelParams::default().fail_timeouts(true));
     let text = m.to_ron().unwrap();
     assert_eq!(FunnelModel::from_ron(&text).unwrap(), m);
     let line = "fail_timeouts: true,";
@@ -1184,8 +1184,8 @@ fn timed_out_shortcut() -> Vec<Experience> {
 /// Bootstrapping, the 4 timed-out returns are -1 + 0.95 (10 * -2 - 60) / 11 = -7.91, and
 /// skill 1 gets (16 * -1 + 4 * -7.91 - 60) / 21 = -5.126, above skill 0's (20 * -3 - 60) / 21
 /// = -5.714. Counted as failures they are -1 + 0.95 * -60 = -58: skill 1 gets
-/// (16 * -1 + 4 * -58 - 60) / 21 = -14.667, and skill 0 is greedy. `fail_timeouts` (the
-/// default) gives the greedy values the same numbers, whatever `greedy_timeouts` says.
+/// (16 * -1 + 4 * -58 - 60) / 21 = -14.667, and skill 0 is greedy. `fail_timeouts` gives the
+/// greedy values the same numbers, whatever `greedy_timeouts` says.
 #[test]
 fn greedy_timeouts_fail_count_a_timed_out_episode_as_a_failure() {
     let log = timed_out_shortcut();
@@ -1194,8 +1194,8 @@ fn greedy_timeouts_fail_count_a_timed_out_episode_as_a_failure() {
     let (boot, pick_boot) = at_a(GreedyTimeouts::Bootstrap);
     let (fail, pick_fail) = at_a(GreedyTimeouts::Fail);
     for timeouts in [GreedyTimeouts::Bootstrap, GreedyTimeouts::Fail] {
-        let params = FunnelParams::default().greedy_timeouts(timeouts);
-        let (vals, pick) = greedy_at_origin_with(&log, params);
+        let params = FunnelParams::default().fail_timeouts(true);
+        let (vals, pick) = greedy_at_origin_with(&log, params.greedy_timeouts(timeouts));
         assert_eq!(pick, Some(SkillId(0)), "{vals:?}");
         assert!((value_of(&vals, 1) - -14.667).abs() < 0.002, "{vals:?}");
     }

@@ -53,12 +53,13 @@ def test_a_field_left_out_of_model_files_at_its_default_can_be_set():
     assert funnels.TrainerParams().to_dict()["funnel"]["greedy_spread_penalty"] == 0.0
     assert funnels.FunnelParams().greedy_timeouts == "Bootstrap"
     assert funnels.FunnelParams(greedy_timeouts="Fail").to_dict()["greedy_timeouts"] == "Fail"
-    assert funnels.FunnelParams().fail_timeouts is True
-    # False is written out, so the RON reads back as False, not the default.
-    off_t = funnels.FunnelParams(fail_timeouts=False)
-    assert off_t.to_dict()["fail_timeouts"] is False
-    assert "fail_timeouts: false" in off_t.to_ron()
-    assert funnels.TrainerParams().to_dict()["funnel"]["fail_timeouts"] is True
+    assert funnels.FunnelParams().fail_timeouts is False
+    # Always written out, so the RON reads back as set.
+    on = funnels.FunnelParams(fail_timeouts=True)
+    assert on.to_dict()["fail_timeouts"] is True
+    assert "fail_timeouts: true" in on.to_ron()
+    assert funnels.FunnelParams(on.to_dict()).fail_timeouts is True
+    assert funnels.TrainerParams().to_dict()["funnel"]["fail_timeouts"] is False
     assert funnels.FunnelParams().greedy_retry_values == 1
     assert funnels.FunnelParams(greedy_retry_values=2).to_dict()["greedy_retry_values"] == 2
     # 0 is written out, so the RON reads back as 0, not the default.

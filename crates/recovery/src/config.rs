@@ -460,19 +460,21 @@ mod tests {
         let err = read("(funnel: (p_gen: true))").unwrap_err().to_string();
         assert!(err.contains("`p_gen`: true is not a number"), "{err}");
         let person: TrainerParams = ron::from_str("(funnel: (gamma: 0.9))").unwrap();
-        assert!(person.funnel.fail_timeouts);
-        let written = ron::to_string(&TrainerParams::default()).unwrap();
-        assert!(read(&written).unwrap(), "{written}");
-        let off = TrainerParams::default().funnel(FunnelParams::default().fail_timeouts(false));
-        let written = ron::to_string(&off).unwrap();
-        assert!(written.contains("fail_timeouts:false"), "{written}");
-        assert!(!read(&written).unwrap());
-        assert!(
-            !ron::from_str::<TrainerParams>(&written)
-                .unwrap()
-                .funnel
-                .fail_timeouts
+        assert_eq!(
+            person.funnel.fail_timeouts,
+            FunnelParams::default().fail_timeouts
         );
+        for on in [false, true] {
+            let p = TrainerParams::default().funnel(FunnelParams::default().fail_timeouts(on));
+            let written = ron::to_string(&p).unwrap();
+            assert!(
+                written.contains(&format!("fail_timeouts:{on}")),
+                "{written}"
+            );
+            assert_eq!(read(&written).unwrap(), on);
+            let again: TrainerParams = ron::from_str(&written).unwrap();
+            assert_eq!(again.funnel.fail_timeouts, on);
+        }
     }
 
     #[test]

@@ -67,13 +67,14 @@ fn model_with_retries(retry_values: usize) -> FunnelModel {
     retry_model(params)
 }
 
-/// The data of [`model_with_retries`] with timeouts that fail (the default) and `n` retry
+/// The data of [`model_with_retries`] with timeouts that fail (`fail_timeouts`) and `n` retry
 /// values. Without them the 10 timed-out retries end at the floor -20, and so do the first
 /// tries they followed: a0 is valued `(10 * -1 + 20 * -20 - 20) / 31 = -13.87`, below a1's
 /// -5.083, before a try. With one, the first tries are cut where a1 is greedy after one try,
 /// and a0's first try keeps -4.204.
 fn model_with_failed_timeouts(retry_values: usize) -> FunnelModel {
-    retry_model(FunnelParams::default().greedy_retry_values(retry_values))
+    let params = FunnelParams::default().fail_timeouts(true);
+    retry_model(params.greedy_retry_values(retry_values))
 }
 
 fn retry_model(params: FunnelParams) -> FunnelModel {
