@@ -433,10 +433,19 @@ fn a_model_file_without_retry_values_was_written_with_them_off() {
     assert!(text.contains(line), "{text}");
     let old = FunnelModel::from_ron(&text.replacen(line, "", 1)).unwrap();
     assert_eq!(old.config().greedy_retry_values, 0);
-    let half = text.replacen(line, "greedy_retry_values: 0.5,", 1);
-    match FunnelModel::from_ron(&half) {
+    refused_with_line(
+        &text,
+        (line, "greedy_retry_values: 0.5,"),
+        "`greedy_retry_values`: 0.5",
+    );
+}
+
+/// The model file `text` with `line.0` replaced by `line.1` is refused as a parse error whose
+/// message says `want`.
+fn refused_with_line(text: &str, line: (&str, &str), want: &str) {
+    match FunnelModel::from_ron(&text.replacen(line.0, line.1, 1)) {
         Err(FunnelError::ModelParse { message, .. }) => {
-            assert!(message.contains("`greedy_retry_values`: 0.5"), "{message}")
+            assert!(message.contains(want), "{message}")
         }
         other => panic!("{other:?}"),
     }
@@ -456,13 +465,11 @@ fn a_model_file_without_fail_timeouts_was_written_with_them_off() {
     let off_text = off.to_ron().unwrap();
     assert!(off_text.contains("fail_timeouts: false,"), "{off_text}");
     assert_eq!(FunnelModel::from_ron(&off_text).unwrap(), off);
-    let number = text.replacen(line, "fail_timeouts: 0,", 1);
-    match FunnelModel::from_ron(&number) {
-        Err(FunnelError::ModelParse { message, .. }) => {
-            assert!(message.contains("`fail_timeouts`: 0 is not"), "{message}")
-        }
-        other => panic!("{other:?}"),
-    }
+    refused_with_line(
+        &text,
+        (line, "fail_timeouts: 0,"),
+        "`fail_timeouts`: 0 is not",
+    );
 }
 
 #[test]
