@@ -25,7 +25,6 @@ pub use model::{
 pub use params::{
     FAIL_TIMEOUTS_FIELD, FunnelConfig, FunnelParams, GreedyCap, GreedyPrior, GreedyTimeouts,
     QUpdate, RETRY_VALUES_FIELD, SkillGate, WRITTEN_FIELDS, set_written_fields,
-    written_retry_values,
 };
 pub use state::{
     AugmentedState, Experience, MAX_STATE_DIM, Skill, SkillId, StateLayout, Terminal,

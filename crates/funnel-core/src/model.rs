@@ -560,14 +560,13 @@ impl FunnelModel {
             | GreedyPrior::RepeatsFail) => {
                 let sweeps = (cfg.gamma, cfg.tolerance, cfg.max_sweeps);
                 let rule = (rule, cfg.greedy_spread_penalty, cfg.retry_levels());
-                let timed_out: Vec<bool> = match cfg.greedy_timeouts {
-                    // With `fail_timeouts` the targets already end timeouts at the floor.
-                    _ if cfg.fail_timeouts => Vec::new(),
-                    GreedyTimeouts::Bootstrap => Vec::new(),
-                    GreedyTimeouts::Fail => experiences
-                        .iter()
-                        .map(|e| e.terminal == Some(Terminal::Timeout))
-                        .collect(),
+                // With `fail_timeouts` the targets already end timeouts at the floor.
+                let fail = cfg.greedy_timeouts == GreedyTimeouts::Fail && !cfg.fail_timeouts;
+                let timed_out: Vec<bool> = if fail {
+                    let timeout = |e: &Experience| e.terminal == Some(Terminal::Timeout);
+                    experiences.iter().map(timeout).collect()
+                } else {
+                    Vec::new()
                 };
                 let continues = continues(experiences);
                 let episodes = (continues.as_slice(), timed_out.as_slice());
@@ -1191,8 +1190,6 @@ pub(crate) fn argmax(v: &[f64]) -> usize {
     best
 }
 
-/// Per experience, whether the next one continues its episode: it is not terminal and the
-/// next experience starts where it ended.
 /// The lowest possible value, the worst reward seen (or 0) received forever:
 /// `min(0, min_t r_t) / (1 - gamma)`.
 fn value_floor(experiences: &[Experience], gamma: f64) -> f64 {
@@ -1200,6 +1197,8 @@ fn value_floor(experiences: &[Experience], gamma: f64) -> f64 {
     r_min / (1.0 - gamma)
 }
 
+/// Per experience, whether the next one continues its episode: it is not terminal and the
+/// next experience starts where it ended.
 fn continues(experiences: &[Experience]) -> Vec<bool> {
     experiences
         .iter()

@@ -212,7 +212,7 @@ pub struct FunnelParams {
     /// retry like a first try ([`FunnelParams::retry_levels`]). Our choice: 1
     /// (docs/DECISIONS.md, section 26). Always written: a file a program wrote without it
     /// comes from a build that left it out when 0, and reads as 0
-    /// ([`written_retry_values`]).
+    /// ([`set_written_fields`]).
     pub greedy_retry_values: usize,
     /// A timeout as a failure in the learner's objective: an experience cut off by the time
     /// limit does not bootstrap, and its target is its reward plus `gamma` times the floor
@@ -249,7 +249,7 @@ pub const RETRY_VALUES_FIELD: &str = "greedy_retry_values";
 ///
 /// # Errors
 /// A value that is not a whole number from 0 to 16, said with the field's name.
-pub fn written_retry_values(taken: Option<f64>) -> Result<usize, String> {
+fn written_retry_values(taken: Option<f64>) -> Result<usize, String> {
     match taken {
         None => Ok(0),
         Some(v) if v >= 0.0 && v.fract() == 0.0 && v <= MAX_RETRY_VALUES as f64 => Ok(v as usize),
@@ -269,9 +269,10 @@ pub const FAIL_TIMEOUTS_FIELD: &str = "fail_timeouts";
 pub const WRITTEN_FIELDS: [&str; 2] = [RETRY_VALUES_FIELD, FAIL_TIMEOUTS_FIELD];
 
 /// Sets the fields of [`WRITTEN_FIELDS`] in `params` from those taken out of a file a program
-/// wrote (other names in `taken` are left alone): `greedy_retry_values` as
-/// [`written_retry_values`] says, `fail_timeouts` false where the file leaves it out (this
-/// build always writes it, and the builds before it had no such option).
+/// wrote (other names in `taken` are left alone): `greedy_retry_values` 0 where the file
+/// leaves it out (the builds before this one left it out when 0), `fail_timeouts` false
+/// where the file leaves it out (the builds before it had no such option). This build always
+/// writes both.
 ///
 /// # Errors
 /// A value of the wrong kind or range, said with the field's name.
