@@ -171,7 +171,9 @@ class TrainerParams:
     skill, paper 0.1), `candidate_filter` (`"Discounted"` / `"Improving"`),
     `successor_weighting` (`"Responsibility"` / `"Literal"`), `reuse_radius` (cm or
     `None`), `greedy_repeat_limit` (how often the greedy evaluation policy executes a skill
-    from one region in an episode before it takes the next best, or `None`). A bad value
+    from one region in an episode before it takes the next best, or `None`),
+    `validation_episodes` (validation episodes per checkpoint that decide whether it deploys
+    its newly fitted model or keeps the one deployed so far; 0 deploys every new model). A bad value
     raises `ValueError` naming the field; the repr is a valid constructor call."""
 
     seed: int
@@ -189,6 +191,7 @@ class TrainerParams:
     successor_weighting: str
     reuse_radius: float | None
     greedy_repeat_limit: int | None
+    validation_episodes: int
 
     def __init__(self, values: Mapping[str, Any] | None = None, **kwargs: Any) -> None: ...
     @property

@@ -273,8 +273,10 @@ impl Experiment {
             })?;
         let p = config.params();
         let evaluations = config.checkpoints() + usize::from(p.evaluate_demonstration);
-        let episodes =
-            p.exploration_episodes + p.training_episodes + evaluations * p.evaluation_episodes;
+        let episodes = p.exploration_episodes
+            + p.training_episodes
+            + evaluations * p.evaluation_episodes
+            + config.checkpoints() * p.validation_episodes;
         Ok(episodes as f64 * task.file().time_limit_s / task.timestep_s(self.robot))
     }
 
@@ -736,6 +738,9 @@ pub fn episodes_csv(t: &Trainer) -> String {
         }
     }
     for c in t.checkpoints() {
+        for r in c.validation.iter().flat_map(|v| &v.episodes) {
+            row("validation", c.training_episodes.to_string(), r);
+        }
         for r in &c.evaluation.episodes {
             row("evaluation", c.training_episodes.to_string(), r);
         }
@@ -749,7 +754,9 @@ pub const SUMMARY_HEADER: &str =
 
 /// Rebuilds `DIR/summary.csv` from every finished run in `DIR/runs` (all shards): the
 /// demonstration (`demo`, checkpoint 0), the initial model (`mdp`, checkpoint 0) and the model
-/// with recovery skills (`mdp_recovery`) at every later checkpoint (training episodes done).
+/// with recovery skills (`mdp_recovery`) at every later checkpoint (training episodes done):
+/// the model each checkpoint deployed. With validation, `validation` rows hold each
+/// checkpoint's validation of its newly fitted model.
 /// A sweep adds one column per swept parameter, named by its path, after the usual ones.
 pub fn write_summary(exp: &Experiment, dir: &Path) -> Result<usize, ProtocolError> {
     let mut header = SUMMARY_HEADER.to_string();
@@ -797,6 +804,9 @@ pub fn write_summary(exp: &Experiment, dir: &Path) -> Result<usize, ProtocolErro
         for c in t.checkpoints() {
             let policy = if c.index == 0 { "mdp" } else { "mdp_recovery" };
             push(policy, c.training_episodes, &c.evaluation);
+            if let Some(v) = &c.validation {
+                push("validation", c.training_episodes, v);
+            }
         }
     }
     let mut text = rows.join("\n");

@@ -58,7 +58,8 @@ pub struct RunFiles {
     pub trainer: Trainer,
     /// The run's skill library (`library.ron`, or the state's when that file is missing).
     pub library: SkillLibrary,
-    /// The frozen model of `checkpoint`.
+    /// The frozen model `checkpoint` deployed and evaluated: `model-checkpoint-J.ron` of the
+    /// checkpoint `J` whose fitted model it deployed (itself, without validation).
     pub model: FunnelModel,
     /// The checkpoint loaded.
     pub checkpoint: usize,
@@ -149,7 +150,13 @@ pub fn load_run(
         None => crate::figures::last_checkpoint(dir)
             .ok_or_else(|| run_err("no model-checkpoint-C.ron in the run folder".into()))?,
     };
-    let model_path = crate::layout::model_checkpoint(dir, checkpoint);
+    let Some(recorded) = trainer.checkpoints().get(checkpoint) else {
+        return Err(run_err(format!(
+            "checkpoint {checkpoint} has no recorded evaluation (the run has {})",
+            trainer.checkpoints().len()
+        )));
+    };
+    let model_path = crate::layout::model_checkpoint(dir, recorded.deployed_checkpoint());
     let model =
         FunnelModel::from_ron(&read_file(&model_path)?).map_err(|e| file_error(&model_path, &e))?;
     if let Some(s) = model.skills().find(|s| library.get(*s).is_none()) {
@@ -157,12 +164,6 @@ pub fn load_run(
             path: model_path,
             message: format!("names skill {s}, which the run's library lacks"),
         });
-    }
-    if trainer.checkpoints().get(checkpoint).is_none() {
-        return Err(run_err(format!(
-            "checkpoint {checkpoint} has no recorded evaluation (the run has {})",
-            trainer.checkpoints().len()
-        )));
     }
     Ok(RunFiles {
         dir: dir.to_path_buf(),

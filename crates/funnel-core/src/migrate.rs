@@ -79,6 +79,14 @@ pub enum Within {
     Top,
     /// In the struct held by this field of the struct being read.
     Field(&'static str),
+    /// In the struct held by `field`, and also the fields named in `top` of the struct being
+    /// read itself (both go into the one list of fields taken out).
+    FieldAndTop {
+        /// The field whose struct holds the keys.
+        field: &'static str,
+        /// The fields taken out of the struct being read itself.
+        top: &'static [&'static str],
+    },
 }
 
 /// Reads a `T` from the struct `d` holds (its RON struct name `name`, or `""` for none),
@@ -104,7 +112,15 @@ where
     let value = match within {
         Within::Top => StructSeed { name, seed, take }.deserialize(d)?,
         Within::Field(field) => {
-            let route = Route { field, take };
+            let route = Route {
+                field,
+                take,
+                top: &[],
+            };
+            d.deserialize_struct(name, &[], RouteVisitor { seed, route })?
+        }
+        Within::FieldAndTop { field, top } => {
+            let route = Route { field, take, top };
             d.deserialize_struct(name, &[], RouteVisitor { seed, route })?
         }
     };
@@ -174,10 +190,12 @@ impl<'de, A: MapAccess<'de>> MapAccess<'de> for Without<'_, A> {
     }
 }
 
-/// Reads the field `field` of a struct through [`StructSeed`], the others as they are.
+/// Reads the field `field` of a struct through [`StructSeed`], takes out the fields named in
+/// `top`, and reads the others as they are.
 struct Route<'a> {
     field: &'static str,
     take: Take<'a>,
+    top: &'static [&'static str],
 }
 
 struct RouteVisitor<'a, S> {
@@ -212,11 +230,18 @@ impl<'de, A: MapAccess<'de>> MapAccess<'de> for Routed<'_, A> {
         &mut self,
         seed: K,
     ) -> Result<Option<K::Value>, A::Error> {
-        let Some(key) = self.map.next_key::<String>()? else {
-            return Ok(None);
-        };
-        self.in_field = key == self.route.field;
-        seed.deserialize(key.into_deserializer()).map(Some)
+        loop {
+            let Some(key) = self.map.next_key::<String>()? else {
+                return Ok(None);
+            };
+            if let Some(k) = self.route.top.iter().find(|k| **k == key) {
+                let v = self.map.next_value::<Scalar>()?;
+                self.route.take.taken.push((k, v));
+                continue;
+            }
+            self.in_field = key == self.route.field;
+            return seed.deserialize(key.into_deserializer()).map(Some);
+        }
     }
     fn next_value_seed<V: DeserializeSeed<'de>>(&mut self, seed: V) -> Result<V::Value, A::Error> {
         if !self.in_field {

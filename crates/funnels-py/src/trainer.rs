@@ -221,13 +221,19 @@ impl PyTrainer {
     }
 
     /// The checkpoints so far: dicts with `index`, `training_episodes`, `skills`,
-    /// `regions`, `success_rate` and the `evaluation`'s episodes.
+    /// `regions`, `success_rate` and the `evaluation`'s episodes (of the model the checkpoint
+    /// deployed), `validation` (the fitted model's validation episodes, or `None`),
+    /// `validation_success_rate` (or `None`) and `deployed` (the checkpoint whose model it
+    /// deployed).
     #[getter]
     fn checkpoints<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyList>> {
         let out = PyList::empty(py);
         for c in self.0.checkpoints() {
             let d = to_py(py, c)?.into_bound(py);
             d.set_item("success_rate", c.evaluation.success_rate())?;
+            let validation = c.validation.as_ref().map(|v| v.success_rate());
+            d.set_item("validation_success_rate", validation)?;
+            d.set_item("deployed", c.deployed_checkpoint())?;
             out.append(d)?;
         }
         Ok(out)

@@ -148,6 +148,11 @@ fn conditions() -> Vec<Condition> {
         ("greedy_timeouts=Fail", |p| {
             funnel(p, |f| f.greedy_timeouts(GreedyTimeouts::Fail))
         }),
+        (
+            "validation_episodes=0 (paper: deploy every new model)",
+            |p| p.validation_episodes(0),
+        ),
+        ("validation_episodes=100", |p| p.validation_episodes(100)),
         ("greedy_prior_count=0, greedy_cap=RealisedReturns", |p| {
             funnel(p, |f| {
                 f.greedy_prior_count(0.0)

@@ -84,6 +84,14 @@ pub struct TrainerParams {
     /// possible, an endless loop on one state does not. `None` is the paper's plain
     /// `argmax_a Q(z, a)`. Training episodes are not affected.
     pub greedy_repeat_limit: Option<usize>,
+    /// `V`: validation episodes per checkpoint. With `V > 0`, every checkpoint runs the newly
+    /// fitted model's evaluation policy on `V` episodes of a stream of their own (never the
+    /// evaluation's), and deploys it when it succeeds in at least as many of them as the
+    /// model deployed so far did; otherwise the checkpoint keeps (and evaluates) that model.
+    /// More experience then cannot make the deployed policy worse beyond the validation's
+    /// noise. `0` is the paper's rule: every checkpoint deploys its newest model. Validation
+    /// episodes are not training data (docs/DECISIONS.md, section 28).
+    pub validation_episodes: usize,
 }
 
 impl Default for TrainerParams {
@@ -105,6 +113,7 @@ impl Default for TrainerParams {
             successor_weighting: SuccessorWeighting::Responsibility,
             reuse_radius: Some(0.5),
             greedy_repeat_limit: None,
+            validation_episodes: 50,
         }
     }
 }
@@ -142,6 +151,8 @@ funnel_core::builder_setters! { TrainerParams {
     reuse_radius: Option<f64>,
     /// Sets `greedy_repeat_limit`.
     greedy_repeat_limit: Option<usize>,
+    /// Sets `validation_episodes`.
+    validation_episodes: usize,
 }}
 
 /// The fields older builds kept in [`TrainerParams::funnel`] (as `FunnelParams` fields).
@@ -155,6 +166,20 @@ const WRITTEN_FUNNEL_FIELDS: &[&str] = &[
     WRITTEN_FIELDS[0],
     WRITTEN_FIELDS[1],
 ];
+
+/// The trainer field that files of builds before it leave out: they deployed every
+/// checkpoint's newest model, which `validation_episodes: 0` keeps.
+const VALIDATION_FIELD: &str = "validation_episodes";
+
+/// A count written as a number, for a field taken out of a written file.
+fn count<E: serde::de::Error>(field: &str, v: Scalar) -> Result<usize, E> {
+    let x = v.number(field).map_err(E::custom)?;
+    if x >= 0.0 && x.fract() == 0.0 && x <= u32::MAX as f64 {
+        Ok(x as usize)
+    } else {
+        Err(E::custom(format!("`{field}`: {x} is not a count")))
+    }
+}
 
 /// Reads [`FunnelParams`] as a person writes them ([`TrainerParams::funnel`], or a funnel
 /// configuration file on its own), refusing the fields of [`MOVED_FROM_FUNNEL`] with
@@ -182,19 +207,25 @@ impl TrainerParams {
     /// Reads trainer parameters from a file this or an older build wrote: older builds kept
     /// `successor_threshold` and `p_gen` inside `funnel`; their values are moved to the top
     /// level (where a file also gives one at the top level, the value in `funnel` wins), and
-    /// where the file leaves them out `funnel.greedy_retry_values` is 0 and
-    /// `funnel.fail_timeouts` false, the values of the builds before them
+    /// where the file leaves them out `validation_episodes` is 0,
+    /// `funnel.greedy_retry_values` 0 and `funnel.fail_timeouts` false, the values of the
+    /// builds before them
     /// ([`funnel_core::set_written_fields`]). For files a program wrote (run states, results folders), as
     /// `#[serde(deserialize_with = "TrainerParams::deserialize_any_version")]`; a
     /// configuration a person writes is read with `Deserialize`, which refuses the old place.
     pub fn deserialize_any_version<'de, D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        let (mut params, taken): (Self, _) =
-            take_fields(d, "", Within::Field("funnel"), WRITTEN_FUNNEL_FIELDS)?;
+        let within = Within::FieldAndTop {
+            field: "funnel",
+            top: &[VALIDATION_FIELD],
+        };
+        let (mut params, taken): (Self, _) = take_fields(d, "", within, WRITTEN_FUNNEL_FIELDS)?;
         let number = |field: &str, v: Scalar| v.number(field).map_err(serde::de::Error::custom);
+        params.validation_episodes = 0;
         for &(field, value) in &taken {
             match field {
                 "p_gen" => params.p_gen = number(field, value)?,
                 "successor_threshold" => params.successor_threshold = number(field, value)?,
+                VALIDATION_FIELD => params.validation_episodes = count(field, value)?,
                 _ => {}
             }
         }
@@ -412,13 +443,16 @@ mod tests {
             .p_gen(0.0)
             .successor_threshold(0.2);
         // Builds before retry values were on by default left them out when 0, and had no
-        // `fail_timeouts`.
-        let off = want.clone().funnel(
-            want.funnel
-                .clone()
-                .greedy_retry_values(0)
-                .fail_timeouts(false),
-        );
+        // `fail_timeouts` and no validation.
+        let off = want
+            .clone()
+            .funnel(
+                want.funnel
+                    .clone()
+                    .greedy_retry_values(0)
+                    .fail_timeouts(false),
+            )
+            .validation_episodes(0);
         assert_eq!(old, off);
         let text = ron::ser::to_string(&want).unwrap();
         assert!(text.contains("greedy_retry_values:1"), "{text}");
@@ -475,6 +509,27 @@ mod tests {
             let again: TrainerParams = ron::from_str(&written).unwrap();
             assert_eq!(again.funnel.fail_timeouts, on);
         }
+    }
+
+    #[test]
+    fn validation_left_out_of_a_written_file_was_off_and_of_a_configuration_is_the_default() {
+        let read = |text: &str| {
+            let mut de = ron::Deserializer::from_str(text).unwrap();
+            TrainerParams::deserialize_any_version(&mut de).map(|p| p.validation_episodes)
+        };
+        assert_eq!(read("(seed: 2, funnel: (gamma: 0.9))").unwrap(), 0);
+        assert_eq!(read("(validation_episodes: 7, seed: 2)").unwrap(), 7);
+        for bad in ["-1", "2.5", "true"] {
+            let err = read(&format!("(validation_episodes: {bad})"))
+                .unwrap_err()
+                .to_string();
+            assert!(err.contains("`validation_episodes`"), "{bad}: {err}");
+        }
+        let person: TrainerParams = ron::from_str("(seed: 2)").unwrap();
+        assert_eq!(person.validation_episodes, 50);
+        let written = ron::to_string(&TrainerParams::default()).unwrap();
+        assert!(written.contains("validation_episodes:50"), "{written}");
+        assert_eq!(read(&written).unwrap(), 50);
     }
 
     #[test]

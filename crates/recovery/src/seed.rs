@@ -23,6 +23,13 @@ pub enum Phase {
     },
     /// Frozen evaluation of the demonstrated sequence (the baseline).
     DemoBaseline,
+    /// Validation episodes of the model fitted by checkpoint `checkpoint`, which decide the
+    /// model the checkpoint deploys ([`crate::TrainerParams::validation_episodes`]). Their
+    /// environment stream is their own, so they never repeat an evaluation episode.
+    Validation {
+        /// Index of the checkpoint.
+        checkpoint: usize,
+    },
 }
 
 /// What a stream is used for inside one episode.
@@ -50,7 +57,8 @@ fn combine(h: u64, v: u64) -> u64 {
 ///
 /// The environment seed of an evaluation episode does not depend on the checkpoint, so every
 /// checkpoint (and the demonstration baseline) faces the same initial states and noise
-/// streams (common random numbers: checkpoint differences are paired).
+/// streams (common random numbers: checkpoint differences are paired). The same holds for
+/// validation episodes, on a stream of their own.
 pub(crate) fn stream_seed(run: u64, phase: Phase, episode: usize, stream: Stream) -> u64 {
     let (tag, sub) = match (phase, stream) {
         (Phase::Exploration, _) => (1, 0),
@@ -58,6 +66,8 @@ pub(crate) fn stream_seed(run: u64, phase: Phase, episode: usize, stream: Stream
         (Phase::Evaluation { .. } | Phase::DemoBaseline, Stream::Environment) => (3, 0),
         (Phase::Evaluation { checkpoint }, Stream::Policy) => (4, checkpoint as u64),
         (Phase::DemoBaseline, Stream::Policy) => (5, 0),
+        (Phase::Validation { .. }, Stream::Environment) => (6, 0),
+        (Phase::Validation { checkpoint }, Stream::Policy) => (7, checkpoint as u64),
     };
     let s = match stream {
         Stream::Environment => 11,

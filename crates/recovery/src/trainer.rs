@@ -20,10 +20,11 @@ use crate::{
 /// Version of the run file format written by [`Trainer::save`]. [`Trainer::load`] also reads
 /// the older versions: version 1 predates `greedy_repeat_limit` (its runs evaluated without
 /// the limit, and are resumed that way); versions 1 and 2 hold `successor_threshold` and
-/// `p_gen` inside the parameters' `funnel`, read as the trainer parameters they are now.
-/// The model inside is a model file of its own version (see
+/// `p_gen` inside the parameters' `funnel`, read as the trainer parameters they are now;
+/// versions 1 to 3 predate validation (`validation_episodes: 0`, every checkpoint deployed its
+/// own model). The model inside is a model file of its own version (see
 /// [`funnel_core::MODEL_FORMAT_VERSION`]).
-pub const RUN_FORMAT_VERSION: u32 = 3;
+pub const RUN_FORMAT_VERSION: u32 = 4;
 
 /// The next unit of work of a run, in the order they happen.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -110,10 +111,26 @@ pub struct Checkpoint {
     pub training_episodes: usize,
     /// Skills in the library at that point (demonstrated + generated).
     pub skills: usize,
-    /// Regions of the model at that point.
+    /// Regions of the model fitted by that point.
     pub regions: usize,
-    /// The evaluation.
+    /// The evaluation of the model the checkpoint deployed.
     pub evaluation: Evaluation,
+    /// The validation of the model fitted by that point
+    /// ([`crate::TrainerParams::validation_episodes`]); `None` without validation.
+    #[serde(default)]
+    pub validation: Option<Evaluation>,
+    /// The checkpoint whose fitted model this one deployed (and evaluated); `None` in runs
+    /// without validation, which deploy their own.
+    #[serde(default)]
+    pub deployed: Option<usize>,
+}
+
+impl Checkpoint {
+    /// The checkpoint whose fitted model this one deployed: an earlier one when validation
+    /// kept that model, else this one.
+    pub fn deployed_checkpoint(&self) -> usize {
+        self.deployed.unwrap_or(self.index)
+    }
 }
 
 /// What a run reports while it progresses.
@@ -207,6 +224,8 @@ pub struct Trainer {
     training: Vec<EpisodeRecord>,
     checkpoints: Vec<Checkpoint>,
     demonstration: Option<Evaluation>,
+    /// With validation, the model the last checkpoint deployed.
+    deployed: Option<FunnelModel>,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -222,6 +241,8 @@ struct RunFile {
     training: Vec<EpisodeRecord>,
     checkpoints: Vec<Checkpoint>,
     demonstration: Option<Evaluation>,
+    #[serde(default)]
+    deployed: Option<String>,
 }
 
 fn internal(reason: &str) -> RecoveryError {
@@ -246,6 +267,7 @@ impl Trainer {
             training: Vec::new(),
             checkpoints: Vec::new(),
             demonstration: None,
+            deployed: None,
         })
     }
 
@@ -422,7 +444,12 @@ impl Trainer {
                 self.install_model(model, graph, &report, observer);
             }
             Step::EvaluateDemonstration => {
-                let evaluation = self.evaluate(factory, Phase::DemoBaseline, None)?;
+                let evaluation = self.evaluate(
+                    factory,
+                    Phase::DemoBaseline,
+                    None,
+                    self.config.evaluation_episodes,
+                )?;
                 for record in &evaluation.episodes {
                     observer.observe(&Event::EpisodeFinished { record });
                 }
@@ -431,27 +458,72 @@ impl Trainer {
                 });
                 self.demonstration = Some(evaluation);
             }
-            Step::Evaluate { checkpoint } => {
-                let model = self.model.as_ref().ok_or_else(|| internal("no model"))?;
-                let evaluation =
-                    self.evaluate(factory, Phase::Evaluation { checkpoint }, Some(model))?;
-                for record in &evaluation.episodes {
-                    observer.observe(&Event::EpisodeFinished { record });
-                }
-                let c = Checkpoint {
-                    index: checkpoint,
-                    training_episodes: self.config.checkpoint_episodes(checkpoint),
-                    skills: self.library.len(),
-                    regions: model.regions().len(),
-                    evaluation,
-                };
-                observer.observe(&Event::CheckpointEvaluated { checkpoint: &c });
-                self.checkpoints.push(c);
-            }
+            Step::Evaluate { checkpoint } => self.checkpoint(factory, checkpoint, observer)?,
             Step::Train { episode } => self.train(env, episode, observer)?,
             Step::Done => {}
         }
         Ok(step)
+    }
+
+    /// Checkpoint `checkpoint`: with validation, validates the fitted model and chooses the
+    /// model to deploy ([`Trainer::keeps`]); evaluates the deployed model.
+    fn checkpoint<E, F, O>(
+        &mut self,
+        factory: &F,
+        checkpoint: usize,
+        observer: &mut O,
+    ) -> Result<(), RecoveryError>
+    where
+        E: SkillEnvironment,
+        F: Fn() -> Result<E, E::Error> + Sync,
+        O: Observer + ?Sized,
+    {
+        let fitted = self.model.as_ref().ok_or_else(|| internal("no model"))?;
+        let regions = fitted.regions().len();
+        let count = self.config.validation_episodes;
+        let validation = if count == 0 {
+            None
+        } else {
+            let phase = Phase::Validation { checkpoint };
+            Some(self.evaluate(factory, phase, Some(fitted), count)?)
+        };
+        let kept = validation.as_ref().and_then(|v| self.keeps(v));
+        let (deployed, model) = match (kept, &self.deployed) {
+            (Some(j), Some(m)) => (j, m),
+            (Some(_), None) => return Err(internal("a kept model that was not stored")),
+            (None, _) => (checkpoint, fitted),
+        };
+        let phase = Phase::Evaluation { checkpoint };
+        let evaluation =
+            self.evaluate(factory, phase, Some(model), self.config.evaluation_episodes)?;
+        let next = validation.is_some().then(|| model.clone());
+        let records = validation.iter().chain([&evaluation]);
+        for record in records.flat_map(|e| &e.episodes) {
+            observer.observe(&Event::EpisodeFinished { record });
+        }
+        let c = Checkpoint {
+            index: checkpoint,
+            training_episodes: self.config.checkpoint_episodes(checkpoint),
+            skills: self.library.len(),
+            regions,
+            evaluation,
+            deployed: validation.is_some().then_some(deployed),
+            validation,
+        };
+        observer.observe(&Event::CheckpointEvaluated { checkpoint: &c });
+        self.checkpoints.push(c);
+        self.deployed = next;
+        Ok(())
+    }
+
+    /// The checkpoint whose model stays deployed after `validation` of the newly fitted one:
+    /// the model deployed so far when it succeeded in more validation episodes than the new
+    /// one, else `None` (the new one is deployed; ties go to the model with more experience).
+    fn keeps(&self, validation: &Evaluation) -> Option<usize> {
+        let last = self.checkpoints.last()?;
+        let j = last.deployed_checkpoint();
+        let incumbent = self.checkpoints.get(j)?.validation.as_ref()?;
+        (incumbent.successes() > validation.successes()).then_some(j)
     }
 
     /// Training episode `episode`, then the model and graph updated with its experiences.
@@ -599,12 +671,13 @@ impl Trainer {
         factory: &F,
         phase: Phase,
         model: Option<&FunnelModel>,
+        count: usize,
     ) -> Result<Evaluation, RecoveryError>
     where
         E: SkillEnvironment,
         F: Fn() -> Result<E, E::Error> + Sync,
     {
-        let episodes = (0..self.config.evaluation_episodes)
+        let episodes = (0..count)
             .into_par_iter()
             .map_init(
                 || {
@@ -676,6 +749,11 @@ impl Trainer {
     /// records. [`Trainer::load`] resumes from it with identical results.
     pub fn save(&self) -> Result<String, RecoveryError> {
         let model = self.model.as_ref().map(FunnelModel::to_ron).transpose()?;
+        let deployed = self
+            .deployed
+            .as_ref()
+            .map(FunnelModel::to_ron)
+            .transpose()?;
         let file = RunFile {
             format_version: RUN_FORMAT_VERSION,
             params: self.config.params().clone(),
@@ -687,6 +765,7 @@ impl Trainer {
             training: self.training.clone(),
             checkpoints: self.checkpoints.clone(),
             demonstration: self.demonstration.clone(),
+            deployed,
         };
         ron::ser::to_string_pretty(&file, ron::ser::PrettyConfig::default())
             .map_err(|e| ser_error("run state", e))
@@ -698,7 +777,7 @@ impl Trainer {
         let mut file: RunFile = ron::from_str(text).map_err(|e| parse_error("run state", e))?;
         match file.format_version {
             1 => file.params.greedy_repeat_limit = None,
-            2 | RUN_FORMAT_VERSION => {}
+            2 | 3 | RUN_FORMAT_VERSION => {}
             v => {
                 return Err(internal(&format!(
                     "format version {v}, this build reads 1 to {RUN_FORMAT_VERSION}: \
@@ -714,19 +793,9 @@ impl Trainer {
         {
             return Err(internal("more episodes or checkpoints than configured"));
         }
-        let model = file
-            .model
-            .as_deref()
-            .map(FunnelModel::from_ron)
-            .transpose()?;
-        if let Some(m) = &model {
-            if Some(m.layout()) != file.layout {
-                return Err(internal("the model's layout differs from the run's"));
-            }
-            if m.skills().any(|s| file.library.get(s).is_none()) {
-                return Err(internal("the model names a skill the library lacks"));
-            }
-        }
+        let model = run_model(file.model.as_deref(), file.layout, &file.library)?;
+        let deployed = run_model(file.deployed.as_deref(), file.layout, &file.library)?;
+        check_deployed(&config, &file.checkpoints, deployed.is_some())?;
         if let Some(layout) = file.layout {
             funnel_core::validate_experiences(&file.experiences, Some(layout)).or_else(
                 |e| match e {
@@ -759,8 +828,57 @@ impl Trainer {
             training: file.training,
             checkpoints: file.checkpoints,
             demonstration: file.demonstration,
+            deployed,
         })
     }
+}
+
+/// A model of a run file, checked against its layout and library.
+fn run_model(
+    text: Option<&str>,
+    layout: Option<StateLayout>,
+    library: &SkillLibrary,
+) -> Result<Option<FunnelModel>, RecoveryError> {
+    let Some(text) = text else { return Ok(None) };
+    let m = FunnelModel::from_ron(text)?;
+    if Some(m.layout()) != layout {
+        return Err(internal("the model's layout differs from the run's"));
+    }
+    if m.skills().any(|s| library.get(s).is_none()) {
+        return Err(internal("the model names a skill the library lacks"));
+    }
+    Ok(Some(m))
+}
+
+/// Checks that a run with validation stores its deployed model once it has checkpoints, that
+/// every checkpoint deployed its own or an earlier model, and that one without validation
+/// records none.
+fn check_deployed(
+    config: &TrainerConfig,
+    checkpoints: &[Checkpoint],
+    stored: bool,
+) -> Result<(), RecoveryError> {
+    let validates = config.validation_episodes > 0;
+    if validates && stored != !checkpoints.is_empty() {
+        return Err(internal(
+            "a deployed model for every run with validated checkpoints, and none before",
+        ));
+    }
+    for (i, c) in checkpoints.iter().enumerate() {
+        let ok = c.index == i
+            && c.deployed_checkpoint() <= i
+            && c.validation.is_some() == validates
+            && c.deployed.is_some() == validates;
+        if !ok {
+            return Err(internal(&format!(
+                "checkpoint {i}: its index, validation or deployed checkpoint does not fit the run"
+            )));
+        }
+    }
+    if !validates && stored {
+        return Err(internal("a deployed model in a run without validation"));
+    }
+    Ok(())
 }
 
 /// What a frozen evaluation runs: the demonstration (no model) or `config`'s evaluation

@@ -277,9 +277,9 @@ fn a_failing_hook_ends_the_episode_with_its_error_as_the_source() {
 fn a_version_1_run_file_is_resumed_without_the_limit() {
     let trainer = Trainer::new(config(Some(3)), library().demonstration().to_vec()).unwrap();
     let text = trainer.save().unwrap();
-    assert!(text.contains("format_version: 3"), "{text}");
+    assert!(text.contains("format_version: 4"), "{text}");
     let old = text
-        .replace("format_version: 3", "format_version: 1")
+        .replace("format_version: 4", "format_version: 1")
         .replace("greedy_repeat_limit: Some(3),", "");
     let loaded = Trainer::load(&old).unwrap();
     assert_eq!(loaded.config().greedy_repeat_limit, None);
@@ -287,9 +287,9 @@ fn a_version_1_run_file_is_resumed_without_the_limit() {
         Trainer::load(&text).unwrap().config().greedy_repeat_limit,
         Some(3)
     );
-    let e = Trainer::load(&text.replace("format_version: 3", "format_version: 4"))
+    let e = Trainer::load(&text.replace("format_version: 4", "format_version: 5"))
         .err()
         .unwrap()
         .to_string();
-    assert!(e.contains("format version 4"), "{e}");
+    assert!(e.contains("format version 5"), "{e}");
 }

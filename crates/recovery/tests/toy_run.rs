@@ -215,7 +215,7 @@ fn checkpoint_curve_is_identical_on_one_and_two_threads() {
 /// run ended (3 checkpoints at 1.0, 6 skills). That build's greedy rule, `Returns`, and its
 /// repeat limit, `None`, are in the file (and in the parameters, whatever the default); its
 /// retry values, 0, are left out of it, and read as 0 whatever the default, and it had no
-/// `fail_timeouts`, which reads as false.
+/// `fail_timeouts`, which reads as false, and no validation, which reads as 0.
 #[test]
 fn a_version_2_run_state_resumes() {
     let funnel = FunnelParams::default()
@@ -231,7 +231,8 @@ fn a_version_2_run_state_resumes() {
         .evaluation_episodes(3)
         .p_gen(0.5)
         .successor_threshold(0.2)
-        .greedy_repeat_limit(None);
+        .greedy_repeat_limit(None)
+        .validation_episodes(0);
     let mut old = Trainer::load(include_str!("data/run-v2.ron")).unwrap();
     assert_eq!(old.config().params(), &p);
     assert!(matches!(
@@ -256,7 +257,7 @@ fn a_run_state_of_a_newer_build_is_refused() {
     t.step(&mut ToyEnv::default(), &ToyEnv::factory, &mut NoObserver)
         .unwrap();
     let text = t.save().unwrap();
-    let newer = text.replacen("format_version: 3", "format_version: 4", 1);
+    let newer = text.replacen("format_version: 4", "format_version: 5", 1);
     let err = Trainer::load(&newer).unwrap_err().to_string();
     assert!(err.contains("read it with that build"), "{err}");
 }
@@ -393,7 +394,8 @@ fn observer_sees_every_step_and_episode() {
         .exploration_episodes(10)
         .training_episodes(6)
         .checkpoint_every(4)
-        .evaluation_episodes(8);
+        .evaluation_episodes(8)
+        .validation_episodes(5);
     let mut t = trainer(p);
     let mut steps = Vec::new();
     let (mut episodes, mut updates, mut checkpoints, mut demo) = (0, 0, 0, 0);
@@ -410,7 +412,7 @@ fn observer_sees_every_step_and_episode() {
     assert_eq!(checkpoints, 3);
     assert_eq!(demo, 1);
     assert_eq!(updates, 1 + 6);
-    assert_eq!(episodes, 10 + 6 + 3 * 8 + 8);
+    assert_eq!(episodes, 10 + 6 + 3 * (5 + 8) + 8);
     let mut want = (0..10)
         .map(|episode| Step::Explore { episode })
         .collect::<Vec<_>>();
