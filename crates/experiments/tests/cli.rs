@@ -165,7 +165,10 @@ fn tiny_config(dir: &Path, eval: usize) -> PathBuf {
     let cfg = dir.join("tiny.ron");
     std::fs::write(
         &cfg,
-        format!("(exploration_episodes: 2, evaluation_episodes: {eval}, checkpoint_every: 1)"),
+        format!(
+            "(exploration_episodes: 2, evaluation_episodes: {eval}, checkpoint_every: 1, \
+             validation_episodes: 1)"
+        ),
     )
     .unwrap();
     cfg
@@ -360,7 +363,9 @@ fn run_writes_a_summary_and_refuses_another_experiment_in_the_same_folder() {
     assert!(summary.starts_with(
         "task,robot,condition,policy,checkpoint,run,episodes,successes,success_rate,mean_time_s\n"
     ));
-    assert_eq!(summary.lines().count(), 1 + 3, "{summary}");
+    // demo, mdp and mdp_recovery, and the validations of the two checkpoints.
+    assert_eq!(summary.lines().count(), 1 + 3 + 2, "{summary}");
+    assert_eq!(summary.matches(",validation,").count(), 2, "{summary}");
     let out = run("2");
     failed(out, &["different experiment"]);
     // A bad parameter names the file and the field before anything runs; a configuration
@@ -538,7 +543,7 @@ fn concurrent_shards_then_summarize_match_one_process() {
         "{said}"
     );
     assert!(!cell.join("done").exists());
-    assert_eq!(read(sharded.join("summary.csv")).lines().count(), 1 + 3 * 3);
+    assert_eq!(read(sharded.join("summary.csv")).lines().count(), 1 + 3 * 5);
     // A grid with no finished run, and a folder that is not a results folder.
     for run in std::fs::read_dir(sharded.join("runs")).unwrap() {
         let _ = std::fs::remove_file(run.unwrap().path().join("done"));
@@ -974,7 +979,10 @@ fn evaluate_replays_the_recorded_episodes_and_runs_fresh_ones() {
             vec!["--greedy-repeat-limit", "0"],
             "--greedy-repeat-limit 0",
         ),
-        (vec!["--checkpoint", "9"], "model-checkpoint-9.ron"),
+        (
+            vec!["--checkpoint", "9"],
+            "checkpoint 9 has no recorded evaluation",
+        ),
     ] {
         let out = evaluate(&args);
         failed(out, &[says]);

@@ -19,12 +19,13 @@ fn tmp(name: &str) -> PathBuf {
 }
 
 /// A tiny experiment on the Maze: 3 exploration episodes, 2 training episodes, a checkpoint
-/// every episode, 3 evaluation episodes, 2 runs, both conditions.
+/// every episode, 3 evaluation and 2 validation episodes, 2 runs, both conditions.
 fn tiny() -> Experiment {
     let params = TrainerParams {
         exploration_episodes: 3,
         checkpoint_every: 1,
         evaluation_episodes: 3,
+        validation_episodes: 2,
         ..TrainerParams::default()
     };
     Experiment {
@@ -102,8 +103,9 @@ fn summary_rerun_mismatch_resume_and_shards() {
     let lines: Vec<&str> = summary.lines().collect();
     assert_eq!(lines[0], SUMMARY_HEADER);
     timing_is_written_and_checked(&exp, &a);
-    // Per run: demo, mdp at 0, mdp_recovery at 1 and 2 training episodes.
-    assert_eq!(lines.len(), 1 + 4 * 4, "{summary}");
+    // Per run: demo, mdp at 0, mdp_recovery at 1 and 2 training episodes, and the three
+    // checkpoints' validations.
+    assert_eq!(lines.len(), 1 + 4 * 7, "{summary}");
     assert!(
         lines
             .iter()
@@ -431,8 +433,9 @@ fn the_longest_cells_start_first_and_results_keep_their_places() {
     assert_eq!(first, [1, 1, 1, 1, 0, 0, 0, 0]);
     assert_eq!(order[..4], [4, 5, 6, 7]);
     let cost = |i: usize| exp.cell_cost(&cells[i], &tasks[cells[i].task]).unwrap();
-    // (3 exploration + 3 training + (4 checkpoints + the demonstration) x 3) x 60 s / 2 ms.
-    assert_eq!(cost(4), 21.0 * 60.0 / 0.002);
+    // (3 exploration + 3 training + (4 checkpoints + the demonstration) x 3 + 4 checkpoints
+    // x 2 validation episodes) x 60 s / 2 ms.
+    assert_eq!(cost(4), 29.0 * 60.0 / 0.002);
     assert!(cost(4) > cost(0));
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(2)

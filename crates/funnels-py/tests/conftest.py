@@ -165,6 +165,7 @@ def tiny_trainer_params(**changes) -> funnels.TrainerParams:
         training_episodes=6,
         checkpoint_every=3,
         evaluation_episodes=6,
+        validation_episodes=4,
     )
     base.update(changes)
     return funnels.TrainerParams(**base)

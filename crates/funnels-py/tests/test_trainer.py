@@ -45,6 +45,26 @@ def test_a_run_completes_with_checkpoints(finished):
     assert again.experiences_seen == t.model.experiences_seen
 
 
+def test_checkpoints_report_their_validation_and_the_model_they_deployed(finished):
+    t, _ = finished
+    cs = t.checkpoints
+    assert cs[0]["deployed"] == 0
+    for k, c in enumerate(cs):
+        assert len(c["validation"]["episodes"]) == 4
+        assert c["validation_success_rate"] == sum(
+            e["end"] == "Goal" for e in c["validation"]["episodes"]) / 4
+        if k > 0:
+            before = cs[k - 1]["deployed"]
+            keeps = cs[before]["validation_success_rate"] > c["validation_success_rate"]
+            assert c["deployed"] == (before if keeps else k)
+    off = funnels.Trainer(tiny_trainer_params(validation_episodes=0), DEMONSTRATION)
+    off.run(WallEnv())
+    assert all(c["validation"] is None and c["deployed"] == c["index"] for c in off.checkpoints)
+    assert off.training == t.training
+    with pytest.raises(ValueError, match="validation_episodes"):
+        funnels.TrainerParams(validation_episodes=-1)
+
+
 def test_resume_after_save_and_load_is_identical(finished, tmp_path):
     full, _ = finished
     t = funnels.Trainer(tiny_trainer_params(), DEMONSTRATION)
