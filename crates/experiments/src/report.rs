@@ -157,10 +157,23 @@ pub fn report(rows: &[Row], time: Option<CommandTime>) -> String {
         ));
     }
     s.push_str(&paired_section(&finals));
-    let episodes: usize = rows.iter().map(|r| r.episodes).sum();
+    let count = |validation: bool| -> usize {
+        rows.iter()
+            .filter(|r| (r.policy == "validation") == validation)
+            .map(|r| r.episodes)
+            .sum()
+    };
     s.push_str(&format!(
-        "\nEvaluation episodes in this summary: {episodes}.\n"
+        "\nEvaluation episodes in this summary: {}.\n",
+        count(false)
     ));
+    let validation = count(true);
+    if validation > 0 {
+        s.push_str(&format!(
+            "Validation episodes (which decide each checkpoint's deployed model, on a stream of \
+             their own): {validation}.\n"
+        ));
+    }
     if let Some(t) = time {
         s.push_str(&format!(
             "Wall time of the command that wrote this report: {:.0} s; CPU time {:.0} s on {} \

@@ -198,11 +198,19 @@ fn report_reads_the_summary_and_pairs_conditions() {
          maze,floating,contact_modes,mdp_recovery,40,0,10,10,1.0000,20.0\n\
          maze,floating,contact_modes,mdp_recovery,40,1,10,9,0.9000,20.0\n\
          maze,floating,no_contact_modes,mdp_recovery,40,0,10,8,0.8000,20.0\n\
-         maze,floating,no_contact_modes,mdp_recovery,40,1,10,9,0.9000,20.0\n"
+         maze,floating,no_contact_modes,mdp_recovery,40,1,10,9,0.9000,20.0\n\
+         maze,floating,contact_modes,validation,40,0,5,4,0.8000,20.0\n"
     );
     let rows = parse_summary(&text).unwrap();
-    assert_eq!(rows.len(), 6);
+    assert_eq!(rows.len(), 7);
     let r = report(&rows, None);
+    // Validation rows are counted apart and change no success rate.
+    assert!(
+        r.contains("Evaluation episodes in this summary: 60."),
+        "{r}"
+    );
+    assert!(r.contains("Validation episodes (which"), "{r}");
+    assert!(r.contains(": 5.\n"), "{r}");
     // Final with modes: runs 1.0 and 0.9 -> 95.0 ± 7.1; paired differences +20 and 0 points.
     assert!(r.contains("95.0 ± 7.1"), "{r}");
     assert!(
