@@ -850,19 +850,21 @@ fn run_model(
     Ok(Some(m))
 }
 
-/// Checks that a run with validation stores its deployed model once it has checkpoints, that
-/// every checkpoint deployed its own or an earlier model, and that one without validation
-/// records none.
+/// Checks that a run stores a deployed model exactly when it has validated checkpoints, and
+/// that every checkpoint was validated when the run validates and deployed its own or an
+/// earlier checkpoint's model.
 fn check_deployed(
     config: &TrainerConfig,
     checkpoints: &[Checkpoint],
     stored: bool,
 ) -> Result<(), RecoveryError> {
     let validates = config.validation_episodes > 0;
-    if validates && stored != !checkpoints.is_empty() {
-        return Err(internal(
-            "a deployed model for every run with validated checkpoints, and none before",
-        ));
+    if stored != (validates && !checkpoints.is_empty()) {
+        return Err(internal(if stored {
+            "a deployed model, though the run has no validated checkpoint"
+        } else {
+            "no deployed model, though the run has validated checkpoints"
+        }));
     }
     for (i, c) in checkpoints.iter().enumerate() {
         let ok = c.index == i
@@ -874,9 +876,6 @@ fn check_deployed(
                 "checkpoint {i}: its index, validation or deployed checkpoint does not fit the run"
             )));
         }
-    }
-    if !validates && stored {
-        return Err(internal("a deployed model in a run without validation"));
     }
     Ok(())
 }
