@@ -106,8 +106,8 @@ fn validation_changes_which_model_is_evaluated_and_nothing_the_learner_sees() {
     );
 }
 
-/// A run state whose checkpoints hold validations that its parameters do not ask for is
-/// refused, and so is one without the deployed model.
+/// A run state whose checkpoints hold validations or a deployed model that its parameters do
+/// not ask for is refused, and so is one with validated checkpoints and no deployed model.
 #[test]
 fn a_run_state_whose_validation_does_not_fit_its_parameters_is_refused() {
     let t = run(params(1, 3));
@@ -119,6 +119,10 @@ fn a_run_state_whose_validation_does_not_fit_its_parameters_is_refused() {
     let reloaded = Trainer::load(&text).unwrap();
     assert_eq!(reloaded.save().unwrap(), text);
     let off = text.replace("validation_episodes: 3", "validation_episodes: 0");
+    let err = Trainer::load(&off).unwrap_err().to_string();
+    assert!(err.contains("no validated checkpoint"), "{err}");
+    let cut = off.find("deployed: Some(\"").unwrap();
+    let off = format!("{}deployed: None,\n)", &off[..cut]);
     let err = Trainer::load(&off).unwrap_err().to_string();
     assert!(err.contains("checkpoint 0"), "{err}");
     let cut = text.find("deployed: Some(\"").unwrap();
