@@ -352,6 +352,10 @@ class Trainer:
     def model(self) -> FunnelModel | None:
         """A copy of the current model."""
     @property
+    def deployed_model(self) -> FunnelModel | None:
+        """A copy of the model to run the robot with once the run is done: the model the last
+        checkpoint deployed (with validation), or the current model."""
+    @property
     def skills(self) -> list[Skill]:
         """The skill library: demonstrated skills, then generated ones."""
     def experiences(self) -> dict[str, Any]:

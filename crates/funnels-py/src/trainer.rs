@@ -189,6 +189,14 @@ impl PyTrainer {
         self.0.model().cloned().map(PyFunnelModel::new)
     }
 
+    /// A copy of the model to run the robot with once the run is done: the model the last
+    /// checkpoint deployed with validation, else the current model (`None` before the first
+    /// checkpoint).
+    #[getter]
+    fn deployed_model(&self) -> Option<PyFunnelModel> {
+        self.0.deployed_model().cloned().map(PyFunnelModel::new)
+    }
+
     /// The skill library: demonstrated skills, then generated ones.
     #[getter]
     fn skills(&self) -> Vec<PySkill> {

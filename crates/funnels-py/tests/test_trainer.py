@@ -57,8 +57,12 @@ def test_checkpoints_report_their_validation_and_the_model_they_deployed(finishe
             before = cs[k - 1]["deployed"]
             keeps = cs[before]["validation_success_rate"] > c["validation_success_rate"]
             assert c["deployed"] == (before if keeps else k)
+    last = cs[-1]["deployed"]
+    assert (t.deployed_model.to_ron() == t.model.to_ron()) == (last == len(cs) - 1)
     off = funnels.Trainer(tiny_trainer_params(validation_episodes=0), DEMONSTRATION)
+    assert off.deployed_model is None
     off.run(WallEnv())
+    assert off.deployed_model.to_ron() == off.model.to_ron()
     assert all(c["validation"] is None and c["deployed"] == c["index"] for c in off.checkpoints)
     assert off.training == t.training
     with pytest.raises(ValueError, match="validation_episodes"):

@@ -286,9 +286,21 @@ impl Trainer {
         &self.experiences
     }
 
-    /// The current model, once fitted.
+    /// The current model, once fitted: the one training goes on with.
     pub fn model(&self) -> Option<&FunnelModel> {
         self.model.as_ref()
+    }
+
+    /// The model to run the robot with once the run is done: with validation, the model the
+    /// last checkpoint deployed (the fitted model of [`Checkpoint::deployed_checkpoint`],
+    /// which training episodes after that checkpoint do not change); without, the current
+    /// model, which a finished run's last checkpoint fitted. `None` before the first
+    /// checkpoint.
+    pub fn deployed_model(&self) -> Option<&FunnelModel> {
+        if self.checkpoints.is_empty() {
+            return None;
+        }
+        self.deployed.as_ref().or(self.model.as_ref())
     }
 
     /// The current successor graph, once the model is fitted.

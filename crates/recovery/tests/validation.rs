@@ -59,6 +59,10 @@ fn a_checkpoint_deploys_its_fitted_model_only_when_it_validates_at_least_as_well
                 assert_eq!(outcomes(&cs[k]), outcomes(&cs[before]), "seed {seed}, {k}");
             }
         }
+        let last = cs[cs.len() - 1].deployed_checkpoint();
+        let deployed = t.deployed_model().unwrap().to_ron().unwrap();
+        let fitted = t.model().unwrap().to_ron().unwrap();
+        assert_eq!(deployed == fitted, last == cs.len() - 1, "seed {seed}");
     }
     assert!(
         kept > 0,
@@ -78,6 +82,10 @@ fn validation_changes_which_model_is_evaluated_and_nothing_the_learner_sees() {
     assert_eq!(with.library(), without.library());
     assert_eq!(
         with.model().unwrap().to_ron().unwrap(),
+        without.model().unwrap().to_ron().unwrap()
+    );
+    assert_eq!(
+        without.deployed_model().unwrap().to_ron().unwrap(),
         without.model().unwrap().to_ron().unwrap()
     );
     for (a, b) in with.checkpoints().iter().zip(without.checkpoints()) {
