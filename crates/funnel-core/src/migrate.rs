@@ -33,6 +33,22 @@ impl Scalar {
         }
     }
 
+    /// The number as a count from 0 to `max`.
+    ///
+    /// # Errors
+    /// A bool, or a number that is not a whole number in that range, said with the field's
+    /// name.
+    pub fn whole(self, field: &str, max: usize) -> Result<usize, String> {
+        let v = self.number(field)?;
+        if v >= 0.0 && v.fract() == 0.0 && v <= max as f64 {
+            Ok(v as usize)
+        } else {
+            Err(format!(
+                "`{field}`: {v} is not a whole number from 0 to {max}"
+            ))
+        }
+    }
+
     /// The bool.
     ///
     /// # Errors
@@ -109,21 +125,16 @@ where
         taken: &mut taken,
     };
     let seed = std::marker::PhantomData::<T>;
-    let value = match within {
-        Within::Top => StructSeed { name, seed, take }.deserialize(d)?,
-        Within::Field(field) => {
-            let route = Route {
-                field,
-                take,
-                top: &[],
-            };
-            d.deserialize_struct(name, &[], RouteVisitor { seed, route })?
+    let (field, top) = match within {
+        Within::Top => {
+            let value = StructSeed { name, seed, take }.deserialize(d)?;
+            return Ok((value, taken));
         }
-        Within::FieldAndTop { field, top } => {
-            let route = Route { field, take, top };
-            d.deserialize_struct(name, &[], RouteVisitor { seed, route })?
-        }
+        Within::Field(field) => (field, &[][..]),
+        Within::FieldAndTop { field, top } => (field, top),
     };
+    let route = Route { field, take, top };
+    let value = d.deserialize_struct(name, &[], RouteVisitor { seed, route })?;
     Ok((value, taken))
 }
 

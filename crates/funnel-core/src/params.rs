@@ -249,14 +249,8 @@ pub const RETRY_VALUES_FIELD: &str = "greedy_retry_values";
 ///
 /// # Errors
 /// A value that is not a whole number from 0 to 16, said with the field's name.
-fn written_retry_values(taken: Option<f64>) -> Result<usize, String> {
-    match taken {
-        None => Ok(0),
-        Some(v) if v >= 0.0 && v.fract() == 0.0 && v <= MAX_RETRY_VALUES as f64 => Ok(v as usize),
-        Some(v) => Err(format!(
-            "`{RETRY_VALUES_FIELD}`: {v} is not a whole number from 0 to {MAX_RETRY_VALUES}"
-        )),
-    }
+fn written_retry_values(taken: Option<Scalar>) -> Result<usize, String> {
+    taken.map_or(Ok(0), |v| v.whole(RETRY_VALUES_FIELD, MAX_RETRY_VALUES))
 }
 
 /// The name of `FunnelParams::fail_timeouts` in files.
@@ -281,10 +275,7 @@ pub fn set_written_fields(
     taken: &[(&'static str, Scalar)],
 ) -> Result<(), String> {
     let find = |field: &str| taken.iter().find(|(k, _)| *k == field).map(|(_, v)| *v);
-    let retries = find(RETRY_VALUES_FIELD)
-        .map(|v| v.number(RETRY_VALUES_FIELD))
-        .transpose()?;
-    params.greedy_retry_values = written_retry_values(retries)?;
+    params.greedy_retry_values = written_retry_values(find(RETRY_VALUES_FIELD))?;
     params.fail_timeouts = match find(FAIL_TIMEOUTS_FIELD) {
         Some(v) => v.boolean(FAIL_TIMEOUTS_FIELD)?,
         None => false,

@@ -171,16 +171,6 @@ const WRITTEN_FUNNEL_FIELDS: &[&str] = &[
 /// checkpoint's newest model, which `validation_episodes: 0` keeps.
 const VALIDATION_FIELD: &str = "validation_episodes";
 
-/// A count written as a number, for a field taken out of a written file.
-fn count<E: serde::de::Error>(field: &str, v: Scalar) -> Result<usize, E> {
-    let x = v.number(field).map_err(E::custom)?;
-    if x >= 0.0 && x.fract() == 0.0 && x <= u32::MAX as f64 {
-        Ok(x as usize)
-    } else {
-        Err(E::custom(format!("`{field}`: {x} is not a count")))
-    }
-}
-
 /// Reads [`FunnelParams`] as a person writes them ([`TrainerParams::funnel`], or a funnel
 /// configuration file on its own), refusing the fields of [`MOVED_FROM_FUNNEL`] with
 /// [`moved_message`]. For `#[serde(deserialize_with = ...)]`.
@@ -220,12 +210,16 @@ impl TrainerParams {
         };
         let (mut params, taken): (Self, _) = take_fields(d, "", within, WRITTEN_FUNNEL_FIELDS)?;
         let number = |field: &str, v: Scalar| v.number(field).map_err(serde::de::Error::custom);
+        let whole = |field: &str, v: Scalar| {
+            v.whole(field, u32::MAX as usize)
+                .map_err(serde::de::Error::custom)
+        };
         params.validation_episodes = 0;
         for &(field, value) in &taken {
             match field {
                 "p_gen" => params.p_gen = number(field, value)?,
                 "successor_threshold" => params.successor_threshold = number(field, value)?,
-                VALIDATION_FIELD => params.validation_episodes = count(field, value)?,
+                VALIDATION_FIELD => params.validation_episodes = whole(field, value)?,
                 _ => {}
             }
         }

@@ -508,7 +508,7 @@ impl Trainer {
         let phase = Phase::Evaluation { checkpoint };
         let evaluation =
             self.evaluate(factory, phase, Some(model), self.config.evaluation_episodes)?;
-        let next = validation.is_some().then(|| model.clone());
+        let newly_deployed = (validation.is_some() && kept.is_none()).then(|| fitted.clone());
         let records = validation.iter().chain([&evaluation]);
         for record in records.flat_map(|e| &e.episodes) {
             observer.observe(&Event::EpisodeFinished { record });
@@ -524,7 +524,9 @@ impl Trainer {
         };
         observer.observe(&Event::CheckpointEvaluated { checkpoint: &c });
         self.checkpoints.push(c);
-        self.deployed = next;
+        if newly_deployed.is_some() {
+            self.deployed = newly_deployed;
+        }
         Ok(())
     }
 
