@@ -120,9 +120,10 @@ class FunnelParams:
     `ValueError` saying so.
 
     `FunnelParams(eps_s=2.0)` or `FunnelParams({"eps_s": 2.0})`; unset fields keep the
-    paper's defaults. Enum fields take their Rust names: `q_update` one of `"PerSample"`,
-    `"BatchGradient"`, `"BatchAverage"`, `"TargetAverage"`; `gate` `"Literal"` or
-    `"Region"`. A bad value raises `ValueError` naming the field. Fields are attributes
+    paper's defaults. Enum fields take their Rust names: `q_update` `"PerSample"` or
+    `"TargetAverage"`; `gate` `"Literal"` or `"Region"`. A bad value raises `ValueError`
+    naming the field; so does a retired field (measured and not adopted, docs/DECISIONS.md)
+    set to anything but the value the learner now always uses. Fields are attributes
     (`params.gamma`)."""
 
     eps_s: float
@@ -137,21 +138,14 @@ class FunnelParams:
     tolerance: float
     max_sweeps: int
     q_update: str
-    bootstrap_timeouts: bool
     gate: str
     novelty: bool
     novelty_quantile: float
     novelty_var_pose: float
     novelty_var_mode: float
-    weight_floor: float
     temperature: float
     greedy_prior_count: float
-    greedy_prior: str  # "Chain", "Once", "Returns", "GreedyReturns" (the default) or "RepeatsFail"
-    greedy_cap: str  # "None" or "RealisedReturns"
-    greedy_spread_penalty: float  # standard errors off the greedy values; 0 (the default) turns it off
-    greedy_timeouts: str  # "Bootstrap" (the default) or "Fail"
     greedy_retry_values: int  # retry values per funnel, 0 to 16 (default 1); 0 turns them off
-    fail_timeouts: bool  # a timeout as a failure in q and the greedy values (default False)
 
     def __init__(self, values: Mapping[str, Any] | FunnelParams | None = None, **kwargs: Any) -> None: ...
     def replace(self, **kwargs: Any) -> FunnelParams:
@@ -164,14 +158,10 @@ class FunnelParams:
 class TrainerParams:
     """Everything a training run needs, validated by the Rust `TrainerParams::check`:
     `funnel` (a `FunnelParams` or a dict of its fields), `seed`, `exploration_episodes`,
-    `training_episodes`, `checkpoint_every`, `evaluation_episodes`, `evaluation_policy`
-    (`"Greedy"` / `"Softmax"`), `training_selection` (`"Gated"` / `"AllSkills"`),
+    `training_episodes`, `checkpoint_every`, `evaluation_episodes`,
     `evaluate_demonstration`, `max_steps`, `successor_threshold` (the successor threshold
     `h`, paper 0.1), `p_gen` (the probability per skill selection of generating a recovery
-    skill, paper 0.1), `candidate_filter` (`"Discounted"` / `"Improving"`),
-    `successor_weighting` (`"Responsibility"` / `"Literal"`), `reuse_radius` (cm or
-    `None`), `greedy_repeat_limit` (how often the greedy evaluation policy executes a skill
-    from one region in an episode before it takes the next best, or `None`),
+    skill, paper 0.1), `reuse_radius` (cm or `None`),
     `validation_episodes` (validation episodes per checkpoint that decide whether it deploys
     its newly fitted model or keeps the one deployed so far; 0 deploys every new model). A bad value
     raises `ValueError` naming the field; the repr is a valid constructor call."""
@@ -181,16 +171,11 @@ class TrainerParams:
     training_episodes: int
     checkpoint_every: int
     evaluation_episodes: int
-    evaluation_policy: str
-    training_selection: str
     evaluate_demonstration: bool
     max_steps: int
     successor_threshold: float
     p_gen: float
-    candidate_filter: str
-    successor_weighting: str
     reuse_radius: float | None
-    greedy_repeat_limit: int | None
     validation_episodes: int
 
     def __init__(self, values: Mapping[str, Any] | None = None, **kwargs: Any) -> None: ...
@@ -247,19 +232,11 @@ class FunnelModel:
     def fit_report(self) -> dict[str, Any] | None:
         """What the fit or update that made this model did (`None` when loaded)."""
     def greedy(self, z: State) -> int | None:
-        """The greedy skill at `z` (`None` if the model has no funnels), by first-try values:
-        a policy that has executed skills in its episode ranks them with `greedy_after`."""
-    def greedy_after(self, z: State, tries: dict[tuple[int, int], int]) -> int | None:
-        """The greedy skill at `z` after what the episode executed, as the trainer's greedy
-        policy chooses it: `tries[(region, skill)]` is how often the episode executed `skill`
-        from `region` (the `current_region` of the state it started from), and a funnel
-        executed before is valued by its retry value (`q_retries`, `greedy_retry_values`).
-        A key that is not a pair of non-negative integers, or a count that is not one,
-        raises `ValueError`."""
-    def greedy_values_after(
-        self, z: State, tries: dict[tuple[int, int], int]
-    ) -> dict[int, float]:
-        """The values `greedy_after` ranks at `z` with `tries`."""
+        """The greedy skill at `z` (`None` if the model has no funnels) by first-try values:
+        the deployed policy's first choice in an episode. To run the robot, use `policy()`,
+        which remembers the episode's tries as the trainer's evaluation does."""
+    def policy(self) -> GreedyPolicy:
+        """The deployed policy over (a copy of) this model, at the start of an episode."""
     def sample(self, z: State, seed: int) -> int | None:
         """A skill from the softmax policy at `z`, drawn from a ChaCha8 stream seeded by
         `seed` (the same draw as Rust with `ChaCha8Rng::seed_from_u64(seed)`)."""
@@ -295,6 +272,25 @@ class FunnelModel:
     @staticmethod
     def load(path: StrPath) -> FunnelModel:
         """Loads a model written by `save` or by `experiments fit`."""
+
+class GreedyPolicy:
+    """The policy the trainer evaluates, validates and deploys: at each state the skill of
+    the largest greedy value the model's gate allows, where a skill this episode already
+    chose from the current region is valued by that funnel's retry value (`q_retries`,
+    `greedy_retry_values`). It remembers the episode's tries; `reset()` starts a new one."""
+
+    def reset(self) -> None:
+        """Forgets the episode's tries: call it before every episode."""
+    def select(self, z: State) -> int | None:
+        """The skill to run at `z`, counted as one more try of it from `z`'s region
+        (`None` if the model has no funnels)."""
+    def values(self, z: State) -> dict[int, float]:
+        """The values `select` ranks at `z` (the tries are not changed)."""
+    def tries(self, region: int, skill: int) -> int:
+        """How often this episode chose `skill` from `region`."""
+    @property
+    def model(self) -> FunnelModel:
+        """The model it ranks skills with (a copy)."""
 
 class SkillEnvironment(Protocol):
     """What `Trainer.step` drives: a robot or a simulator (the Rust `SkillEnvironment`)."""

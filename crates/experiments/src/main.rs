@@ -10,7 +10,6 @@ use experiments::replay::EvaluateOptions;
 use experiments::run::RunOptions;
 use experiments::task::RobotKind;
 use experiments::{filmstrip, pictures, run as grid};
-use funnel_core::{GreedyCap, GreedyPrior, GreedyTimeouts};
 
 #[derive(Parser)]
 #[command(
@@ -169,82 +168,6 @@ struct RunArgs {
     threads: usize,
 }
 
-/// `--greedy-prior`'s values.
-#[derive(Clone, Copy, clap::ValueEnum)]
-enum GreedyPriorArg {
-    /// `GreedyPrior::Chain`.
-    Chain,
-    /// `GreedyPrior::Once`.
-    Once,
-    /// `GreedyPrior::Returns`.
-    Returns,
-    /// `GreedyPrior::GreedyReturns`.
-    GreedyReturns,
-    /// `GreedyPrior::RepeatsFail`.
-    RepeatsFail,
-}
-
-/// `funnel.greedy_cap` on the command line.
-#[derive(Clone, Copy, clap::ValueEnum)]
-enum GreedyCapArg {
-    /// `GreedyCap::None`.
-    None,
-    /// `GreedyCap::RealisedReturns`.
-    RealisedReturns,
-}
-
-impl From<GreedyCapArg> for GreedyCap {
-    fn from(a: GreedyCapArg) -> Self {
-        match a {
-            GreedyCapArg::None => Self::None,
-            GreedyCapArg::RealisedReturns => Self::RealisedReturns,
-        }
-    }
-}
-
-/// `funnel.greedy_timeouts` on the command line.
-#[derive(Clone, Copy, clap::ValueEnum)]
-enum GreedyTimeoutsArg {
-    /// `GreedyTimeouts::Bootstrap`.
-    Bootstrap,
-    /// `GreedyTimeouts::Fail`.
-    Fail,
-}
-
-impl From<GreedyTimeoutsArg> for GreedyTimeouts {
-    fn from(a: GreedyTimeoutsArg) -> Self {
-        match a {
-            GreedyTimeoutsArg::Bootstrap => Self::Bootstrap,
-            GreedyTimeoutsArg::Fail => Self::Fail,
-        }
-    }
-}
-
-impl From<GreedyPriorArg> for GreedyPrior {
-    fn from(a: GreedyPriorArg) -> Self {
-        match a {
-            GreedyPriorArg::Chain => Self::Chain,
-            GreedyPriorArg::Once => Self::Once,
-            GreedyPriorArg::Returns => Self::Returns,
-            GreedyPriorArg::GreedyReturns => Self::GreedyReturns,
-            GreedyPriorArg::RepeatsFail => Self::RepeatsFail,
-        }
-    }
-}
-
-/// `--greedy-repeat-limit`: `none` or a count >= 1.
-fn parse_repeat_limit(s: &str) -> Result<Option<usize>, BoxError> {
-    if s == "none" {
-        return Ok(None);
-    }
-    match s.parse::<usize>() {
-        Ok(k) if k >= 1 => Ok(Some(k)),
-        _ => {
-            Err(format!("--greedy-repeat-limit {s}: expected `none` or a whole number >= 1").into())
-        }
-    }
-}
-
 /// The `calibrate` subcommand's arguments.
 #[derive(clap::Args)]
 struct CalibrateArgs {
@@ -287,34 +210,14 @@ struct EvaluateArgs {
     /// Episodes per run (default: the run's M).
     #[arg(long)]
     episodes: Option<usize>,
-    /// The greedy policy's repeat limit, a number or `none` (default: the run's own).
-    #[arg(long)]
-    greedy_repeat_limit: Option<String>,
     /// Rank the mean values (the paper's greedy rule), not the pessimistic ones of
     /// `funnel.greedy_prior_count`.
-    #[arg(long, conflicts_with_all = ["greedy_prior_count", "greedy_prior"])]
+    #[arg(long, conflicts_with = "greedy_prior_count")]
     paper_greedy: bool,
     /// Pessimistic greedy values with this `funnel.greedy_prior_count`, refitted on the
     /// run's experiences (default: the run's own).
     #[arg(long)]
     greedy_prior_count: Option<f64>,
-    /// Pessimistic greedy values formed by this `funnel.greedy_prior` rule, refitted on
-    /// the run's experiences (default: the run's own).
-    #[arg(long, value_enum)]
-    greedy_prior: Option<GreedyPriorArg>,
-    /// Greedy values bounded by this `funnel.greedy_cap`, refitted on the run's
-    /// experiences (default: the run's own).
-    #[arg(long, value_enum)]
-    greedy_cap: Option<GreedyCapArg>,
-    /// Greedy values lowered by this many standard errors of their returns
-    /// (`funnel.greedy_spread_penalty`), refitted on the run's experiences (default: the
-    /// run's own).
-    #[arg(long)]
-    greedy_spread_penalty: Option<f64>,
-    /// Greedy values that end a timed-out episode as this says (`funnel.greedy_timeouts`),
-    /// refitted on the run's experiences (default: the run's own).
-    #[arg(long, value_enum)]
-    greedy_timeouts: Option<GreedyTimeoutsArg>,
     /// Greedy values and a greedy policy with this many retry values per funnel
     /// (`funnel.greedy_retry_values`; 0: a retry is valued like a first try), refitted on
     /// the run's experiences (default: the run's own).
@@ -466,17 +369,8 @@ impl TryFrom<EvaluateArgs> for EvaluateRequest {
             checkpoint: a.checkpoint,
             first_episode: a.first_episode,
             episodes: a.episodes,
-            greedy_repeat_limit: a
-                .greedy_repeat_limit
-                .as_deref()
-                .map(parse_repeat_limit)
-                .transpose()?,
             paper_greedy: a.paper_greedy,
             greedy_prior_count: a.greedy_prior_count,
-            greedy_prior: a.greedy_prior.map(GreedyPrior::from),
-            greedy_cap: a.greedy_cap.map(GreedyCap::from),
-            greedy_spread_penalty: a.greedy_spread_penalty,
-            greedy_timeouts: a.greedy_timeouts.map(GreedyTimeouts::from),
             greedy_retry_values: a.greedy_retry_values,
             task: a.task,
         };

@@ -5,12 +5,9 @@
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 
-use funnel_core::{
-    AugmentedState, FunnelError, FunnelModel, GreedyCap, GreedyPrior, GreedyTimeouts, Skill,
-    Transition,
-};
+use funnel_core::{AugmentedState, FunnelError, FunnelModel, Skill, Transition};
 use rayon::prelude::*;
-use recovery::{EpisodeHook, EpisodeRecord, HookError, SkillLibrary, Trainer, TrainerConfig};
+use recovery::{EpisodeHook, EpisodeRecord, HookError, SkillLibrary, Trainer};
 use sim_mujoco::Robot;
 
 use crate::task::{OnRobot, RobotKind, Task, TaskEnv, TaskError};
@@ -176,34 +173,25 @@ pub fn load_run(
     })
 }
 
-/// Runs evaluation episodes `episodes` of the run's checkpoint with its frozen model and the
-/// evaluation settings of `config` (the run's own, or a copy with e.g. another
-/// `greedy_repeat_limit`), on the current rayon pool. Episodes below the run's
-/// `evaluation_episodes` are the recorded ones (with the run's own settings they reproduce
-/// the records); higher indices are fresh episodes of the same stream.
+/// Runs evaluation episodes `episodes` of the run's checkpoint with its frozen model (the
+/// run's own, or one with other greedy values) through the deployed policy
+/// ([`funnel_core::GreedyPolicy`]), on the current rayon pool. Episodes below the run's
+/// `evaluation_episodes` are the recorded ones (with the run's own model they reproduce the
+/// records); higher indices are fresh episodes of the same stream.
 ///
 /// # Errors
 /// The task's environment cannot be built, or an episode fails outside the environment (an
 /// environment error ends that episode as a recorded failure instead).
 pub fn evaluate_run(
     run: &RunFiles,
-    config: &TrainerConfig,
     episodes: Range<usize>,
 ) -> Result<Vec<ReplayedEpisode>, ReplayError> {
-    run.task.on_robot(
-        run.robot,
-        Evaluate {
-            run,
-            config,
-            episodes,
-        },
-    )
+    run.task.on_robot(run.robot, Evaluate { run, episodes })
 }
 
 /// [`evaluate_run`] on the run's robot.
 struct Evaluate<'a> {
     run: &'a RunFiles,
-    config: &'a TrainerConfig,
     episodes: Range<usize>,
 }
 
@@ -213,7 +201,7 @@ impl OnRobot for Evaluate<'_> {
         self,
         make: &(dyn Fn() -> Result<TaskEnv<R>, TaskError> + Sync),
     ) -> Self::Output {
-        evaluate_with(self.run, self.config, self.episodes, make)
+        evaluate_with(self.run, self.episodes, make)
     }
 }
 
@@ -243,7 +231,6 @@ impl<E> EpisodeHook<E> for StateLog {
 
 fn evaluate_with<R: Robot>(
     run: &RunFiles,
-    config: &TrainerConfig,
     episodes: Range<usize>,
     factory: &(dyn Fn() -> Result<TaskEnv<R>, TaskError> + Sync),
 ) -> Result<Vec<ReplayedEpisode>, ReplayError> {
@@ -259,15 +246,7 @@ fn evaluate_with<R: Robot>(
                 let mut log = StateLog(Vec::new());
                 let record = run
                     .trainer
-                    .replay_evaluation(
-                        env,
-                        &run.model,
-                        library,
-                        config,
-                        run.checkpoint,
-                        e,
-                        &mut log,
-                    )
+                    .replay_evaluation(env, &run.model, library, run.checkpoint, e, &mut log)
                     .map_err(|err| ReplayError::Episode {
                         run: run.dir.clone(),
                         episode: e,
@@ -292,29 +271,14 @@ pub struct EvaluateOptions {
     pub first_episode: usize,
     /// How many episodes (`None`: the run's `evaluation_episodes`).
     pub episodes: Option<usize>,
-    /// The greedy policy's repeat limit (`None`: the run's own setting).
-    pub greedy_repeat_limit: Option<Option<usize>>,
     /// Rank the mean values, as the paper's greedy rule does, instead of the pessimistic
     /// ones ([`FunnelModel::without_greedy_prior`]): what the run would have evaluated with
     /// `funnel.greedy_prior_count: 0`.
     pub paper_greedy: bool,
-    /// Another `funnel.greedy_prior_count` (`None`: the model's own). With this or
-    /// `greedy_prior` set, the pessimistic greedy values are refitted on the run's experiences
-    /// ([`FunnelModel::with_greedy_prior`]): what the run would have evaluated with those
-    /// settings, which never change its training data.
+    /// Another `funnel.greedy_prior_count` (`None`: the model's own): the greedy values are
+    /// refitted on the run's experiences ([`FunnelModel::with_greedy_prior_count`]), what the
+    /// run would have evaluated with that count.
     pub greedy_prior_count: Option<f64>,
-    /// Another `funnel.greedy_prior` rule (`None`: the model's own).
-    pub greedy_prior: Option<GreedyPrior>,
-    /// Another `funnel.greedy_cap` (`None`: the model's own), refitted on the run's
-    /// experiences ([`FunnelModel::with_greedy_cap`]) after the options above.
-    pub greedy_cap: Option<GreedyCap>,
-    /// Another `funnel.greedy_spread_penalty` (`None`: the model's own), refitted on the
-    /// run's experiences ([`FunnelModel::with_greedy_spread_penalty`]) after the options
-    /// above.
-    pub greedy_spread_penalty: Option<f64>,
-    /// Another `funnel.greedy_timeouts` (`None`: the model's own), refitted on the run's
-    /// experiences ([`FunnelModel::with_greedy_timeouts`]) after the options above.
-    pub greedy_timeouts: Option<GreedyTimeouts>,
     /// Another `funnel.greedy_retry_values` (`None`: the model's own), refitted on the
     /// run's experiences ([`FunnelModel::with_greedy_retry_values`]) after the options above.
     pub greedy_retry_values: Option<usize>,
@@ -416,26 +380,14 @@ pub fn check_task(run: &RunFiles) -> Result<(), ReplayError> {
 
 /// The run's frozen model with the greedy values `opts` asks for.
 fn greedy_model(run: &RunFiles, opts: &EvaluateOptions) -> Result<FunnelModel, FunnelError> {
-    let own = run.model.config().params();
     let experiences = run.trainer.experiences();
     let mut model = if opts.paper_greedy {
         run.model.clone().without_greedy_prior()
-    } else if opts.greedy_prior_count.is_some() || opts.greedy_prior.is_some() {
-        let count = opts.greedy_prior_count.unwrap_or(own.greedy_prior_count);
-        let rule = opts.greedy_prior.unwrap_or(own.greedy_prior);
-        run.model.with_greedy_prior(count, rule, experiences)?
+    } else if let Some(count) = opts.greedy_prior_count {
+        run.model.with_greedy_prior_count(count, experiences)?
     } else {
         run.model.clone()
     };
-    if let Some(cap) = opts.greedy_cap {
-        model = model.with_greedy_cap(cap, experiences)?;
-    }
-    if let Some(kappa) = opts.greedy_spread_penalty {
-        model = model.with_greedy_spread_penalty(kappa, experiences)?;
-    }
-    if let Some(timeouts) = opts.greedy_timeouts {
-        model = model.with_greedy_timeouts(timeouts, experiences)?;
-    }
     if let Some(n) = opts.greedy_retry_values {
         model = model.with_greedy_retry_values(n, experiences)?;
     }
@@ -466,17 +418,11 @@ pub fn evaluate_folder(
             run: folder.clone(),
             message: crate::error_chain(&e),
         })?;
-        let mut params = run.trainer.config().params().clone();
-        if let Some(limit) = opts.greedy_repeat_limit {
-            params.greedy_repeat_limit = limit;
-        }
-        let count = opts.episodes.unwrap_or(params.evaluation_episodes);
-        let config = params.check().map_err(|e| ReplayError::Run {
-            run: folder.clone(),
-            message: crate::error_chain(&e),
-        })?;
+        let count = opts
+            .episodes
+            .unwrap_or(run.trainer.config().evaluation_episodes);
         let range = opts.first_episode..opts.first_episode + count;
-        let episodes = evaluate_run(&run, &config, range)?;
+        let episodes = evaluate_run(&run, range)?;
         out.push(RunEvaluation {
             run: folder
                 .file_name()

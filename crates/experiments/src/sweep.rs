@@ -197,7 +197,7 @@ fn moved_field(path: &str) -> Option<&'static str> {
     let field = path.strip_prefix("funnel.")?;
     recovery::MOVED_FROM_FUNNEL
         .iter()
-        .copied()
+        .map(|k| k.name)
         .find(|m| *m == field)
 }
 
@@ -535,7 +535,7 @@ mod tests {
             one("reuse_radius=None,Some(0.5),0.7").unwrap().values.len(),
             3
         );
-        assert!(one("funnel.q_update=BatchAverage,TargetAverage").is_ok());
+        assert!(one("funnel.q_update=PerSample,TargetAverage").is_ok());
         assert!(one("skill.speed_cm_s=5,10").is_ok());
         assert!(one("evaluation_episodes=30").is_ok());
         let mut t = TrainerParams::default();
@@ -570,11 +570,11 @@ mod tests {
         assert!(err("funnel.novelty=yes").contains("true or false"));
         assert!(err("seed=1,2").contains("the grid sets it"));
         assert!(err("funnel.use_contact_modes=false").contains("--both-conditions"));
-        for field in recovery::MOVED_FROM_FUNNEL {
+        for field in recovery::MOVED_FROM_FUNNEL.iter().map(|k| k.name) {
             let e = err(&format!("funnel.{field}=0.5"));
             assert!(e.contains(&format!("use --set {field}=...")), "{e}");
             assert!(one(&format!("{field}=0.5")).is_ok());
-            assert_eq!(current_path(&format!("funnel.{field}")), *field);
+            assert_eq!(current_path(&format!("funnel.{field}")), field);
         }
         assert_eq!(current_path("funnel.eps_s"), "funnel.eps_s");
         let twice = [

@@ -305,12 +305,19 @@ fn fit_then_inspect_from_the_command_line() {
     assert_eq!(std::fs::read_to_string(&model_path).unwrap(), before);
     // A config that still gives a trainer parameter that moved out of the funnel
     // parameters says where it is now, as `run --config` does.
-    for field in recovery::MOVED_FROM_FUNNEL {
+    for field in recovery::MOVED_FROM_FUNNEL.iter().map(|k| k.name) {
         let out = fit_with_config(&format!("(gamma: 0.9, {field}: 0.2)"));
         let says = ["bad.ron", &format!("`funnel.{field}`"), "at the top level"];
         failed(out, &says);
         assert_eq!(std::fs::read_to_string(&model_path).unwrap(), before);
     }
+    // A retired option is refused by name, with the last commit that ran it.
+    let out = fit_with_config("(greedy_cap: RealisedReturns)");
+    failed(
+        out,
+        &["bad.ron", "`greedy_cap: RealisedReturns`", "689973c"],
+    );
+    assert_eq!(std::fs::read_to_string(&model_path).unwrap(), before);
 
     // A corrupt model file gives its position.
     let broken = d.join("broken.ron");
@@ -929,7 +936,7 @@ fn evaluate_replays_the_recorded_episodes_and_runs_fresh_ones() {
     let run = d.join("out/runs/maze-floating-contact_modes-run0");
     let replayed = rows(&std::fs::read_to_string(&csv).unwrap());
     assert_eq!(replayed, recorded_evaluations(&run, "1"));
-    // Fresh episodes 3 and 4, under a repeat limit, from the run folder itself.
+    // Fresh episodes 3 and 4, with two retry values, from the run folder itself.
     let out = bin()
         .arg("evaluate")
         .arg(&run)
@@ -938,7 +945,7 @@ fn evaluate_replays_the_recorded_episodes_and_runs_fresh_ones() {
             "3",
             "--episodes",
             "2",
-            "--greedy-repeat-limit",
+            "--greedy-retry-values",
             "2",
         ])
         .arg("--out")
@@ -973,12 +980,17 @@ fn evaluate_replays_the_recorded_episodes_and_runs_fresh_ones() {
         .map(|r| 1 + r.1.split(' ').filter(|s| !s.is_empty()).count())
         .sum();
     assert_eq!(text.lines().count(), 1 + skills, "{text}");
-    // Bad input: a limit of 0, a checkpoint the run does not have, not a results folder.
+    // Bad input: a retired option (clap's usage error), too many retry values, a checkpoint
+    // the run does not have, not a results folder.
+    let out = evaluate(&["--greedy-repeat-limit", "2"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{err}");
+    assert!(
+        err.contains("unexpected argument '--greedy-repeat-limit'"),
+        "{err}"
+    );
     for (args, says) in [
-        (
-            vec!["--greedy-repeat-limit", "0"],
-            "--greedy-repeat-limit 0",
-        ),
+        (vec!["--greedy-retry-values", "17"], "greedy_retry_values"),
         (
             vec!["--checkpoint", "9"],
             "checkpoint 9 has no recorded evaluation",
@@ -1049,7 +1061,7 @@ fn a_changed_task_under_the_same_name_is_refused_in_a_results_folder() {
     std::fs::write(&task, &text).unwrap();
     let own = task.to_str().unwrap();
     succeeded(evaluate(&["--task", own]));
-    succeeded(evaluate(&["--task", own, "--greedy-prior", "once"]));
+    succeeded(evaluate(&["--task", own, "--greedy-prior-count", "3"]));
     failed(
         evaluate(&["--task", own, "--greedy-prior-count=-1"]),
         &["greedy_prior_count"],

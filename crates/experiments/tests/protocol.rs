@@ -56,13 +56,20 @@ fn read(p: &Path) -> String {
 
 /// A results folder of an older build (tests/data/experiment-v0.ron, the floating paper
 /// results of commit 3742d6d, whose `successor_threshold` and `p_gen` sit inside `funnel`) is
-/// read with their values where they
-/// are now; claiming it for the same experiment rewrites it in this build's form, claiming it
-/// for another is refused.
+/// read with their values where they are now; claiming it for the same experiment rewrites it
+/// in this build's form, claiming it for another is refused. (That build's greedy rule,
+/// `Returns`, was retired since: the fixture says `GreedyReturns`, and with `Returns` it is
+/// refused by name.)
 #[test]
 fn an_older_builds_experiment_file_is_read_and_claimed() {
     let committed = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/experiment-v0.ron");
     let old = read(Path::new(committed));
+    let retired = tmp("older-retired");
+    std::fs::create_dir_all(&retired).unwrap();
+    let returns = old.replacen("greedy_prior: GreedyReturns", "greedy_prior: Returns", 1);
+    std::fs::write(retired.join("experiment.ron"), returns).unwrap();
+    let e = Experiment::read(&retired).unwrap_err().to_string();
+    assert!(e.contains("`greedy_prior: Returns`"), "{e}");
     let old = old.replacen("p_gen: 0.1,", "p_gen: 0.3,", 1).replacen(
         "successor_threshold: 0.1,",
         "successor_threshold: 0.2,",

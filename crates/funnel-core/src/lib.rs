@@ -8,12 +8,15 @@ mod env;
 mod error;
 pub mod features;
 mod gaussian;
+mod greedy;
 pub mod migrate;
 mod model;
 mod params;
-pub mod qfit;
+mod policy;
+mod qfit;
 mod state;
 pub mod synthetic;
+mod weights;
 
 pub use env::{SkillEnvironment, Transition};
 pub use error::{FunnelError, error_chain};
@@ -23,9 +26,11 @@ pub use model::{
     softmax_draw,
 };
 pub use params::{
-    FAIL_TIMEOUTS_FIELD, FunnelConfig, FunnelParams, GreedyCap, GreedyPrior, GreedyTimeouts,
-    QUpdate, RETRY_VALUES_FIELD, SkillGate, WRITTEN_FIELDS, set_written_fields,
+    FunnelConfig, FunnelParams, QUpdate, RETIRED_FUNNEL_FIELDS, RETRY_VALUES_FIELD, SkillGate,
+    WEIGHT_FLOOR, WRITTEN_FIELDS, set_written_fields,
 };
+pub use policy::GreedyPolicy;
+pub use qfit::QFitReport;
 pub use state::{
     AugmentedState, Experience, MAX_STATE_DIM, Skill, SkillId, StateLayout, Terminal,
     validate_experiences,

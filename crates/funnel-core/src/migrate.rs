@@ -1,24 +1,126 @@
-//! Reading files written before a field moved out of a struct: [`take_fields`] deserialises a
-//! struct with some fields taken out, and returns their values.
+//! Reading files written before a field moved out of a struct or was retired: [`take_fields`]
+//! deserialises a struct with some fields taken out, and returns their values; [`Retired`]
+//! checks a retired field's value.
 //!
 //! Used for this crate's model files of version 1 (which held the recovery heuristic's
-//! `successor_threshold` and `p_gen` in [`crate::FunnelParams`]) and by the `recovery` crate
-//! for its parameters. Works with any self-describing format (RON, JSON).
+//! `successor_threshold` and `p_gen` in [`crate::FunnelParams`]), for the retired fields of
+//! [`crate::FunnelParams`], and by the `recovery` crate for its parameters. Works with any
+//! self-describing format (RON, JSON).
 
 use serde::Deserialize;
 use serde::de::value::MapAccessDeserializer;
-use serde::de::{DeserializeSeed, Deserializer, IntoDeserializer, MapAccess, Visitor};
+use serde::de::{
+    DeserializeSeed, Deserializer, EnumAccess, IntoDeserializer, MapAccess, VariantAccess, Visitor,
+};
 
 /// Fields taken out of a struct: their names and values, in the order they were read.
 pub type Taken = Vec<(&'static str, Scalar)>;
 
-/// The value of a field taken out: a number or a bool, as the file wrote it.
+/// The value of a field taken out, as the file wrote it.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Scalar {
     /// A number (integers read as `f64`).
     Number(f64),
     /// `true` or `false`.
     Bool(bool),
+    /// A unit enum variant of those its [`Key`] names.
+    Word(&'static str),
+    /// `None` (an `Option` left empty; `Some(x)` is read as `x`).
+    Nothing,
+}
+
+impl std::fmt::Display for Scalar {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Scalar::Number(v) => write!(f, "{v}"),
+            Scalar::Bool(b) => write!(f, "{b}"),
+            Scalar::Word(w) => f.write_str(w),
+            Scalar::Nothing => f.write_str("None"),
+        }
+    }
+}
+
+/// A field [`take_fields`] takes out: its name, and for an enum field the names of its unit
+/// variants (empty for a number, a bool or an `Option` of one).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Key {
+    /// The field's name.
+    pub name: &'static str,
+    /// The unit variants an enum field may hold.
+    pub words: &'static [&'static str],
+}
+
+impl Key {
+    /// A number, bool or optional number field.
+    pub const fn scalar(name: &'static str) -> Self {
+        Self { name, words: &[] }
+    }
+
+    /// An enum field with these unit variants.
+    pub const fn word(name: &'static str, words: &'static [&'static str]) -> Self {
+        Self { name, words }
+    }
+}
+
+/// A field that was measured, not adopted and removed (docs/DECISIONS.md): a file may still
+/// hold it with the value the code now always uses, and is refused with any other value.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Retired {
+    /// The field, with the variants it could hold.
+    pub key: Key,
+    /// The value that is now fixed.
+    pub kept: Scalar,
+    /// Where the measurement is recorded, e.g. `docs/DECISIONS.md, section 20`.
+    pub decision: &'static str,
+}
+
+/// The last commit whose code had the retired fields and variants.
+pub const LAST_COMMIT_WITH_RETIRED: &str = "689973c";
+
+impl Retired {
+    /// `Ok` where `value` is the kept one.
+    ///
+    /// # Errors
+    /// Any other value, with a message that names the field, the value, the decision and the
+    /// last commit that could run it.
+    pub fn check(&self, value: Scalar) -> Result<(), String> {
+        if value == self.kept {
+            return Ok(());
+        }
+        Err(retired_message(self.key.name, value, self.decision))
+    }
+}
+
+/// The message for a retired field or variant set to `value`.
+pub fn retired_message(field: &str, value: impl std::fmt::Display, decision: &str) -> String {
+    format!(
+        "`{field}: {value}` was measured and not adopted ({decision}) and is no longer an \
+         option; commit {LAST_COMMIT_WITH_RETIRED} is the last that runs it"
+    )
+}
+
+/// Checks the fields of `table` taken out of a file (others in `taken` are left alone).
+///
+/// # Errors
+/// The first retired field whose value is not the kept one ([`Retired::check`]).
+pub fn check_retired(table: &[Retired], taken: &Taken) -> Result<(), String> {
+    for (name, value) in taken {
+        if let Some(r) = table.iter().find(|r| r.key.name == *name) {
+            r.check(*value)?;
+        }
+    }
+    Ok(())
+}
+
+/// The keys of a table of retired fields.
+pub const fn retired_keys<const N: usize>(table: [Retired; N]) -> [Key; N] {
+    let mut keys = [Key::scalar(""); N];
+    let mut i = 0;
+    while i < N {
+        keys[i] = table[i].key;
+        i += 1;
+    }
+    keys
 }
 
 impl Scalar {
@@ -29,7 +131,7 @@ impl Scalar {
     pub fn number(self, field: &str) -> Result<f64, String> {
         match self {
             Scalar::Number(v) => Ok(v),
-            Scalar::Bool(b) => Err(format!("`{field}`: {b} is not a number")),
+            other => Err(format!("`{field}`: {other} is not a number")),
         }
     }
 
@@ -56,7 +158,7 @@ impl Scalar {
     pub fn boolean(self, field: &str) -> Result<bool, String> {
         match self {
             Scalar::Bool(b) => Ok(b),
-            Scalar::Number(v) => Err(format!("`{field}`: {v} is not true or false")),
+            other => Err(format!("`{field}`: {other} is not true or false")),
         }
     }
 }
@@ -69,7 +171,7 @@ impl<'de> Deserialize<'de> for Scalar {
 
 struct ScalarVisitor;
 
-impl Visitor<'_> for ScalarVisitor {
+impl<'de> Visitor<'de> for ScalarVisitor {
     type Value = Scalar;
     fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str("a number or a bool")
@@ -86,6 +188,70 @@ impl Visitor<'_> for ScalarVisitor {
     fn visit_f64<E>(self, v: f64) -> Result<Scalar, E> {
         Ok(Scalar::Number(v))
     }
+    fn visit_none<E>(self) -> Result<Scalar, E> {
+        Ok(Scalar::Nothing)
+    }
+    fn visit_unit<E>(self) -> Result<Scalar, E> {
+        Ok(Scalar::Nothing)
+    }
+    fn visit_some<D: Deserializer<'de>>(self, d: D) -> Result<Scalar, D::Error> {
+        Scalar::deserialize(d)
+    }
+}
+
+/// A variant's name, read as an identifier (RON writes it bare, JSON as a string).
+struct Ident(String);
+
+impl<'de> Deserialize<'de> for Ident {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        d.deserialize_identifier(IdentVisitor)
+    }
+}
+
+struct IdentVisitor;
+
+impl Visitor<'_> for IdentVisitor {
+    type Value = Ident;
+    fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("a variant name")
+    }
+    fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<Ident, E> {
+        Ok(Ident(v.to_owned()))
+    }
+}
+
+/// Reads the value of `key`: a unit variant of its words, or a [`Scalar`] otherwise.
+struct KeySeed(Key);
+
+impl<'de> DeserializeSeed<'de> for KeySeed {
+    type Value = Scalar;
+    fn deserialize<D: Deserializer<'de>>(self, d: D) -> Result<Scalar, D::Error> {
+        if self.0.words.is_empty() {
+            Scalar::deserialize(d)
+        } else {
+            d.deserialize_enum("", self.0.words, WordVisitor(self.0))
+        }
+    }
+}
+
+struct WordVisitor(Key);
+
+impl<'de> Visitor<'de> for WordVisitor {
+    type Value = Scalar;
+    fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "one of {:?}", self.0.words)
+    }
+    fn visit_enum<A: EnumAccess<'de>>(self, data: A) -> Result<Scalar, A::Error> {
+        let (Ident(name), variant) = data.variant()?;
+        variant.unit_variant()?;
+        self.visit_str(&name)
+    }
+    fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<Scalar, E> {
+        match self.0.words.iter().find(|w| **w == v) {
+            Some(w) => Ok(Scalar::Word(w)),
+            None => Err(E::unknown_variant(v, self.0.words)),
+        }
+    }
 }
 
 /// Where [`take_fields`] looks for the fields to take out.
@@ -101,19 +267,19 @@ pub enum Within {
         /// The field whose struct holds the keys.
         field: &'static str,
         /// The fields taken out of the struct being read itself.
-        top: &'static [&'static str],
+        top: &'static [Key],
     },
 }
 
 /// Reads a `T` from the struct `d` holds (its RON struct name `name`, or `""` for none),
-/// after taking out the number or bool fields named in `keys` found where `within` says. Returns the
+/// after taking out the fields named in `keys` found where `within` says. Returns the
 /// `T` and the fields taken out; `T` never sees them, so a `deny_unknown_fields` type reads a
 /// file that still holds them.
 pub fn take_fields<'de, D, T>(
     d: D,
     name: &'static str,
     within: Within,
-    keys: &'static [&'static str],
+    keys: &'static [Key],
 ) -> Result<(T, Taken), D::Error>
 where
     D: Deserializer<'de>,
@@ -140,7 +306,7 @@ where
 
 /// The names to take out and where their values go.
 struct Take<'a> {
-    keys: &'static [&'static str],
+    keys: &'static [Key],
     taken: &'a mut Taken,
 }
 
@@ -186,10 +352,10 @@ impl<'de, A: MapAccess<'de>> MapAccess<'de> for Without<'_, A> {
         seed: K,
     ) -> Result<Option<K::Value>, A::Error> {
         while let Some(key) = self.map.next_key::<String>()? {
-            match self.take.keys.iter().find(|k| **k == key) {
+            match self.take.keys.iter().find(|k| k.name == key) {
                 Some(k) => {
-                    let v = self.map.next_value::<Scalar>()?;
-                    self.take.taken.push((k, v));
+                    let v = self.map.next_value_seed(KeySeed(*k))?;
+                    self.take.taken.push((k.name, v));
                 }
                 None => return seed.deserialize(key.into_deserializer()).map(Some),
             }
@@ -206,7 +372,7 @@ impl<'de, A: MapAccess<'de>> MapAccess<'de> for Without<'_, A> {
 struct Route<'a> {
     field: &'static str,
     take: Take<'a>,
-    top: &'static [&'static str],
+    top: &'static [Key],
 }
 
 struct RouteVisitor<'a, S> {
@@ -245,9 +411,9 @@ impl<'de, A: MapAccess<'de>> MapAccess<'de> for Routed<'_, A> {
             let Some(key) = self.map.next_key::<String>()? else {
                 return Ok(None);
             };
-            if let Some(k) = self.route.top.iter().find(|k| **k == key) {
-                let v = self.map.next_value::<Scalar>()?;
-                self.route.take.taken.push((k, v));
+            if let Some(k) = self.route.top.iter().find(|k| k.name == key) {
+                let v = self.map.next_value_seed(KeySeed(*k))?;
+                self.route.take.taken.push((k.name, v));
                 continue;
             }
             self.in_field = key == self.route.field;

@@ -7,14 +7,14 @@ use serde::{Deserialize, Serialize};
 use crate::algorithm1::{ClusterReport, algorithm1};
 use crate::chi2::chi2_quantile;
 use crate::features::regulariser;
-use crate::migrate::{Taken, Within, take_fields};
-use crate::qfit::{
-    Prior, QFitReport, WeightMatrix, fit_q, realised_returns, shrunk_returns, total_weights,
-};
+use crate::greedy::{GreedyFitParams, Prior, fit_greedy};
+use crate::migrate::{Key, Taken, Within, take_fields};
+use crate::qfit::{QFitParams, QFitReport, fit_q};
+use crate::weights::WeightMatrix;
 use crate::{
-    AugmentedState, Experience, FunnelConfig, FunnelError, FunnelParams, Gaussian, GreedyCap,
-    GreedyPrior, GreedyTimeouts, QUpdate, SkillGate, SkillId, StateLayout, Terminal,
-    WRITTEN_FIELDS, set_written_fields, validate_experiences,
+    AugmentedState, Experience, FunnelConfig, FunnelError, FunnelParams, Gaussian, SkillGate,
+    SkillId, StateLayout, Terminal, WEIGHT_FLOOR, WRITTEN_FIELDS, set_written_fields,
+    validate_experiences,
 };
 
 /// Where a region came from.
@@ -79,8 +79,13 @@ pub struct FitReport {
     pub funnels: usize,
     /// Non-zero weights stored for Q fitting.
     pub weights: usize,
-    /// How Q fitting ended.
+    /// How the mean values' fit ended.
     pub q_fit: QFitReport,
+    /// How the greedy values' fit ended (`None` with `greedy_prior_count` 0, which fits
+    /// none). A fit that did not converge within `max_sweeps` leaves values that are not
+    /// yet the greedy policy's own; the trainer warns of it.
+    #[serde(default)]
+    pub greedy_fit: Option<QFitReport>,
 }
 
 /// Scratch memory for queries, owned by the caller so queries never allocate once warm.
@@ -101,11 +106,10 @@ pub const MODEL_FORMAT_VERSION: u32 = 2;
 /// The fields taken out of a model file's parameters before they are read: the two a version
 /// 1 file held besides today's [`FunnelParams`] (`successor_threshold`, `p_gen`), and
 /// those of [`crate::WRITTEN_FIELDS`] ([`crate::set_written_fields`]).
-const TAKEN_OUT: &[&str] = &[
-    "successor_threshold",
-    "p_gen",
+const TAKEN_OUT: &[Key] = &[
+    Key::scalar("successor_threshold"),
+    Key::scalar("p_gen"),
     WRITTEN_FIELDS[0],
-    WRITTEN_FIELDS[1],
 ];
 
 /// The learned multimodal transition model with its values.
@@ -153,7 +157,7 @@ impl<'de> Deserialize<'de> for StoredParams {
             take_fields(d, "FunnelParams", Within::Top, TAKEN_OUT)?;
         let (written, version_1_only): (Taken, Taken) = taken
             .into_iter()
-            .partition(|(k, _)| WRITTEN_FIELDS.contains(k));
+            .partition(|(k, _)| WRITTEN_FIELDS.iter().any(|w| w.name == *k));
         set_written_fields(&mut params, &written).map_err(serde::de::Error::custom)?;
         Ok(Self {
             params,
@@ -322,20 +326,11 @@ impl FunnelModel {
             .enumerate()
             .map(|(i, f)| if i < fitted { f.q } else { f.reward })
             .collect();
-        let q_fit = fit_q(
-            &w,
-            &mut q,
-            cfg.q_update,
-            cfg.gamma,
-            cfg.alpha,
-            cfg.tolerance,
-            cfg.max_sweeps,
-            None,
-        )?;
+        let q_fit = fit_q(&w, &mut q, QFitParams::from(&cfg))?;
         for (f, v) in self.funnels.iter_mut().zip(&q) {
             f.q = *v;
         }
-        self.fit_greedy_values(&w, q, experiences)?;
+        let greedy_fit = self.fit_greedy_values(&w, &q, experiences);
         Ok(FitReport {
             clusters: None,
             regions: self.regions.len(),
@@ -343,6 +338,7 @@ impl FunnelModel {
             funnels: self.funnels.len(),
             weights: w.nnz(),
             q_fit,
+            greedy_fit,
         })
     }
 
@@ -432,7 +428,6 @@ impl FunnelModel {
         let mut rewards = RewardAverages::new(nf);
         let mut buf = Vec::new();
         let all_skills: Vec<usize> = (0..self.by_skill.len()).collect();
-        let failure = cfg.gamma * value_floor(experiences, cfg.gamma);
         for (t, e) in experiences.iter().enumerate() {
             e.z.features_into(with_mode, &mut feat);
             self.region_log_densities_into(&feat, &mut log_r);
@@ -448,16 +443,12 @@ impl FunnelModel {
             normalise(
                 idx.iter()
                     .map(|&i| (i, log_r[self.funnels[i as usize].region])),
-                cfg.weight_floor,
+                WEIGHT_FLOOR,
                 &mut buf,
             );
             w.push_input(&buf);
-            let (bootstrap, target_reward) = match e.terminal {
-                None => (true, e.reward),
-                Some(Terminal::Goal) => (false, e.reward),
-                Some(Terminal::Timeout) if cfg.fail_timeouts => (false, e.reward + failure),
-                Some(Terminal::Timeout) => (cfg.bootstrap_timeouts, e.reward),
-            };
+            // A timeout is not a state of the MDP: it bootstraps (docs/DECISIONS.md, 5).
+            let bootstrap = e.terminal != Some(Terminal::Goal);
             if bootstrap {
                 e.z_next.features_into(with_mode, &mut feat_next);
                 self.region_log_densities_into(&feat_next, &mut log_r);
@@ -474,13 +465,13 @@ impl FunnelModel {
                             .1
                             .iter()
                             .map(|&i| (i, log_r[self.funnels[i as usize].region])),
-                        cfg.weight_floor,
+                        WEIGHT_FLOOR,
                         &mut buf,
                     );
                     w.push_next_group(&buf);
                 }
             }
-            w.finish_experience(target_reward, bootstrap);
+            w.finish_experience(e.reward, bootstrap);
         }
         for (i, f) in self.funnels.iter_mut().enumerate() {
             f.reward = rewards.mean(i);
@@ -505,179 +496,72 @@ impl FunnelModel {
         self
     }
 
-    /// The greedy values: the pessimistic values of `FunnelParams::greedy_prior_count`,
-    /// formed as `FunnelParams::greedy_prior` says (the chain warm-started from `q`), then
-    /// bounded as `FunnelParams::greedy_cap` says. `None` where both are off.
+    /// The greedy values ([`crate::FunnelParams::greedy_prior_count`] and
+    /// [`crate::FunnelParams::greedy_retry_values`]), or none at count 0. Returns how their
+    /// fit ended.
     fn fit_greedy_values(
         &mut self,
         w: &WeightMatrix,
-        q: Vec<f64>,
+        q: &[f64],
         experiences: &[Experience],
-    ) -> Result<(), FunnelError> {
-        let cap = (self.config.greedy_cap == GreedyCap::RealisedReturns)
-            .then(|| realised_returns(w, &q, self.config.gamma, &continues(experiences)));
-        self.fit_pessimistic_values(w, q, experiences)?;
-        if let Some(cap) = cap {
-            for (f, c) in self.funnels.iter_mut().zip(cap) {
-                f.q_greedy = Some(f.q_greedy.unwrap_or(f.q).min(c));
-            }
-        }
-        Ok(())
-    }
-
-    /// The pessimistic values of `FunnelParams::greedy_prior_count` (`None` at count 0).
-    fn fit_pessimistic_values(
-        &mut self,
-        w: &WeightMatrix,
-        mut q: Vec<f64>,
-        experiences: &[Experience],
-    ) -> Result<(), FunnelError> {
+    ) -> Option<QFitReport> {
         let cfg = &self.config;
-        let mut retry_values = None;
         if cfg.greedy_prior_count == 0.0 {
             self.funnels.iter_mut().for_each(|f| {
                 f.q_greedy = None;
                 f.q_retries.clear();
             });
-            return Ok(());
+            return None;
         }
-        let prior = Prior {
-            count: cfg.greedy_prior_count,
-            value: value_floor(experiences, cfg.gamma),
+        let params = GreedyFitParams {
+            gamma: cfg.gamma,
+            tolerance: cfg.tolerance,
+            max_sweeps: cfg.max_sweeps,
+            prior: Prior {
+                count: cfg.greedy_prior_count,
+                value: value_floor(experiences, cfg.gamma),
+            },
+            retry_levels: cfg.retry_levels(),
         };
-        let shrink = |means: Vec<f64>| -> Vec<f64> {
-            let weight = total_weights(w, means.len(), None);
-            means
-                .iter()
-                .zip(weight)
-                .map(|(m, wi)| (wi * m + prior.count * prior.value) / (wi + prior.count))
-                .collect()
-        };
-        match cfg.greedy_prior {
-            GreedyPrior::Once => q = shrink(q),
-            rule @ (GreedyPrior::Returns
-            | GreedyPrior::GreedyReturns
-            | GreedyPrior::RepeatsFail) => {
-                let sweeps = (cfg.gamma, cfg.tolerance, cfg.max_sweeps);
-                let rule = (rule, cfg.greedy_spread_penalty, cfg.retry_levels());
-                // With `fail_timeouts` the targets already end timeouts at the floor.
-                let fail = cfg.greedy_timeouts == GreedyTimeouts::Fail && !cfg.fail_timeouts;
-                let timed_out: Vec<bool> = if fail {
-                    let timeout = |e: &Experience| e.terminal == Some(Terminal::Timeout);
-                    experiences.iter().map(timeout).collect()
-                } else {
-                    Vec::new()
-                };
-                let continues = continues(experiences);
-                let episodes = (continues.as_slice(), timed_out.as_slice());
-                (q, retry_values) = shrunk_returns(w, &q, sweeps, episodes, prior, rule);
-            }
-            GreedyPrior::Chain => {
-                for (v, f) in q.iter_mut().zip(&self.funnels) {
-                    *v = f.q_greedy.unwrap_or(*v);
-                }
-                fit_q(
-                    w,
-                    &mut q,
-                    QUpdate::TargetAverage,
-                    cfg.gamma,
-                    cfg.alpha,
-                    cfg.tolerance,
-                    cfg.max_sweeps,
-                    Some(prior),
-                )?;
-            }
-        }
+        let values = fit_greedy(w, q, &continues(experiences), params);
         let nf = self.funnels.len();
-        for (i, (f, v)) in self.funnels.iter_mut().zip(q).enumerate() {
+        for (i, (f, v)) in self.funnels.iter_mut().zip(values.first).enumerate() {
             f.q_greedy = Some(v);
             f.q_retries.clear();
-            if let Some(r) = &retry_values {
-                f.q_retries.extend(r.iter().skip(i).step_by(nf));
-            }
+            f.q_retries
+                .extend(values.retries.iter().skip(i).step_by(nf.max(1)));
         }
-        Ok(())
+        Some(values.report)
     }
 
-    /// The same model with other pessimistic greedy values (`greedy_prior_count` and
-    /// `greedy_prior`), refitted on `experiences`, the log the model has seen (it may be
-    /// longer; only the first [`FunnelModel::experiences_seen`] count). Regions, funnels and
-    /// the mean values `q` stay what they were (within the fit's tolerance), so this is the
-    /// greedy policy a run with those settings would have evaluated: they never change the
-    /// training data.
+    /// The same model with another `greedy_prior_count`, refitted on `experiences`, the log
+    /// the model has seen (it may be longer; only the first
+    /// [`FunnelModel::experiences_seen`] count). Regions, funnels and the mean values `q`
+    /// stay what they were (within the fit's tolerance), so this is the greedy policy a run
+    /// with that count would have evaluated: it never changes the training data.
     ///
     /// # Errors
-    /// Invalid settings, or a log shorter than what the model has seen or of another layout.
-    pub fn with_greedy_prior(
+    /// An invalid count, or a log shorter than what the model has seen or of another layout.
+    pub fn with_greedy_prior_count(
         &self,
         count: f64,
-        rule: GreedyPrior,
         experiences: &[Experience],
     ) -> Result<Self, FunnelError> {
-        self.with_greedy_params(experiences, |p| {
-            p.greedy_prior_count = count;
-            p.greedy_prior = rule;
-        })
-    }
-
-    /// The same model with another bound on its greedy values (`greedy_cap`), refitted on
-    /// `experiences` as [`FunnelModel::with_greedy_prior`] does: the greedy policy a run with
-    /// that setting would have evaluated, since it never changes the training data.
-    ///
-    /// # Errors
-    /// A log shorter than what the model has seen or of another layout.
-    pub fn with_greedy_cap(
-        &self,
-        cap: GreedyCap,
-        experiences: &[Experience],
-    ) -> Result<Self, FunnelError> {
-        self.with_greedy_params(experiences, |p| p.greedy_cap = cap)
-    }
-
-    /// The same model with greedy values that count the time limit as this says
-    /// (`greedy_timeouts`), refitted on `experiences` as [`FunnelModel::with_greedy_prior`]
-    /// does.
-    ///
-    /// # Errors
-    /// A setting the model's rule does not take, or a log shorter than what the model has
-    /// seen or of another layout.
-    pub fn with_greedy_timeouts(
-        &self,
-        timeouts: GreedyTimeouts,
-        experiences: &[Experience],
-    ) -> Result<Self, FunnelError> {
-        self.with_greedy_params(experiences, |p| p.greedy_timeouts = timeouts)
+        self.with_greedy_params(experiences, |p| p.greedy_prior_count = count)
     }
 
     /// The same model with this many retry values per funnel (`greedy_retry_values`),
-    /// refitted on `experiences` as [`FunnelModel::with_greedy_prior`] does: the greedy policy
-    /// a run with that setting would have evaluated, since it never changes the training data.
+    /// refitted on `experiences` as [`FunnelModel::with_greedy_prior_count`] does.
     ///
     /// # Errors
-    /// A number the model's rule does not take or above 16, or a log shorter than what the
-    /// model has seen or of another layout.
+    /// A number above 16, or a log shorter than what the model has seen or of another
+    /// layout.
     pub fn with_greedy_retry_values(
         &self,
         n: usize,
         experiences: &[Experience],
     ) -> Result<Self, FunnelError> {
         self.with_greedy_params(experiences, |p| p.greedy_retry_values = n)
-    }
-
-    /// The same model with another lower-confidence penalty on its greedy values
-    /// (`greedy_spread_penalty`), refitted on `experiences` as
-    /// [`FunnelModel::with_greedy_prior`] does: the greedy policy a run with that setting
-    /// would have evaluated, since it never changes the training data.
-    ///
-    /// # Errors
-    /// An invalid penalty (negative, not finite, or with a rule it does not apply to), or a
-    /// log shorter than what the model has seen or of another layout.
-    pub fn with_greedy_spread_penalty(
-        &self,
-        kappa: f64,
-        experiences: &[Experience],
-    ) -> Result<Self, FunnelError> {
-        self.with_greedy_params(experiences, |p| p.greedy_spread_penalty = kappa)
     }
 
     fn with_greedy_params(
@@ -1020,18 +904,6 @@ impl FunnelModel {
         })
     }
 
-    /// The greedy skill under [`FunnelModel::greedy_values_after`] (ties: the first), `None`
-    /// if the model has no funnels.
-    #[track_caller]
-    pub fn greedy_after(
-        &self,
-        z: &AugmentedState,
-        executed: impl Fn(usize, SkillId) -> usize,
-        scratch: &mut QueryScratch,
-    ) -> Result<Option<SkillId>, FunnelError> {
-        Ok(best_skill(self.greedy_values_after(z, executed, scratch)?))
-    }
-
     /// Draws a skill from the softmax policy `pi(a|z) ∝ exp(Q(z, a) / T)` over the selectable
     /// skills, with the model's temperature `T`; `None` if the model has no funnels.
     #[track_caller]
@@ -1169,7 +1041,7 @@ pub fn softmax_draw<R: Rng + ?Sized>(
 }
 
 /// The skill of the largest value (ties: the first), `None` if there are none.
-fn best_skill(values: &[(SkillId, f64)]) -> Option<SkillId> {
+pub(crate) fn best_skill(values: &[(SkillId, f64)]) -> Option<SkillId> {
     let mut best: Option<(SkillId, f64)> = None;
     for &(s, v) in values {
         if best.is_none_or(|(_, b)| v > b) {

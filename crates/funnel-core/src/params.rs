@@ -1,33 +1,49 @@
 //! Hyperparameters: [`FunnelParams`] (plain data, serde, paper defaults) is checked into a
 //! [`FunnelConfig`] (private fields), the only type the algorithms accept.
 
-use serde::{Deserialize, Serialize};
+use serde::{Deserialize, Deserializer, Serialize};
 
 use crate::FunnelError;
-use crate::migrate::Scalar;
+use crate::migrate::{
+    Key, Retired, Scalar, Taken, Within, check_retired, retired_keys, retired_message, take_fields,
+};
 
 /// Form of the Q update swept over all experiences (docs/DECISIONS.md, section 4).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(try_from = "QUpdateName")]
 pub enum QUpdate {
     /// The paper's rule applied one experience at a time with constant `alpha`, in order.
     /// Does not settle when rewards within a funnel differ; available for comparison.
     PerSample,
-    /// Batch gradient: every `q_i` moved by `alpha` times the weighted sum of TD errors.
-    /// Stable only for `alpha` below about 1 / (the largest total weight of a funnel), which
-    /// depends on the data: with the default `alpha = 0.5` it diverged in every run of the
-    /// toy task (`docs/DECISIONS.md`, reported as [`crate::FunnelError::QDiverged`]).
-    BatchGradient,
-    /// Batch averaging of TD errors: every `q_i` moved by `alpha` times the weight-averaged
-    /// TD error of the experiences it explains. Solves the regression of the paper's rule;
-    /// with strongly overlapping funnels it can run away (values of 1e100 on the Drawer
-    /// without contact modes, docs/DECISIONS.md).
-    BatchAverage,
     /// Averaging of TD targets (default): every `q_i` moved by `alpha` towards the
     /// weight-averaged target `r_t + gamma max Q(z'_t, .)` of the experiences it explains.
     /// `Q` is a convex combination of the `q_i`, so this is value iteration with an averager,
     /// a `gamma`-contraction: it always converges, to values between the smallest and the
-    /// largest discounted return. Equal to `BatchAverage` where funnels do not overlap.
+    /// largest discounted return.
     TargetAverage,
+}
+
+/// The names a file may give [`QUpdate`]: today's, and the retired `BatchGradient` and
+/// `BatchAverage`, which are refused with [`retired_message`].
+#[derive(Deserialize)]
+enum QUpdateName {
+    PerSample,
+    BatchGradient,
+    BatchAverage,
+    TargetAverage,
+}
+
+impl TryFrom<QUpdateName> for QUpdate {
+    type Error = String;
+    fn try_from(name: QUpdateName) -> Result<Self, String> {
+        const WHERE: &str = "docs/DECISIONS.md, section 4";
+        match name {
+            QUpdateName::PerSample => Ok(Self::PerSample),
+            QUpdateName::TargetAverage => Ok(Self::TargetAverage),
+            QUpdateName::BatchGradient => Err(retired_message("q_update", "BatchGradient", WHERE)),
+            QUpdateName::BatchAverage => Err(retired_message("q_update", "BatchAverage", WHERE)),
+        }
+    }
 }
 
 /// Which skills are selectable in a state (docs/DECISIONS.md, section 2).
@@ -43,77 +59,62 @@ pub enum SkillGate {
     Region,
 }
 
-/// How the pessimistic greedy values of `FunnelParams::greedy_prior_count` are formed
-/// (docs/DECISIONS.md, section 19).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
-pub enum GreedyPrior {
-    /// The pseudo-experiences join every funnel's average of targets in a second
-    /// value iteration, so a funnel's pessimistic value bootstraps from its successors'
-    /// pessimistic values and the pull towards failure compounds along a chain of funnels.
-    Chain,
-    /// Each funnel's mean value `q_i` is shrunk once: `(W_i q_i + c v) / (W_i + c)`, with `W_i`
-    /// the funnel's total input weight, `c` the count and `v` the lowest possible value. The
-    /// successors' values stay the means.
-    Once,
-    /// Each funnel's greedy value is the input-weighted mean of the discounted returns its
-    /// experiences realised (as in [`GreedyCap::RealisedReturns`]), shrunk once:
-    /// `(W_i g_i + c v) / (W_i + c)`, where an episode that ended without the goal or was cut
-    /// off bootstraps from these greedy values themselves (a fixed point). What followed a
-    /// skill in its episodes replaces the bootstrap from its successors, so a long path is
-    /// charged once per episode, not at every step, and thinly sampled lucky successors
-    /// cannot lift it (no max over successor values inside an episode)
-    /// (docs/DECISIONS.md, section 21).
-    Returns,
-    /// As `Returns`, but a recorded episode is followed only while its next skill is the
-    /// greedy one under these values; where it took another, its return bootstraps from the
-    /// best greedy value at that state (Watkins' cut of the return, Sutton and Barto 2018,
-    /// section 12.10). The values are then the greedy policy's own: a skill the training
-    /// softmax tried again and again before escaping with another one is not credited with
-    /// the escape the greedy policy would never take (docs/DECISIONS.md, section 22). Default.
-    #[default]
-    GreedyReturns,
-    /// As `GreedyReturns`, and where a followed return ends by bootstrapping into the same
-    /// funnel again (the greedy policy would repeat the skill in place, from the region it
-    /// started in, and the record does not show what that repeat does), the repeat is
-    /// presumed to fail: the step's return is its reward plus `gamma` times the prior's value
-    /// `v`, not the loop's own value. Not the default: where the record holds no retries
-    /// (the demonstration), every skill that sometimes ends in its own region is condemned,
-    /// though retrying it works (docs/DECISIONS.md, section 23).
-    RepeatsFail,
-}
+/// Normalised funnel weights below this are dropped when the weight matrix is precomputed
+/// (and the rest renormalised): a sparsity threshold far below any weight that moves a value.
+pub const WEIGHT_FLOOR: f64 = 1e-9;
 
-impl GreedyPrior {
-    /// Whether the rule forms the greedy values from realised returns (`Returns`,
-    /// `GreedyReturns`, `RepeatsFail`).
-    pub fn from_returns(self) -> bool {
-        matches!(
-            self,
-            Self::Returns | Self::GreedyReturns | Self::RepeatsFail
-        )
-    }
-}
+/// The fields of [`FunnelParams`] that were measured, not adopted and removed. A file may
+/// hold them with the value the learner now always uses; any other value is refused
+/// ([`crate::migrate::Retired::check`]).
+pub const RETIRED_FUNNEL_FIELDS: [Retired; 7] = [
+    Retired {
+        key: Key::word(
+            "greedy_prior",
+            &["Chain", "Once", "Returns", "GreedyReturns", "RepeatsFail"],
+        ),
+        kept: Scalar::Word("GreedyReturns"),
+        decision: "docs/DECISIONS.md, sections 19-23",
+    },
+    Retired {
+        key: Key::word("greedy_cap", &["None", "RealisedReturns"]),
+        kept: Scalar::Word("None"),
+        decision: "docs/DECISIONS.md, section 20",
+    },
+    Retired {
+        key: Key::scalar("greedy_spread_penalty"),
+        kept: Scalar::Number(0.0),
+        decision: "docs/DECISIONS.md, section 25",
+    },
+    Retired {
+        key: Key::word("greedy_timeouts", &["Bootstrap", "Fail"]),
+        kept: Scalar::Word("Bootstrap"),
+        decision: "docs/DECISIONS.md, section 25",
+    },
+    Retired {
+        key: Key::scalar("fail_timeouts"),
+        kept: Scalar::Bool(false),
+        decision: "docs/DECISIONS.md, section 27",
+    },
+    Retired {
+        key: Key::scalar("bootstrap_timeouts"),
+        kept: Scalar::Bool(true),
+        decision: "docs/DECISIONS.md, section 5",
+    },
+    Retired {
+        key: Key::scalar("weight_floor"),
+        kept: Scalar::Number(WEIGHT_FLOOR),
+        decision: "a fixed sparsity threshold, `funnel_core::WEIGHT_FLOOR`",
+    },
+];
 
-/// A bound on the greedy values from what the experiences realised
-/// (`FunnelParams::greedy_cap`, docs/DECISIONS.md, section 20).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
-pub enum GreedyCap {
-    /// Default: the greedy values are the fitted (pessimistic) values.
-    #[default]
-    None,
-    /// A funnel's greedy value is at most the input-weighted mean of the discounted returns
-    /// its experiences realised in their episodes (`G_t = r_t + gamma G_{t+1}`, ending in the
-    /// fitted target where an episode ended or was cut off). A skill whose fitted value
-    /// bootstraps from successors that look better than what followed it (a state the model
-    /// cannot tell from a good one) is valued by what happened instead.
-    RealisedReturns,
-}
+const RETIRED_KEYS: [Key; 7] = retired_keys(RETIRED_FUNNEL_FIELDS);
 
 /// Hyperparameters of funnel learning and value fitting.
 ///
 /// Plain data with the paper's defaults (Sec. III-B, IV); deserialisable from RON with any
 /// subset of fields. Call [`FunnelParams::check`] to get a usable [`FunnelConfig`].
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
+#[serde(remote = "Self", default, deny_unknown_fields)]
 pub struct FunnelParams {
     /// DBSCAN radius `eps_s` for `D_z = ||s_i - s_j|| + w ||o_i - o_j||`, cm. Paper: 2.
     pub eps_s: f64,
@@ -146,9 +147,6 @@ pub struct FunnelParams {
     pub max_sweeps: usize,
     /// Form of the Q update.
     pub q_update: QUpdate,
-    /// Whether experiences that ended on the time limit bootstrap (their state is not a goal).
-    /// Our choice: true, a timeout is not a terminal state of the MDP.
-    pub bootstrap_timeouts: bool,
     /// Which skills are selectable in a state.
     pub gate: SkillGate,
     /// Give an input state that is an outlier for every region a region of its own
@@ -161,78 +159,58 @@ pub struct FunnelParams {
     pub novelty_var_pose: f64,
     /// Mode variance of a novelty region. Our choice: 0.01.
     pub novelty_var_mode: f64,
-    /// Funnel weights below this are dropped when precomputing the weight matrix.
-    pub weight_floor: f64,
     /// Softmax temperature of the policy. Paper: 1.
     pub temperature: f64,
     /// Pessimistic greedy values: the number of pseudo-experiences, each with the lowest
-    /// possible value (the worst reward seen, forever), that join every funnel's average of
-    /// targets in a second value iteration whose values only [`crate::FunnelModel::greedy`]
-    /// uses. A funnel with few experiences is pulled far towards failure, one with many
-    /// hardly moves, so the greedy policy does not switch to a skill on the strength of a
-    /// few lucky samples. 0 is the paper's greedy policy on `q`. Our choice: 1
-    /// (docs/DECISIONS.md section 16).
+    /// possible value (the worst reward seen, forever), that shrink every funnel's greedy
+    /// value, the input-weighted mean of the discounted returns its experiences realised
+    /// while they followed the greedy policy (docs/ALGORITHM.md). A funnel with few
+    /// experiences is pulled far towards failure, one with many hardly moves, so the greedy
+    /// policy does not switch to a skill on the strength of a few lucky samples. 0 is the
+    /// paper's greedy policy on the mean values `q`, without greedy or retry values. Our
+    /// choice: 1 (docs/DECISIONS.md sections 16, 21 and 22).
     pub greedy_prior_count: f64,
-    /// How those pessimistic values are formed. Our choice: `GreedyReturns` (sections 19-23).
-    pub greedy_prior: GreedyPrior,
-    /// A bound on the greedy values from the returns the experiences realised. Our choice:
-    /// `None` (section 20). Left out of a written model or configuration when `None`.
-    #[serde(skip_serializing_if = "is_no_cap")]
-    pub greedy_cap: GreedyCap,
-    /// Lower-confidence greedy values: with a `greedy_prior_count` above 0 and the rules from
-    /// realised returns
-    /// ([`GreedyPrior::Returns`], [`GreedyPrior::GreedyReturns`], [`GreedyPrior::RepeatsFail`]),
-    /// each funnel's shrunk value is lowered by this many standard errors of its experiences'
-    /// returns, `kappa sd_i / sqrt(W_i + c)` (the input-weighted spread of the returns, `W_i`
-    /// the funnel's input weight, `c` the prior's count), inside the fixed point. A skill whose
-    /// outcomes vary does not become greedy on a mean that is no better than its noise.
-    /// 0 turns it off. Our choice: 0 (docs/DECISIONS.md, section 25). Left out of a written
-    /// model or configuration when 0.
-    #[serde(skip_serializing_if = "is_zero")]
-    pub greedy_spread_penalty: f64,
-    /// How the greedy values from realised returns end an episode cut off by the time limit:
-    /// bootstrapping like the mean values (`Bootstrap`), or at the prior's floor, a failure
-    /// (`Fail`; needs a rule from realised returns). Our choice: `Bootstrap`
-    /// (docs/DECISIONS.md, section 25). Left out of a written model or configuration when
-    /// `Bootstrap`.
-    #[serde(skip_serializing_if = "is_bootstrap")]
-    pub greedy_timeouts: GreedyTimeouts,
     /// Retry values per funnel, for a greedy policy that remembers what its episode
-    /// executed: with `n` above 0, a funnel executed for the `k`-th time in an episode (`k`
-    /// from 2) is valued by its retry value `min(k - 1, n)`, fitted on the experiences that
-    /// executed it for the `k`-th time (`n`: and later) in their episode, by their most
-    /// weighted input, and shrunk towards the value one try earlier by the prior's count (a
-    /// funnel never retried in the record keeps its first-try value). The first-try value
-    /// comes from the first executions alone, and a return that bootstraps values each
-    /// funnel by the tries its episode has made so far, as the greedy policy does
-    /// ([`crate::FunnelModel::greedy_after`]). A skill whose retries failed in the record is
-    /// then not chosen again and again, and one whose retries worked still is. At most 16;
-    /// 0 turns it off. It takes effect under `Returns` or `GreedyReturns` with a
-    /// `greedy_prior_count` above 0 and no spread penalty, and every other rule values a
-    /// retry like a first try ([`FunnelParams::retry_levels`]). Our choice: 1
-    /// (docs/DECISIONS.md, section 26). Always written: a file a program wrote without it
-    /// comes from a build that left it out when 0, and reads as 0
-    /// ([`set_written_fields`]).
+    /// executed ([`crate::GreedyPolicy`]): with `n` above 0, a funnel executed for the `k`-th
+    /// time in an episode (`k` from 2) is valued by its retry value `min(k - 1, n)`, fitted
+    /// on the experiences that executed it for the `k`-th time (`n`: and later) in their
+    /// episode, by their most weighted input, and shrunk towards the value one try earlier
+    /// by the prior's count (a funnel never retried in the record keeps its first-try
+    /// value). The first-try value comes from the first executions alone, and a return that
+    /// bootstraps values each funnel by the tries its episode has made so far, as the greedy
+    /// policy does. A skill whose retries failed in the record is then not chosen again and
+    /// again, and one whose retries worked still is. At most 16; 0 turns it off. Retry
+    /// values are greedy values: with `greedy_prior_count` 0 there are none
+    /// ([`FunnelParams::retry_levels`]). Our choice: 1 (docs/DECISIONS.md, section 26).
+    /// Always written: a file a program wrote without it comes from a build that left it out
+    /// when 0, and reads as 0 ([`set_written_fields`]).
     pub greedy_retry_values: usize,
-    /// A timeout as a failure in the learner's objective: an experience cut off by the time
-    /// limit does not bootstrap, and its target is its reward plus `gamma` times the floor
-    /// `v = min(0, worst reward) / (1 - gamma)` (the worst reward forever), in the mean
-    /// values `q` the training policy ranks and in every greedy value (then
-    /// `greedy_timeouts` has nothing left to do). Needs `bootstrap_timeouts`. Our choice:
-    /// false (docs/DECISIONS.md, section 27). Always written: a file a program wrote without
-    /// it comes from a build before it, which had no such option, and reads as false
-    /// ([`set_written_fields`]).
-    pub fail_timeouts: bool,
 }
 
-/// How the greedy values end a timed-out episode (`FunnelParams::greedy_timeouts`).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
-pub enum GreedyTimeouts {
-    /// Bootstrap from the greedy value at the state where time ran out. Default.
-    #[default]
-    Bootstrap,
-    /// End at the prior's floor: the episode failed.
-    Fail,
+impl Serialize for FunnelParams {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        FunnelParams::serialize(self, s)
+    }
+}
+
+/// The derived reader of [`FunnelParams`], for [`take_fields`].
+struct Plain(FunnelParams);
+
+impl<'de> Deserialize<'de> for Plain {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        FunnelParams::deserialize(d).map(Plain)
+    }
+}
+
+impl<'de> Deserialize<'de> for FunnelParams {
+    /// Reads the fields as written (any subset; the others keep their defaults), after taking
+    /// out those of [`RETIRED_FUNNEL_FIELDS`]: a retired field with the value the learner now
+    /// always uses is dropped, any other value is an error that names it.
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let (Plain(params), taken) = take_fields(d, "FunnelParams", Within::Top, &RETIRED_KEYS)?;
+        check_retired(&RETIRED_FUNNEL_FIELDS, &taken).map_err(serde::de::Error::custom)?;
+        Ok(params)
+    }
 }
 
 /// The largest `FunnelParams::greedy_retry_values`.
@@ -241,58 +219,26 @@ const MAX_RETRY_VALUES: usize = 16;
 /// The name of `FunnelParams::greedy_retry_values` in files.
 pub const RETRY_VALUES_FIELD: &str = "greedy_retry_values";
 
-/// `greedy_retry_values` as a file a program wrote gives it (a model file, a run state, a
-/// results folder's experiment), taken out of its parameters unparsed: this build always
-/// writes it, and the builds before it left it out when 0 (their default), so a file without
-/// it ran with 0. A configuration a person writes is read as written, with the default (1)
-/// where it is left out.
-///
-/// # Errors
-/// A value that is not a whole number from 0 to 16, said with the field's name.
-fn written_retry_values(taken: Option<Scalar>) -> Result<usize, String> {
-    taken.map_or(Ok(0), |v| v.whole(RETRY_VALUES_FIELD, MAX_RETRY_VALUES))
-}
-
-/// The name of `FunnelParams::fail_timeouts` in files.
-pub const FAIL_TIMEOUTS_FIELD: &str = "fail_timeouts";
-
 /// The fields of [`FunnelParams`] whose absence from a file a program wrote means the value
-/// of the builds before them, not today's default: [`RETRY_VALUES_FIELD`] and
-/// [`FAIL_TIMEOUTS_FIELD`]. Readers of such files take them out unparsed
-/// ([`crate::migrate::take_fields`]) and give them to [`set_written_fields`].
-pub const WRITTEN_FIELDS: [&str; 2] = [RETRY_VALUES_FIELD, FAIL_TIMEOUTS_FIELD];
+/// of the builds before them, not today's default: [`RETRY_VALUES_FIELD`]. Readers of such
+/// files take them out unparsed ([`crate::migrate::take_fields`]) and give them to
+/// [`set_written_fields`].
+pub const WRITTEN_FIELDS: [Key; 1] = [Key::scalar(RETRY_VALUES_FIELD)];
 
 /// Sets the fields of [`WRITTEN_FIELDS`] in `params` from those taken out of a file a program
 /// wrote (other names in `taken` are left alone): `greedy_retry_values` 0 where the file
-/// leaves it out (the builds before this one left it out when 0), `fail_timeouts` false
-/// where the file leaves it out (the builds before it had no such option). This build always
-/// writes both.
+/// leaves it out (the builds before this one left it out when 0). This build always writes
+/// it.
 ///
 /// # Errors
-/// A value of the wrong kind or range, said with the field's name.
-pub fn set_written_fields(
-    params: &mut FunnelParams,
-    taken: &[(&'static str, Scalar)],
-) -> Result<(), String> {
-    let find = |field: &str| taken.iter().find(|(k, _)| *k == field).map(|(_, v)| *v);
-    params.greedy_retry_values = written_retry_values(find(RETRY_VALUES_FIELD))?;
-    params.fail_timeouts = match find(FAIL_TIMEOUTS_FIELD) {
-        Some(v) => v.boolean(FAIL_TIMEOUTS_FIELD)?,
-        None => false,
+/// A value that is not a whole number from 0 to 16, said with the field's name.
+pub fn set_written_fields(params: &mut FunnelParams, taken: &Taken) -> Result<(), String> {
+    let found = taken.iter().find(|(k, _)| *k == RETRY_VALUES_FIELD);
+    params.greedy_retry_values = match found {
+        Some((_, v)) => v.whole(RETRY_VALUES_FIELD, MAX_RETRY_VALUES)?,
+        None => 0,
     };
     Ok(())
-}
-
-fn is_bootstrap(t: &GreedyTimeouts) -> bool {
-    *t == GreedyTimeouts::Bootstrap
-}
-
-fn is_no_cap(c: &GreedyCap) -> bool {
-    *c == GreedyCap::None
-}
-
-fn is_zero(v: &f64) -> bool {
-    *v == 0.0
 }
 
 impl Default for FunnelParams {
@@ -310,21 +256,14 @@ impl Default for FunnelParams {
             tolerance: 1e-6,
             max_sweeps: 10_000,
             q_update: QUpdate::TargetAverage,
-            bootstrap_timeouts: true,
             gate: SkillGate::Region,
             novelty: true,
             novelty_quantile: 0.999,
             novelty_var_pose: 1.0,
             novelty_var_mode: 0.01,
-            weight_floor: 1e-9,
             temperature: 1.0,
             greedy_prior_count: 1.0,
-            greedy_prior: GreedyPrior::GreedyReturns,
-            greedy_cap: GreedyCap::None,
-            greedy_spread_penalty: 0.0,
-            greedy_timeouts: GreedyTimeouts::Bootstrap,
             greedy_retry_values: 1,
-            fail_timeouts: false,
         }
     }
 }
@@ -373,8 +312,6 @@ builder_setters! { FunnelParams {
     max_sweeps: usize,
     /// Sets `q_update`.
     q_update: QUpdate,
-    /// Sets `bootstrap_timeouts`.
-    bootstrap_timeouts: bool,
     /// Sets `gate`.
     gate: SkillGate,
     /// Sets `novelty`.
@@ -385,24 +322,12 @@ builder_setters! { FunnelParams {
     novelty_var_pose: f64,
     /// Sets `novelty_var_mode`.
     novelty_var_mode: f64,
-    /// Sets `weight_floor`.
-    weight_floor: f64,
     /// Sets `temperature`.
     temperature: f64,
     /// Sets `greedy_prior_count`.
     greedy_prior_count: f64,
-    /// Sets `greedy_prior`.
-    greedy_prior: GreedyPrior,
-    /// Sets `greedy_cap`.
-    greedy_cap: GreedyCap,
-    /// Sets `greedy_spread_penalty`.
-    greedy_spread_penalty: f64,
-    /// Sets `greedy_timeouts`.
-    greedy_timeouts: GreedyTimeouts,
     /// Sets `greedy_retry_values`.
     greedy_retry_values: usize,
-    /// Sets `fail_timeouts`.
-    fail_timeouts: bool,
 }}
 
 fn invalid(
@@ -463,21 +388,7 @@ impl FunnelParams {
         open_unit("novelty_quantile", self.novelty_quantile)?;
         positive("novelty_var_pose", self.novelty_var_pose)?;
         positive("novelty_var_mode", self.novelty_var_mode)?;
-        if !(self.weight_floor >= 0.0 && self.weight_floor < 1e-2) {
-            return Err(invalid(
-                "weight_floor",
-                self.weight_floor,
-                "must lie in [0, 0.01)",
-            ));
-        }
         positive("temperature", self.temperature)?;
-        if self.fail_timeouts && !self.bootstrap_timeouts {
-            return Err(invalid(
-                "fail_timeouts",
-                true,
-                "needs bootstrap_timeouts true (false ends a timeout at 0, not at the floor)",
-            ));
-        }
         if !(self.greedy_prior_count.is_finite() && self.greedy_prior_count >= 0.0) {
             return Err(invalid(
                 "greedy_prior_count",
@@ -485,45 +396,18 @@ impl FunnelParams {
                 "must be finite and >= 0",
             ));
         }
-        self.check_return_options()?;
-        Ok(FunnelConfig(self))
-    }
-
-    /// `greedy_spread_penalty` and `greedy_timeouts`, which only the rules from realised
-    /// returns take, and `greedy_retry_values`.
-    fn check_return_options(&self) -> Result<(), FunnelError> {
-        let kappa = self.greedy_spread_penalty;
-        if !(kappa.is_finite() && kappa >= 0.0) {
-            return Err(invalid(
-                "greedy_spread_penalty",
-                kappa,
-                "must be finite and >= 0",
-            ));
-        }
-        let from_returns = self.greedy_prior.from_returns();
-        const RULES: &str = "applies only with greedy_prior Returns, GreedyReturns or RepeatsFail";
-        if kappa > 0.0 && !from_returns {
-            return Err(invalid("greedy_spread_penalty", kappa, RULES));
-        }
-        if self.greedy_timeouts == GreedyTimeouts::Fail && !from_returns {
-            return Err(invalid("greedy_timeouts", "Fail", RULES));
-        }
         let n = self.greedy_retry_values;
         if n > MAX_RETRY_VALUES {
             return Err(invalid("greedy_retry_values", n, "must be at most 16"));
         }
-        Ok(())
+        Ok(FunnelConfig(self))
     }
 
-    /// The retry values the fit and the greedy policy use: `greedy_retry_values` under
-    /// `Returns` or `GreedyReturns` with a `greedy_prior_count` above 0 and no spread
-    /// penalty, and 0 (a retry valued like a first try) under every other rule.
+    /// The retry values the fit and the greedy policy use: `greedy_retry_values`, or 0 (a
+    /// retry valued like a first try) with `greedy_prior_count` 0, which fits no greedy
+    /// values at all.
     pub fn retry_levels(&self) -> usize {
-        let rule_takes_it = matches!(
-            self.greedy_prior,
-            GreedyPrior::Returns | GreedyPrior::GreedyReturns
-        );
-        if rule_takes_it && self.greedy_prior_count > 0.0 && self.greedy_spread_penalty == 0.0 {
+        if self.greedy_prior_count > 0.0 {
             self.greedy_retry_values
         } else {
             0

@@ -1,30 +1,19 @@
 //! The fitted model on the synthetic chain is bit-for-bit what it has always been.
 //!
-//! Each case fits a model and hashes (FNV-1a, 64 bits) everything it holds: the model's RON
-//! text (every region's mean and covariance, every funnel's reward, `q` and `q_greedy`,
-//! printed in round-trip precision), the fit report, and Algorithm 1's regions (mean,
-//! covariance, log-determinant and member list of each). The expected digests were computed
-//! with the code of commit 49f531a, before the clustering, the log-density and the value
-//! iteration were made faster, recomputed once the parameters gained `greedy_prior` (which
-//! the RON text holds; with that line removed the new digests equal the old ones), and again
-//! once the model file became version 2 without `successor_threshold` and `p_gen` (with the
-//! version and those two lines put back, the new digests equal the previous ones, the 100k
-//! case included), and again once every model file writes `greedy_retry_values` (with the
-//! line `greedy_retry_values: 0,` taken out of the text, the new digests equal the previous
-//! ones, the 10k and 100k cases included), and again once every model file writes
-//! `fail_timeouts` (with that line taken out of the text, the new digests equal the previous
-//! ones, all three sizes, also with `fail_timeouts: true`: the synthetic chain has no
-//! timeouts); the project's committed experiment results depend on these models
-//! staying the same. The cases fit with `greedy_prior: Chain`, the rule of those digests, no
-//! retry values (which `Chain` does not use) and `fail_timeouts: false`; the rules from
-//! realised returns have cases of their own, with retry values off as their digests were
-//! computed and with the default's one retry value.
+//! Each case fits a model and hashes (FNV-1a, 64 bits) everything it learned: the model's RON
+//! text without its parameters (every region's mean and covariance, every funnel's reward,
+//! `q`, `q_greedy` and `q_retries`, printed in round-trip precision), the mean values' fit
+//! report, and Algorithm 1's regions (mean, covariance, log-determinant and member list of
+//! each). The parameters are left out so that a parameter that is added or retired does not
+//! move a digest by its line alone; what the model learned is what the committed experiment
+//! results depend on. The expected digests were computed with this file's cases at commit
+//! 689973c (the last with the retired options; the cases are written so that they compile
+//! there and here), and every one is unchanged by their retirement, the 10k and 100k cases
+//! included.
 
 use funnel_core::algorithm1::algorithm1;
 use funnel_core::synthetic::ChainSpec;
-use funnel_core::{
-    FunnelModel, FunnelParams, GreedyPrior, QUpdate, SkillGate, validate_experiences,
-};
+use funnel_core::{FunnelModel, FunnelParams, QUpdate, SkillGate, validate_experiences};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -50,8 +39,10 @@ fn digest(spec: ChainSpec, n: usize, params: FunnelParams) -> u64 {
     };
     let layout = validate_experiences(&data, None).unwrap();
     let a1 = algorithm1(&data, layout, &cfg).unwrap();
-    fnv1a(&mut h, model.to_ron().unwrap().as_bytes());
-    fnv1a(&mut h, format!("{report:?}").as_bytes());
+    fnv1a(&mut h, without_params(&model.to_ron().unwrap()).as_bytes());
+    let learned = (report.clusters, report.regions, report.novel_regions);
+    let sizes = (report.funnels, report.weights, report.q_fit);
+    fnv1a(&mut h, format!("{learned:?}{sizes:?}").as_bytes());
     for (g, members) in &a1.regions {
         let (mean, cov, log_det) = (g.mean(), g.cov(), g.log_det());
         fnv1a(
@@ -64,6 +55,15 @@ fn digest(spec: ChainSpec, n: usize, params: FunnelParams) -> u64 {
         format!("{:?}{:?}", a1.funnels, a1.report).as_bytes(),
     );
     h
+}
+
+/// A model file's text without its `params: FunnelParams(...)` block.
+fn without_params(text: &str) -> String {
+    let start = text
+        .find("    params: FunnelParams(")
+        .expect("a params block");
+    let end = start + text[start..].find("\n    ),\n").expect("its end") + "\n    ),\n".len();
+    format!("{}{}", &text[..start], &text[end..])
 }
 
 /// The configurations: (name, task, parameters). Besides the paper's parameters with and
@@ -87,16 +87,18 @@ fn cases() -> Vec<(&'static str, ChainSpec, FunnelParams)> {
         error_rate: 0.1,
         noise: 1.5,
     };
-    let p = || {
-        FunnelParams::default()
-            .greedy_prior(GreedyPrior::Chain)
-            .greedy_retry_values(0)
-            .fail_timeouts(false)
-    };
-    let gradient = p().q_update(QUpdate::BatchGradient);
+    // Without retry values, then the default's one, on the paper's parameters and on each
+    // variation of them.
+    let p = || FunnelParams::default().greedy_retry_values(0);
     vec![
         ("paper", chain, p()),
+        ("default", chain, FunnelParams::default()),
         ("no modes", chain, p().use_contact_modes(false)),
+        (
+            "default, no modes",
+            chain,
+            FunnelParams::default().use_contact_modes(false),
+        ),
         ("eps 0.7", chain, p().eps_s(0.7)),
         (
             "eps 2.5, min_samples 1",
@@ -107,15 +109,9 @@ fn cases() -> Vec<(&'static str, ChainSpec, FunnelParams)> {
         ("eps 4, min_samples 5", chain, p().eps_s(4.0).min_samples(5)),
         ("flat", flat, p()),
         ("wide", wide, p()),
+        ("flat, default", flat, FunnelParams::default()),
         ("flat, w 3", flat, p().mode_distance_weight(3.0).eps_s(1.5)),
         ("wide, w 0", wide, p().mode_distance_weight(0.0).eps_s(1.5)),
-        ("batch average", chain, p().q_update(QUpdate::BatchAverage)),
-        (
-            "batch gradient",
-            chain,
-            gradient.clone().alpha(0.002).max_sweeps(500),
-        ),
-        ("diverging", chain, gradient),
         (
             "per sample",
             chain,
@@ -128,7 +124,11 @@ fn cases() -> Vec<(&'static str, ChainSpec, FunnelParams)> {
             chain,
             p().greedy_prior_count(5.0).gamma(0.8),
         ),
-        ("no weight floor", chain, p().weight_floor(0.0)),
+        (
+            "retry values 3, gamma 0.8",
+            chain,
+            p().greedy_retry_values(3).gamma(0.8),
+        ),
         ("no novelty", chain, p().novelty(false)),
     ]
 }
@@ -153,68 +153,27 @@ fn check_all(n: usize, want: &[u64]) {
 
 #[test]
 fn every_case_at_800_experiences() {
-    check_all(
-        800,
-        &[
-            0x5e29_29e7_7e2b_86bc,
-            0x556a_17d6_60f7_54ce,
-            0x10d6_686a_873b_e959,
-            0x26bc_fe5c_5cc0_d869,
-            0xe753_0707_dfe3_6d38,
-            0x23e0_f2a6_0433_019b,
-            0x790f_aafc_b4e9_63dd,
-            0x046f_c58d_d030_7b59,
-            0xb7ec_0fa5_95b7_3e0d,
-            0xe9f3_4462_38f6_a75f,
-            0x9668_a0c6_4273_1f15,
-            0x2952_19d8_c361_62db,
-            0xb7f3_0f9c_ffa7_02a2,
-            0x80b4_f3f5_b58a_8d09,
-            0x102c_e240_6ca5_ef3d,
-            0x144d_a2c1_ec14_c854,
-            0x4db5_0dea_b435_646d,
-            0x7960_3f01_3bc4_432b,
-            0x6175_2a6b_cee0_312d,
-        ],
-    );
+    check_all(800, &DIGESTS_800);
 }
 
-/// The greedy rules from realised returns, `Returns`, the default `GreedyReturns` and
-/// `RepeatsFail`, on the paper's parameters, without retry values and (the first two) with
-/// the default's one; they change only the greedy values (`q_greedy`, `q_retries`), so their
-/// regions and `q` are those of the case "paper".
+/// The greedy values never change the regions or the mean values `q`: every greedy setting
+/// has the regions and `q` of the paper's greedy policy on `q` (count 0).
 #[test]
-fn the_returns_greedy_rules_at_800_experiences() {
-    let off = || {
-        FunnelParams::default()
-            .greedy_retry_values(0)
-            .fail_timeouts(false)
-    };
-    let rule = |r: GreedyPrior| off().greedy_prior(r);
-    let got = digest(ChainSpec::default(), 800, rule(GreedyPrior::Returns));
-    assert_eq!(got, 0x61ec_3c5f_e24a_256c, "{got:#018x}");
-    let got = digest(ChainSpec::default(), 800, off());
-    assert_eq!(got, 0x7b7f_2aa2_e1f3_7f74, "{got:#018x}");
-    let got = digest(ChainSpec::default(), 800, rule(GreedyPrior::RepeatsFail));
-    assert_eq!(got, 0x2299_7af2_fc40_0c89, "{got:#018x}");
-    let returns_1 = rule(GreedyPrior::Returns).greedy_retry_values(1);
-    let got = digest(ChainSpec::default(), 800, returns_1);
-    assert_eq!(got, 0x66b5_faae_7dc2_9c72, "{got:#018x}");
-    let got = digest(ChainSpec::default(), 800, FunnelParams::default());
-    assert_eq!(got, 0xf339_aaa6_6efd_1ada, "{got:#018x}");
+fn greedy_values_leave_the_mean_values_alone() {
     let data = ChainSpec::default().experiences(800, &mut ChaCha8Rng::seed_from_u64(800));
     let fit = |p: FunnelParams| FunnelModel::fit(&data, &p.check().unwrap()).unwrap().0;
-    let chain = fit(rule(GreedyPrior::Chain));
-    let returns = [GreedyPrior::Returns, GreedyPrior::RepeatsFail];
-    for model in returns
-        .map(|r| fit(rule(r)))
-        .into_iter()
-        .chain([fit(FunnelParams::default())])
-    {
-        for (a, b) in model.funnels().iter().zip(chain.funnels()) {
+    let plain = fit(FunnelParams::default().greedy_prior_count(0.0));
+    let settings = [
+        FunnelParams::default(),
+        FunnelParams::default().greedy_retry_values(0),
+        FunnelParams::default().greedy_prior_count(5.0),
+    ];
+    for model in settings.map(fit) {
+        for (a, b) in model.funnels().iter().zip(plain.funnels()) {
             assert_eq!((a.skill, a.q), (b.skill, b.q));
+            assert!(a.q_greedy.is_some() && b.q_greedy.is_none());
         }
-        assert_eq!(model.regions().len(), chain.regions().len());
+        assert_eq!(model.regions(), plain.regions());
     }
 }
 
@@ -223,34 +182,51 @@ fn the_returns_greedy_rules_at_800_experiences() {
 #[test]
 #[ignore]
 fn every_case_at_10k_experiences_and_100k() {
-    check_all(
-        10_000,
-        &[
-            0x0c9f_6e16_e3b6_6c2d,
-            0x8efd_89f2_b838_4687,
-            0x1e0c_627b_b377_8988,
-            0x1959_7748_4462_04e2,
-            0x7117_835f_4eb7_28d9,
-            0x7147_c167_8e5b_3f9c,
-            0x9164_0a3e_22c8_ac2b,
-            0x01e5_a0c6_c036_2e8f,
-            0xace9_fdbc_1517_847f,
-            0x092e_bbac_b0f9_e5b2,
-            0xb8ab_c874_9266_967c,
-            0xd97e_f2d6_d95d_eb64,
-            0xdb42_6b89_c0a0_9fc8,
-            0x37c9_cfb6_01cf_e319,
-            0xa745_249f_327f_188c,
-            0xf375_b141_3319_d891,
-            0x7e98_8f6c_ab85_201e,
-            0x5aa5_6cab_e8b9_0f2c,
-            0x89a5_926f_31c1_50e4,
-        ],
-    );
-    let p = FunnelParams::default()
-        .greedy_prior(GreedyPrior::Chain)
-        .greedy_retry_values(0)
-        .fail_timeouts(false);
-    let got = digest(ChainSpec::default(), 100_000, p);
-    assert_eq!(got, 0xfbbd_1b85_eea6_17ef, "100k: {got:#018x}");
+    check_all(10_000, &DIGESTS_10K);
+    let got = digest(ChainSpec::default(), 100_000, FunnelParams::default());
+    assert_eq!(got, DIGEST_100K, "100k: {got:#018x}");
 }
+
+const DIGESTS_800: [u64; 19] = [
+    0x9669_1458_27cc_e086,
+    0xdf41_1d50_e50c_42c5,
+    0x21c2_d014_8864_2f11,
+    0x19ee_3535_592a_cde8,
+    0x8f9e_39f0_9236_5318,
+    0xb62f_05ab_4d3b_e5bc,
+    0x65c4_0908_45b1_e3b6,
+    0xfe5d_d23d_8fd2_5bf7,
+    0x2f6c_d38d_0b4b_ac33,
+    0xa0d2_a541_61f7_8777,
+    0xb1bf_9a77_f7c7_f33b,
+    0x118a_b23a_ad3b_7d17,
+    0x542e_2f34_5da1_1eca,
+    0xd59c_9ff8_2f6e_23ed,
+    0xc383_5fec_4790_8987,
+    0x19ad_7f0f_021c_c3f7,
+    0x0f6d_788a_8258_a6d5,
+    0x56a7_3016_f917_bb4b,
+    0x1ba1_bec7_f560_4e42,
+];
+const DIGESTS_10K: [u64; 19] = [
+    0xece9_7156_b275_bdb1,
+    0x312d_95d9_5952_e43d,
+    0x9af4_11b3_f5ad_d11e,
+    0xadbc_c1db_06f4_d6ef,
+    0x4404_3deb_412c_0a77,
+    0x00b9_3ef9_e640_68d2,
+    0x0293_bffb_240f_1f62,
+    0xb0f1_7c0f_7c08_80e8,
+    0xc9ee_e82a_ccad_4a26,
+    0x4662_8afa_2ac7_d298,
+    0x35a5_640a_2f4b_c3af,
+    0x637f_598a_8169_3382,
+    0x901b_5cb1_b483_b80d,
+    0x0a45_b4c6_57f6_f286,
+    0x6d3d_7461_76fb_3618,
+    0xa29f_f164_a220_90d2,
+    0x2281_e1d8_c99e_1bcc,
+    0x73a8_39e1_daed_de0c,
+    0xece9_7156_b275_bdb1,
+];
+const DIGEST_100K: u64 = 0x7634_309c_27a2_8055;

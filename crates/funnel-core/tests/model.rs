@@ -2,8 +2,8 @@
 //! with two error modes, serialisation, and bad input.
 
 use funnel_core::{
-    AugmentedState, Experience, FunnelError, FunnelModel, FunnelParams, GreedyCap, GreedyPrior,
-    GreedyTimeouts, QUpdate, QueryScratch, RegionOrigin, SkillGate, SkillId, Terminal,
+    AugmentedState, Experience, FunnelError, FunnelModel, FunnelParams, QUpdate, QueryScratch,
+    RegionOrigin, SkillGate, SkillId, Terminal,
 };
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -64,20 +64,11 @@ fn chain() -> Vec<Experience> {
 #[test]
 fn q_fitting_reaches_the_hand_computed_fixed_point_of_a_chain() {
     // q(B, a1) = -2 (terminal); q(A, a0) = -1 + 0.95 * -2 = -2.9.
-    for rule in [
-        QUpdate::BatchAverage,
-        QUpdate::BatchGradient,
-        QUpdate::PerSample,
-    ] {
+    for rule in [QUpdate::TargetAverage, QUpdate::PerSample] {
         for gate in [SkillGate::Region, SkillGate::Literal] {
             let cfg = FunnelParams::default()
                 .q_update(rule)
                 .gate(gate)
-                .alpha(if rule == QUpdate::BatchGradient {
-                    0.05
-                } else {
-                    0.5
-                })
                 .tolerance(1e-12)
                 .check()
                 .unwrap();
@@ -104,64 +95,23 @@ fn q_fitting_reaches_the_hand_computed_fixed_point_of_a_chain() {
     }
 }
 
+/// A timeout is not a state of the MDP: the experience cut off by it bootstraps, so its
+/// funnel's value is not that of a goal (docs/DECISIONS.md, section 5).
 #[test]
-fn timeouts_bootstrap_only_when_asked() {
+fn timeouts_bootstrap() {
     // The last experience from B times out instead of reaching the goal.
     let mut v = chain();
     let last = v.len() - 1;
     v[last].terminal = Some(Terminal::Timeout);
-    for (boot, expect_changed) in [(false, false), (true, true)] {
-        let cfg = FunnelParams::default()
-            .fail_timeouts(false)
-            .bootstrap_timeouts(boot)
-            .tolerance(1e-12)
-            .check()
-            .unwrap();
-        let (model, _) = FunnelModel::fit(&v, &cfg).unwrap();
-        let mut s = QueryScratch::default();
-        let qb = model
-            .q_value(&st([10.0, 0.0], FREE), SkillId(1), &mut s)
-            .unwrap()
-            .unwrap();
-        // Without bootstrap every experience of (B, a1) has target -2.
-        assert_eq!(
-            (qb + 2.0).abs() > 1e-6,
-            expect_changed,
-            "bootstrap {boot}: {qb}"
-        );
-    }
-}
-
-#[test]
-fn fail_timeouts_end_a_timed_out_experience_at_the_floor_in_the_mean_values() {
-    // The last experience from B times out. Floor v = -2 / (1 - 0.95) = -40, so its target is
-    // -2 + 0.95 * -40 = -40 and the other 11 of (B, a1) keep -2: q_B = (11 * -2 - 40) / 12 =
-    // -31 / 6, q_A = -1 + 0.95 q_B. Bootstrapped (the default), q_B stays near -2.
-    let mut v = chain();
-    let last = v.len() - 1;
-    v[last].terminal = Some(Terminal::Timeout);
-    let q_at = |params: FunnelParams| {
-        let cfg = params.tolerance(1e-12).check().unwrap();
-        let (model, _) = FunnelModel::fit(&v, &cfg).unwrap();
-        let mut s = QueryScratch::default();
-        let mut q = |p: [f64; 2], k: u32| {
-            let q = model.q_value(&st(p, FREE), SkillId(k), &mut s);
-            q.unwrap().unwrap()
-        };
-        (q([0.0, 0.0], 0), q([10.0, 0.0], 1))
-    };
-    let (qa, qb) = q_at(FunnelParams::default().fail_timeouts(true));
-    assert!((qb + 31.0 / 6.0).abs() < 1e-8, "q_B = {qb}");
-    assert!((qa - (-1.0 - 0.95 * 31.0 / 6.0)).abs() < 1e-8, "q_A = {qa}");
-    let (_, qb_boot) = q_at(FunnelParams::default().fail_timeouts(false));
-    assert!(qb_boot > -3.0, "bootstrapped q_B = {qb_boot}");
-    let both = FunnelParams::default()
-        .fail_timeouts(true)
-        .bootstrap_timeouts(false);
-    match both.check() {
-        Err(FunnelError::InvalidParam { field, .. }) => assert_eq!(field, "fail_timeouts"),
-        other => panic!("fail_timeouts without bootstrap_timeouts: {other:?}"),
-    }
+    let cfg = FunnelParams::default().tolerance(1e-12).check().unwrap();
+    let (model, _) = FunnelModel::fit(&v, &cfg).unwrap();
+    let mut s = QueryScratch::default();
+    let qb = model
+        .q_value(&st([10.0, 0.0], FREE), SkillId(1), &mut s)
+        .unwrap()
+        .unwrap();
+    // Without bootstrap every experience of (B, a1) would have target -2.
+    assert!((qb + 2.0).abs() > 1e-6, "{qb}");
 }
 
 /// Start S --a0--> B (60%), E1 (25%: same pose as B, blocked contact) or E2 (15%: overshoot,
@@ -399,25 +349,97 @@ fn fitting_is_deterministic_and_ron_round_trips() {
 }
 
 /// A version 1 file (written before `successor_threshold` and `p_gen` left the parameters)
-/// reads as the same model as its version 2 form, and is written back as version 2.
+/// reads as the same model as its version 2 form, and is written back as version 2 without
+/// the retired fields it holds at the values the learner now always uses. (The fixture was
+/// written with `greedy_prior: Chain`, retired since; it says `GreedyReturns` here, and
+/// [`retired_fields_in_a_model_file_are_refused_unless_at_the_kept_value`] checks the
+/// refusal of `Chain`.)
 #[test]
 fn version_1_model_files_are_read() {
     let v1 = include_str!("data/model-v1.ron");
     let old = FunnelModel::from_ron(v1).unwrap();
+    let retired = [
+        "successor_threshold: 0.1",
+        "p_gen: 0.1",
+        "bootstrap_timeouts: true",
+        "weight_floor: 1e-9",
+        "greedy_prior: GreedyReturns",
+    ];
     let v2: String = v1
         .replacen("format_version: 1", "format_version: 2", 1)
         .lines()
-        .filter(|l| !l.contains("successor_threshold: 0.1") && !l.contains("p_gen: 0.1"))
+        .filter(|l| !retired.iter().any(|r| l.contains(r)))
         .map(|l| format!("{l}\n"))
         .collect();
     assert_eq!(old, FunnelModel::from_ron(&v2).unwrap());
-    assert_eq!(old.config().greedy_prior, GreedyPrior::Chain);
     assert_eq!(old.config().greedy_retry_values, 0);
-    assert!(!old.config().fail_timeouts);
     let written = old.to_ron().unwrap();
-    let lines = "        greedy_retry_values: 0,\n        fail_timeouts: false,\n";
-    assert!(written.contains(lines), "{written}");
-    assert_eq!(written.replacen(lines, "", 1).trim_end(), v2.trim_end());
+    let line = "        greedy_retry_values: 0,\n";
+    assert!(written.contains(line), "{written}");
+    assert_eq!(written.replacen(line, "", 1).trim_end(), v2.trim_end());
+}
+
+/// A model file may hold a retired field at the value the learner now always uses; any other
+/// value is refused with a message naming the field, its value and the last commit that ran
+/// it, and so is a retired variant of `q_update`.
+#[test]
+fn retired_fields_in_a_model_file_are_refused_unless_at_the_kept_value() {
+    let v1 = include_str!("data/model-v1.ron");
+    let kept = FunnelModel::from_ron(v1).unwrap();
+    let cases = [
+        (
+            "greedy_prior: GreedyReturns,",
+            "greedy_prior: Chain,",
+            "`greedy_prior: Chain`",
+        ),
+        (
+            "bootstrap_timeouts: true,",
+            "bootstrap_timeouts: false,",
+            "`bootstrap_timeouts: false`",
+        ),
+        (
+            "weight_floor: 1e-9,",
+            "weight_floor: 0.0,",
+            "`weight_floor: 0`",
+        ),
+        (
+            "q_update: TargetAverage,",
+            "q_update: BatchAverage,",
+            "`q_update: BatchAverage`",
+        ),
+    ];
+    for (line, retired, want) in cases {
+        refused_with_line(v1, (line, retired), want);
+        refused_with_line(
+            v1,
+            (line, retired),
+            "commit 689973c is the last that runs it",
+        );
+    }
+    let added = [
+        "greedy_cap: None,",
+        "greedy_spread_penalty: 0.0,",
+        "greedy_timeouts: Bootstrap,",
+        "fail_timeouts: false,",
+    ];
+    for line in added {
+        let text = v1.replacen("gate: Region,", &format!("gate: Region, {line}"), 1);
+        assert_eq!(FunnelModel::from_ron(&text).unwrap(), kept, "{line}");
+    }
+    let refused = [
+        (
+            "greedy_cap: RealisedReturns,",
+            "`greedy_cap: RealisedReturns`",
+        ),
+        ("greedy_spread_penalty: 1.0,", "`greedy_spread_penalty: 1`"),
+        ("greedy_timeouts: Fail,", "`greedy_timeouts: Fail`"),
+        ("fail_timeouts: true,", "`fail_timeouts: true`"),
+        ("greedy_cap: Sometimes,", "variant named `Sometimes`"),
+    ];
+    for (line, want) in refused {
+        let with = format!("gate: Region, {line}");
+        refused_with_line(v1, ("gate: Region,", with.as_str()), want);
+    }
 }
 
 /// Model files always say their retry values; those of earlier builds left them out when 0
@@ -449,27 +471,6 @@ fn refused_with_line(text: &str, line: (&str, &str), want: &str) {
         }
         other => panic!("{other:?}"),
     }
-}
-
-#[test]
-fn a_model_file_without_fail_timeouts_was_written_with_them_off() {
-    let fit = |p: FunnelParams| FunnelModel::fit(&chain(), &p.check().unwrap()).unwrap().0;
-    let m = fit(FunnelParams::default().fail_timeouts(true));
-    let text = m.to_ron().unwrap();
-    assert_eq!(FunnelModel::from_ron(&text).unwrap(), m);
-    let line = "fail_timeouts: true,";
-    assert!(text.contains(line), "{text}");
-    let old = FunnelModel::from_ron(&text.replacen(line, "", 1)).unwrap();
-    assert!(!old.config().fail_timeouts);
-    let off = fit(FunnelParams::default().fail_timeouts(false));
-    let off_text = off.to_ron().unwrap();
-    assert!(off_text.contains("fail_timeouts: false,"), "{off_text}");
-    assert_eq!(FunnelModel::from_ron(&off_text).unwrap(), off);
-    refused_with_line(
-        &text,
-        (line, "fail_timeouts: 0,"),
-        "`fail_timeouts`: 0 is not",
-    );
 }
 
 #[test]
@@ -740,60 +741,6 @@ fn greedy_values_do_not_follow_a_few_lucky_samples() {
     assert_eq!(stripped.greedy(&z, &mut scratch).unwrap(), Some(SkillId(1)));
 }
 
-/// A (0,0): skill 0 (20 samples, -1) to B (10,0), where skill 2 (3 samples, -1) reaches
-/// the goal; or skill 1 (20 samples, -3.5) straight to the goal.
-fn thin_successor() -> Vec<Experience> {
-    let goal = |k| st(near([20.0, 0.0], k), FREE);
-    let mut v = Vec::new();
-    for k in 0..20 {
-        let (a, b) = (
-            st(near([0.0, 0.0], k), FREE),
-            st(near([10.0, 0.0], k), FREE),
-        );
-        v.push(exp(a.clone(), 0, -1.0, b, None));
-        v.push(exp(a, 1, -3.5, goal(k), Some(Terminal::Goal)));
-    }
-    for k in 0..3 {
-        let b = st(near([10.0, 0.0], k), FREE);
-        v.push(exp(b, 2, -1.0, goal(k), Some(Terminal::Goal)));
-    }
-    v
-}
-
-#[test]
-fn the_once_prior_does_not_charge_a_skill_for_its_successors_few_samples() {
-    let z = st([0.0, 0.0], FREE);
-    let pick = |rule: GreedyPrior| {
-        let cfg = FunnelParams::default().greedy_prior(rule).check().unwrap();
-        let (m, _) = FunnelModel::fit(&thin_successor(), &cfg).unwrap();
-        m.greedy(&z, &mut QueryScratch::default()).unwrap()
-    };
-    // Floor -3.5 / 0.05 = -70. Chain: q(B, 2) = (3 * -1 - 70) / 4 = -18.25, so
-    // q(A, 0) = (20 * (-1 + 0.95 * -18.25) - 70) / 21 = -20.8 < q(A, 1) = -6.67.
-    assert_eq!(pick(GreedyPrior::Chain), Some(SkillId(1)));
-    // Once: q(A, 0) = (20 * -1.95 - 70) / 21 = -5.19 > -6.67.
-    assert_eq!(pick(GreedyPrior::Once), Some(SkillId(0)));
-    // Refitting a model's greedy values gives the model fitted with them.
-    let fit = |rule: GreedyPrior| {
-        let cfg = FunnelParams::default().greedy_prior(rule).check().unwrap();
-        FunnelModel::fit(&thin_successor(), &cfg).unwrap().0
-    };
-    let log = thin_successor();
-    let refit = fit(GreedyPrior::Chain)
-        .with_greedy_prior(1.0, GreedyPrior::Once, &log)
-        .unwrap();
-    let once = fit(GreedyPrior::Once);
-    for (a, b) in refit.funnels().iter().zip(once.funnels()) {
-        let (qa, qb) = (a.q_greedy.unwrap(), b.q_greedy.unwrap());
-        assert!((qa - qb).abs() < 1e-4, "{qa} vs {qb}");
-    }
-    // A log shorter than what the model has seen is refused.
-    let err = once
-        .with_greedy_prior(1.0, GreedyPrior::Chain, &log[..3])
-        .unwrap_err();
-    assert!(err.to_string().contains("has seen 43 experiences"), "{err}");
-}
-
 /// Two ways from A (0, 0) to B (10, 0), where skill 1 ends at the goal half of the time. The
 /// robot cannot tell the two arrivals apart, but they differ: by skill 0 (r -1) skill 1 then
 /// always reaches the goal; by the cheaper skill 2 (r -0.5) it always ends in C (0, 20), where
@@ -823,49 +770,13 @@ fn aliased_successor() -> Vec<Experience> {
     v
 }
 
-/// Under `Chain`, the fitted values rank the cheaper way into the aliased successor first
-/// (both share its value); bounded by the returns they realised, the greedy policy takes the
-/// way that works, as it does under `Returns`. Refitting a model's greedy values with the cap
-/// gives the model fitted with it.
+/// The greedy values value each way by what followed it: the cheaper way into the aliased
+/// successor, which then always fails, is not taken, though it shares the successor's
+/// value in the mean values.
 #[test]
-fn realised_returns_bound_a_skill_whose_successor_only_looks_good() {
-    let z = st([0.0, 0.0], FREE);
-    let fit = |cap: GreedyCap| {
-        let cfg = FunnelParams::default()
-            .greedy_prior(GreedyPrior::Chain)
-            .greedy_cap(cap)
-            .check()
-            .unwrap();
-        FunnelModel::fit(&aliased_successor(), &cfg).unwrap().0
-    };
-    let pick = |m: &FunnelModel| m.greedy(&z, &mut QueryScratch::default()).unwrap();
-    assert_eq!(pick(&fit(GreedyCap::None)), Some(SkillId(2)));
-    let capped = fit(GreedyCap::RealisedReturns);
-    assert_eq!(pick(&capped), Some(SkillId(0)));
-    // The default rule values each way by what followed it, without a cap.
-    let cfg = FunnelParams::default().check().unwrap();
-    let returns = FunnelModel::fit(&aliased_successor(), &cfg).unwrap().0;
-    assert_eq!(pick(&returns), Some(SkillId(0)));
-    // The mean values are the same either way: only the greedy ones are bounded.
-    for (a, b) in capped.funnels().iter().zip(fit(GreedyCap::None).funnels()) {
-        assert_eq!(a.q, b.q);
-        assert!(a.q_greedy.unwrap() <= b.q_greedy.unwrap() + 1e-9);
-    }
-    let refit = fit(GreedyCap::None)
-        .with_greedy_cap(GreedyCap::RealisedReturns, &aliased_successor())
-        .unwrap();
-    assert_eq!(pick(&refit), Some(SkillId(0)));
-    for (a, b) in refit.funnels().iter().zip(capped.funnels()) {
-        let (qa, qb) = (a.q_greedy.unwrap(), b.q_greedy.unwrap());
-        assert!((qa - qb).abs() < 1e-4, "{qa} vs {qb}");
-    }
-    // Without the cap the written model is what it was (the field is left out).
-    assert!(
-        !fit(GreedyCap::None)
-            .to_ron()
-            .unwrap()
-            .contains("greedy_cap")
-    );
+fn greedy_values_see_what_followed_a_skill_whose_successor_only_looks_good() {
+    let (vals, pick) = greedy_at_origin(&aliased_successor());
+    assert_eq!(pick, Some(SkillId(0)), "{vals:?}");
 }
 
 /// Twenty episodes along five skills of reward -1 each, from (0, 0) through (10, 0), ...,
@@ -913,45 +824,17 @@ fn lucky_successor() -> Vec<Experience> {
     v
 }
 
-/// `Returns` values a skill by what followed it in its episodes, shrunk once: a long
-/// well-sampled chain is charged once (where `Chain` charges it at every step and takes the
-/// worse direct skill), and a successor that three lucky episodes make look good does not
-/// lift its way in (where `Once` follows it).
+/// The greedy values value a skill by what followed it in its episodes, shrunk once: a long
+/// well-sampled chain is charged once, not at every step (floor -6 / 0.05 = -120: about
+/// (20 * -4.52 - 120) / 21 = -10.0 along the chain against (20 * -6 - 120) / 21 = -11.4
+/// direct), and a successor that three lucky episodes make look good does not lift its way
+/// in (floor -70: 17 of the 20 returns through B are about -56).
 #[test]
-fn the_returns_prior_charges_a_long_chain_once_and_sees_what_followed_a_skill() {
-    let z = st([0.0, 0.0], FREE);
-    let pick = |rule: GreedyPrior, log: &[Experience]| {
-        let cfg = FunnelParams::default().greedy_prior(rule).check().unwrap();
-        let (m, _) = FunnelModel::fit(log, &cfg).unwrap();
-        m.greedy(&z, &mut QueryScratch::default()).unwrap()
-    };
-    // Floor -6 / 0.05 = -120. Chain: about -18 along the chain against (20 * -6 - 120) / 21
-    // = -11.4 direct; Returns: (20 * -4.52 - 120) / 21 = -10.0 along the chain.
-    let chain = long_chain();
-    assert_eq!(pick(GreedyPrior::Chain, &chain), Some(SkillId(5)));
-    assert_eq!(pick(GreedyPrior::Returns, &chain), Some(SkillId(0)));
-    // Floor -70. Once: (20 * (-1 - 0.95) - 70) / 21 = -5.2 through B against -6.7 direct;
-    // Returns: 17 of the 20 returns through B are about -56.
-    let lucky = lucky_successor();
-    assert_eq!(pick(GreedyPrior::Once, &lucky), Some(SkillId(0)));
-    assert_eq!(pick(GreedyPrior::Chain, &lucky), Some(SkillId(4)));
-    assert_eq!(pick(GreedyPrior::Returns, &lucky), Some(SkillId(4)));
-    // Refitting a model's greedy values gives the model fitted with them.
-    let fit = |rule: GreedyPrior| {
-        let cfg = FunnelParams::default().greedy_prior(rule).check().unwrap();
-        FunnelModel::fit(&chain, &cfg).unwrap().0
-    };
-    let refit = fit(GreedyPrior::Chain)
-        .with_greedy_prior(1.0, GreedyPrior::Returns, &chain)
-        .unwrap();
-    for (a, b) in refit
-        .funnels()
-        .iter()
-        .zip(fit(GreedyPrior::Returns).funnels())
-    {
-        let (qa, qb) = (a.q_greedy.unwrap(), b.q_greedy.unwrap());
-        assert!((qa - qb).abs() < 1e-4, "{qa} vs {qb}");
-    }
+fn greedy_values_charge_a_long_chain_once_and_see_what_followed_a_skill() {
+    let (vals, pick) = greedy_at_origin(&long_chain());
+    assert_eq!(pick, Some(SkillId(0)), "{vals:?}");
+    let (vals, pick) = greedy_at_origin(&lucky_successor());
+    assert_eq!(pick, Some(SkillId(4)), "{vals:?}");
 }
 
 /// From A (0, 0), skill 0 leads to B (10, 0) in 20 episodes; from B the greedy skill is 2
@@ -976,14 +859,10 @@ fn lucky_detour() -> Vec<Experience> {
     v
 }
 
-/// The greedy values at (0, 0) of the model fitted on `log` with greedy rule `rule` and
-/// timeouts that bootstrap (`fail_timeouts: false`), and the greedy choice there.
-fn greedy_at_origin(
-    log: &[Experience],
-    rule: GreedyPrior,
-) -> (Vec<(SkillId, f64)>, Option<SkillId>) {
-    let params = FunnelParams::default().fail_timeouts(false);
-    greedy_at_origin_with(log, params.greedy_prior(rule))
+/// The greedy values at (0, 0) of the model fitted on `log` with the default parameters, and
+/// the greedy choice there.
+fn greedy_at_origin(log: &[Experience]) -> (Vec<(SkillId, f64)>, Option<SkillId>) {
+    greedy_at_origin_with(log, FunnelParams::default())
 }
 
 /// As [`greedy_at_origin`], with the model fitted under `params`.
@@ -999,26 +878,18 @@ fn greedy_at_origin_with(
     (at_a, m.greedy(&z, &mut scratch).unwrap())
 }
 
-/// `GreedyReturns` follows a recorded episode only while it did what the greedy policy does.
-/// Floor -2.9 / 0.05 = -58. At B the greedy skill is 2: (20 * -2 - 58) / 21 = -4.67 against
-/// (3 * -1 - 58) / 4 = -15.25 for skill 1. `Returns` credits skill 0 with the 3 lucky
-/// detours through skill 1: (20 * -2.76 - 58) / 21 = -5.39, above skill 4's
-/// (20 * -2.9 - 58) / 21 = -5.52. `GreedyReturns` cuts those 3 episodes at B and bootstraps
-/// from -4.67: skill 0 gets (20 * -3.28 - 58) / 21 = -5.89, and skill 4 is taken.
+/// The greedy values follow a recorded episode only while it did what the greedy policy
+/// does. Floor -2.9 / 0.05 = -58. At B the greedy skill is 2: (20 * -2 - 58) / 21 = -4.67
+/// against (3 * -1 - 58) / 4 = -15.25 for skill 1. Crediting skill 0 with the 3 lucky
+/// detours through skill 1 would give (20 * -2.76 - 58) / 21 = -5.39, above skill 4's
+/// (20 * -2.9 - 58) / 21 = -5.52; cut at B, those 3 episodes bootstrap from -4.67, skill 0
+/// gets (20 * -3.28 - 58) / 21 = -5.89, and skill 4 is taken.
 #[test]
-fn greedy_returns_do_not_credit_a_skill_with_what_a_non_greedy_successor_realised() {
-    let log = lucky_detour();
-    let values = |rule: GreedyPrior| greedy_at_origin(&log, rule);
-    let (returns, pick_returns) = values(GreedyPrior::Returns);
-    let (greedy, pick_greedy) = values(GreedyPrior::GreedyReturns);
-    assert_eq!(pick_returns, Some(SkillId(0)), "{returns:?}");
-    assert_eq!(pick_greedy, Some(SkillId(4)), "{greedy:?}");
-    let value =
-        |vals: &[(SkillId, f64)], s: u32| vals.iter().find(|p| p.0 == SkillId(s)).unwrap().1;
-    assert!((value(&returns, 0) - -5.39).abs() < 0.02, "{returns:?}");
-    assert!((value(&greedy, 0) - -5.89).abs() < 0.02, "{greedy:?}");
-    // Skill 4's episodes never leave the greedy policy: both rules give it the same value.
-    assert!((value(&returns, 4) - value(&greedy, 4)).abs() < 1e-9);
+fn greedy_values_do_not_credit_a_skill_with_what_a_non_greedy_successor_realised() {
+    let (greedy, pick) = greedy_at_origin(&lucky_detour());
+    assert_eq!(pick, Some(SkillId(4)), "{greedy:?}");
+    assert!((value_of(&greedy, 0) - -5.89).abs() < 0.02, "{greedy:?}");
+    assert!((value_of(&greedy, 4) - -5.52).abs() < 0.02, "{greedy:?}");
 }
 
 /// At A (0, 0) skill 3 leaves the robot where it was (reward -0.5, 200 episodes cut off by
@@ -1057,101 +928,18 @@ fn repeat_in_place() -> Vec<Experience> {
     v
 }
 
-/// `GreedyReturns` bootstraps skill 3's cut-off returns from the best value at their end,
+/// The greedy values bootstrap skill 3's cut-off returns from the best value at their end,
 /// skill 3's own: `v = (200 (-0.5 + 0.95 v) - 60) / 201`, so `v = -160 / 11 = -14.55`, above
-/// skill 5's `(3 * -2 - 60) / 4 = -16.5`, and the greedy policy repeats skill 3 for ever.
-/// `RepeatsFail` presumes the repeat fails: `(200 (-0.5 + 0.95 * -60) - 60) / 201 = -57.51`,
-/// and skill 5 is taken.
+/// skill 5's `(3 * -2 - 60) / 4 = -16.5`. Without retry values the greedy policy would
+/// repeat skill 3 for ever; the record holds no retries of it, so its retry value is its
+/// first-try value (presuming a repeat fails instead condemns every skill that sometimes
+/// ends where it started, docs/DECISIONS.md section 23).
 #[test]
-fn repeats_fail_does_not_value_a_skill_by_repeating_it_in_place() {
-    let log = repeat_in_place();
-    let values = |rule: GreedyPrior| greedy_at_origin(&log, rule);
-    let value =
-        |vals: &[(SkillId, f64)], s: u32| vals.iter().find(|p| p.0 == SkillId(s)).unwrap().1;
-    let (greedy, pick_greedy) = values(GreedyPrior::GreedyReturns);
-    let (fails, pick_fails) = values(GreedyPrior::RepeatsFail);
-    assert_eq!(pick_greedy, Some(SkillId(3)), "{greedy:?}");
-    assert_eq!(pick_fails, Some(SkillId(5)), "{fails:?}");
-    assert!((value(&greedy, 3) - -14.55).abs() < 0.02, "{greedy:?}");
-    assert!((value(&fails, 3) - -57.51).abs() < 0.02, "{fails:?}");
-    for vals in [&greedy, &fails] {
-        assert!((value(vals, 5) - -16.5).abs() < 0.02, "{vals:?}");
-    }
-}
-
-/// At A (0, 0), skill 0 reaches the goal at -2 in 100 of 100 episodes. Skill 1, a shortcut,
-/// reaches it at -1 in 96 of 100 and otherwise ends at D (30, 30), from where skill 8 reaches
-/// the goal at -20: a return of -1 + 0.95 * -20 = -20. The floor is -20 / 0.05 = -400.
-fn risky_shortcut() -> Vec<Experience> {
-    let (a, d, g) = ([0.0, 0.0], [30.0, 30.0], [20.0, 0.0]);
-    let goal = Some(Terminal::Goal);
-    let mut v = Vec::new();
-    for k in 0..100 {
-        v.push(exp(
-            st(near(a, k), FREE),
-            0,
-            -2.0,
-            st(near(g, k), FREE),
-            goal,
-        ));
-        if k % 25 == 0 {
-            let zd = st(near(d, k / 25), FREE);
-            v.push(exp(st(near(a, k + 3), FREE), 1, -1.0, zd.clone(), None));
-            v.push(exp(zd, 8, -20.0, st(near(g, k + 1), FREE), goal));
-        } else {
-            v.push(exp(
-                st(near(a, k + 3), FREE),
-                1,
-                -1.0,
-                st(near(g, k + 2), FREE),
-                goal,
-            ));
-        }
-    }
-    v
-}
-
-/// Without the penalty skill 1's shrunk value (96 * -1 + 4 * -20 - 400) / 101 = -5.703 beats
-/// skill 0's (100 * -2 - 400) / 101 = -5.941. Skill 1's returns have mean -1.76 and spread
-/// sd = sqrt(0.96 * 0.76^2 + 0.04 * 18.24^2) = 3.723, so one standard error lowers it by
-/// 3.723 / sqrt(101) = 0.370 to -6.074, and skill 0, whose returns do not vary, is greedy.
-#[test]
-fn a_spread_penalty_keeps_a_risky_shortcut_from_outranking_a_sure_way() {
-    let log = risky_shortcut();
-    let at_a =
-        |kappa| greedy_at_origin_with(&log, FunnelParams::default().greedy_spread_penalty(kappa));
-    let (plain, pick_plain) = at_a(0.0);
-    let (lower, pick_lower) = at_a(1.0);
-    assert_eq!(pick_plain, Some(SkillId(1)), "{plain:?}");
-    assert_eq!(pick_lower, Some(SkillId(0)), "{lower:?}");
-    assert!((value_of(&plain, 1) - -5.703).abs() < 0.002, "{plain:?}");
-    assert!((value_of(&lower, 1) - -6.074).abs() < 0.002, "{lower:?}");
-    for vals in [&plain, &lower] {
-        assert!((value_of(vals, 0) - -5.941).abs() < 0.002, "{vals:?}");
-    }
-}
-
-#[test]
-fn a_spread_penalty_is_checked() {
-    let bad = |p: FunnelParams| match p.check() {
-        Err(FunnelError::InvalidParam { field, .. }) => field,
-        other => panic!("{other:?}"),
-    };
-    let p = FunnelParams::default();
-    assert_eq!(
-        bad(p.clone().greedy_spread_penalty(-1.0)),
-        "greedy_spread_penalty"
-    );
-    assert_eq!(
-        bad(p.clone().greedy_spread_penalty(f64::NAN)),
-        "greedy_spread_penalty"
-    );
-    let chain = p.clone().greedy_prior(GreedyPrior::Chain);
-    assert_eq!(
-        bad(chain.clone().greedy_spread_penalty(1.0)),
-        "greedy_spread_penalty"
-    );
-    assert!(chain.greedy_spread_penalty(0.0).check().is_ok());
+fn greedy_values_bootstrap_a_repeat_in_place_from_itself() {
+    let (greedy, pick) = greedy_at_origin(&repeat_in_place());
+    assert_eq!(pick, Some(SkillId(3)), "{greedy:?}");
+    assert!((value_of(&greedy, 3) - -14.55).abs() < 0.02, "{greedy:?}");
+    assert!((value_of(&greedy, 5) - -16.5).abs() < 0.02, "{greedy:?}");
 }
 
 /// At A (0, 0), skill 0 reaches the goal at -3 in 20 episodes; skill 1 reaches it at -1 in 16
@@ -1188,36 +976,16 @@ fn timed_out_shortcut() -> Vec<Experience> {
     v
 }
 
-/// Bootstrapping, the 4 timed-out returns are -1 + 0.95 (10 * -2 - 60) / 11 = -7.91, and
-/// skill 1 gets (16 * -1 + 4 * -7.91 - 60) / 21 = -5.126, above skill 0's (20 * -3 - 60) / 21
-/// = -5.714. Counted as failures they are -1 + 0.95 * -60 = -58: skill 1 gets
-/// (16 * -1 + 4 * -58 - 60) / 21 = -14.667, and skill 0 is greedy. `fail_timeouts` gives the
-/// greedy values the same numbers, whatever `greedy_timeouts` says.
+/// The 4 timed-out returns bootstrap: -1 + 0.95 (10 * -2 - 60) / 11 = -7.91, and skill 1
+/// gets (16 * -1 + 4 * -7.91 - 60) / 21 = -5.126, above skill 0's (20 * -3 - 60) / 21 =
+/// -5.714 (counting them as failures was measured and not adopted, docs/DECISIONS.md
+/// sections 25 and 27).
 #[test]
-fn greedy_timeouts_fail_count_a_timed_out_episode_as_a_failure() {
-    let log = timed_out_shortcut();
-    let booting = FunnelParams::default().fail_timeouts(false);
-    let at_a = |timeouts| greedy_at_origin_with(&log, booting.clone().greedy_timeouts(timeouts));
-    let (boot, pick_boot) = at_a(GreedyTimeouts::Bootstrap);
-    let (fail, pick_fail) = at_a(GreedyTimeouts::Fail);
-    for timeouts in [GreedyTimeouts::Bootstrap, GreedyTimeouts::Fail] {
-        let params = FunnelParams::default().fail_timeouts(true);
-        let (vals, pick) = greedy_at_origin_with(&log, params.greedy_timeouts(timeouts));
-        assert_eq!(pick, Some(SkillId(0)), "{vals:?}");
-        assert!((value_of(&vals, 1) - -14.667).abs() < 0.002, "{vals:?}");
-    }
-    assert_eq!(pick_boot, Some(SkillId(1)), "{boot:?}");
-    assert_eq!(pick_fail, Some(SkillId(0)), "{fail:?}");
-    assert!((value_of(&boot, 1) - -5.126).abs() < 0.002, "{boot:?}");
-    assert!((value_of(&fail, 1) - -14.667).abs() < 0.002, "{fail:?}");
-    for vals in [&boot, &fail] {
-        assert!((value_of(vals, 0) - -5.714).abs() < 0.002, "{vals:?}");
-    }
-    let chain = FunnelParams::default().greedy_prior(GreedyPrior::Chain);
-    match chain.greedy_timeouts(GreedyTimeouts::Fail).check() {
-        Err(FunnelError::InvalidParam { field, .. }) => assert_eq!(field, "greedy_timeouts"),
-        other => panic!("{other:?}"),
-    }
+fn greedy_values_bootstrap_a_timed_out_episode() {
+    let (vals, pick) = greedy_at_origin(&timed_out_shortcut());
+    assert_eq!(pick, Some(SkillId(1)), "{vals:?}");
+    assert!((value_of(&vals, 1) - -5.126).abs() < 0.002, "{vals:?}");
+    assert!((value_of(&vals, 0) - -5.714).abs() < 0.002, "{vals:?}");
 }
 
 /// The value of skill `s` among `vals`.
@@ -1277,36 +1045,42 @@ fn retry_values_value_a_retry_by_what_the_records_retries_realised() {
     let fit = |n: usize| {
         let cfg = FunnelParams::default()
             .greedy_retry_values(n)
-            .fail_timeouts(false)
             .check()
             .unwrap();
         FunnelModel::fit(&log, &cfg).unwrap().0
     };
     let mut scratch = QueryScratch::default();
     let z = st([0.0, 0.0], FREE);
-    let tried_0 = |_: usize, s: SkillId| usize::from(s == SkillId(0));
+    // The deployed policy's first and second choice at A in one episode, and the values it
+    // ranked for the second; a reset forgets the first try.
+    let twice = |m: &FunnelModel| {
+        let mut policy = m.policy();
+        let first = policy.select(&z).unwrap();
+        let again = policy.values(&z).unwrap().to_vec();
+        let second = policy.select(&z).unwrap();
+        policy.reset();
+        assert_eq!(policy.select(&z).unwrap(), first);
+        (first, second, again)
+    };
     let one = fit(0);
     let first = one.greedy_values(&z, &mut scratch).unwrap().to_vec();
     assert!((value_of(&first, 0) - -4.770).abs() < 0.002, "{first:?}");
     assert!((value_of(&first, 1) - -5.083).abs() < 0.002, "{first:?}");
-    assert_eq!(
-        one.greedy_after(&z, tried_0, &mut scratch).unwrap(),
-        Some(SkillId(0))
-    );
+    assert_eq!(twice(&one).0, Some(SkillId(0)));
+    assert_eq!(twice(&one).1, Some(SkillId(0)));
     let two = fit(1);
     let first = two.greedy_values(&z, &mut scratch).unwrap().to_vec();
-    let again = two
-        .greedy_values_after(&z, tried_0, &mut scratch)
-        .unwrap()
-        .to_vec();
+    let (pick, pick_again, again) = twice(&two);
     assert!((value_of(&first, 0) - -4.204).abs() < 0.002, "{first:?}");
     assert!((value_of(&again, 0) - -5.681).abs() < 0.002, "{again:?}");
     assert!((value_of(&again, 1) - -5.083).abs() < 0.002, "{again:?}");
     assert_eq!(two.greedy(&z, &mut scratch).unwrap(), Some(SkillId(0)));
-    assert_eq!(
-        two.greedy_after(&z, tried_0, &mut scratch).unwrap(),
-        Some(SkillId(1))
-    );
+    assert_eq!((pick, pick_again), (Some(SkillId(0)), Some(SkillId(1))));
+    let region = two.current_region(&z, &mut scratch).unwrap();
+    let mut policy = two.policy();
+    policy.select(&z).unwrap();
+    assert_eq!(policy.tries(region, SkillId(0)), 1);
+    assert_eq!(policy.tries(region, SkillId(1)), 0);
     // A second level has no third tries to learn from: it keeps the level below.
     let three = fit(2);
     let f0 = three
@@ -1324,7 +1098,7 @@ fn retry_values_value_a_retry_by_what_the_records_retries_realised() {
 }
 
 #[test]
-fn retry_values_are_checked_and_apply_to_the_rules_from_returns() {
+fn retry_values_are_checked_and_need_greedy_values() {
     let p = FunnelParams::default();
     match p.clone().greedy_retry_values(17).check() {
         Err(FunnelError::InvalidParam { field, .. }) => assert_eq!(field, "greedy_retry_values"),
@@ -1333,10 +1107,6 @@ fn retry_values_are_checked_and_apply_to_the_rules_from_returns() {
     assert!(p.clone().greedy_retry_values(16).check().is_ok());
     assert_eq!(p.retry_levels(), 1);
     let levels = |q: FunnelParams| q.greedy_retry_values(2).check().unwrap().retry_levels();
-    assert_eq!(levels(p.clone().greedy_prior(GreedyPrior::Returns)), 2);
-    assert_eq!(levels(p.clone().greedy_prior(GreedyPrior::Chain)), 0);
-    assert_eq!(levels(p.clone().greedy_prior(GreedyPrior::Once)), 0);
-    assert_eq!(levels(p.clone().greedy_prior(GreedyPrior::RepeatsFail)), 0);
-    assert_eq!(levels(p.clone().greedy_prior_count(0.0)), 0);
-    assert_eq!(levels(p.greedy_spread_penalty(1.0)), 0);
+    assert_eq!(levels(p.clone()), 2);
+    assert_eq!(levels(p.greedy_prior_count(0.0)), 0);
 }

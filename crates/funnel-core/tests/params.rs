@@ -39,7 +39,6 @@ fn each_rule_names_its_field() {
     assert_eq!(field_of(d().novelty_quantile(1.0)), "novelty_quantile");
     assert_eq!(field_of(d().novelty_var_pose(-1.0)), "novelty_var_pose");
     assert_eq!(field_of(d().novelty_var_mode(0.0)), "novelty_var_mode");
-    assert_eq!(field_of(d().weight_floor(0.5)), "weight_floor");
     assert_eq!(field_of(d().temperature(0.0)), "temperature");
     assert_eq!(field_of(d().temperature(-1.0)), "temperature");
     assert_eq!(field_of(d().greedy_prior_count(-1.0)), "greedy_prior_count");
@@ -64,4 +63,65 @@ fn config_files_cannot_skip_validation() {
         ron::from_str::<FunnelConfig>(&text).unwrap(),
         FunnelConfig::default()
     );
+}
+
+/// A configuration a person writes may still name a retired field at the value the learner
+/// now always uses (it is dropped); any other value, or a retired variant, is refused with a
+/// message that names it and the last commit that ran it. JSON (the Python package's route)
+/// is read the same way.
+#[test]
+fn retired_fields_are_refused_unless_at_the_kept_value() {
+    let kept = "(greedy_prior: GreedyReturns, greedy_cap: None, bootstrap_timeouts: true, \
+                fail_timeouts: false, greedy_spread_penalty: 0, greedy_timeouts: Bootstrap, \
+                weight_floor: 1e-9, gamma: 0.9)";
+    let p: FunnelParams = ron::from_str(kept).unwrap();
+    assert_eq!(p, FunnelParams::default().gamma(0.9));
+    for (text, want) in [
+        (
+            "(greedy_prior: Once)",
+            "`greedy_prior: Once` was measured and not adopted",
+        ),
+        (
+            "(greedy_cap: RealisedReturns)",
+            "`greedy_cap: RealisedReturns`",
+        ),
+        ("(fail_timeouts: true)", "`fail_timeouts: true`"),
+        ("(bootstrap_timeouts: false)", "`bootstrap_timeouts: false`"),
+        (
+            "(greedy_spread_penalty: 0.5)",
+            "`greedy_spread_penalty: 0.5`",
+        ),
+        ("(greedy_timeouts: Fail)", "`greedy_timeouts: Fail`"),
+        ("(weight_floor: 0.001)", "`weight_floor: 0.001`"),
+        ("(q_update: BatchGradient)", "`q_update: BatchGradient`"),
+        ("(q_update: BatchAverage)", "`q_update: BatchAverage`"),
+        ("(greedy_prior: Sometimes)", "variant named `Sometimes`"),
+        ("(fail_timeouts: 1)", "`fail_timeouts: 1` was measured"),
+    ] {
+        let err = ron::from_str::<FunnelParams>(text).unwrap_err().to_string();
+        assert!(err.contains(want), "{text}: {err}");
+        if !want.starts_with("variant") {
+            assert!(
+                err.contains("commit 689973c is the last that runs it"),
+                "{err}"
+            );
+        }
+    }
+    let json: FunnelParams =
+        serde_json::from_str(r#"{"greedy_prior": "GreedyReturns", "gamma": 0.9}"#).unwrap();
+    assert_eq!(json, FunnelParams::default().gamma(0.9));
+    let err = serde_json::from_str::<FunnelParams>(r#"{"greedy_cap": "RealisedReturns"}"#)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("`greedy_cap: RealisedReturns`"), "{err}");
+    let written = ron::to_string(&FunnelParams::default()).unwrap();
+    let keys: Vec<&str> = written
+        .trim_matches(['(', ')'])
+        .split(',')
+        .map(|kv| kv.split(':').next().unwrap())
+        .collect();
+    assert_eq!(keys.len(), 20, "{written}");
+    for retired in funnel_core::RETIRED_FUNNEL_FIELDS {
+        assert!(!keys.contains(&retired.key.name), "{written}");
+    }
 }

@@ -14,6 +14,7 @@ mod errors;
 mod log;
 mod model;
 mod params;
+mod policy;
 mod probe;
 mod trainer;
 mod types;
@@ -32,6 +33,7 @@ fn funnels(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<params::PyFunnelParams>()?;
     m.add_class::<params::PyTrainerParams>()?;
     m.add_class::<model::PyFunnelModel>()?;
+    m.add_class::<policy::PyGreedyPolicy>()?;
     m.add_class::<trainer::PyTrainer>()?;
     m.add_function(wrap_pyfunction!(probe::contact_modes, m)?)?;
     m.add_function(wrap_pyfunction!(probe::probe_fit, m)?)?;

@@ -15,6 +15,7 @@ use crate::convert::{to_numpy, to_numpy_shaped, to_py};
 use crate::errors;
 use crate::log::{Arrays, from_arrays, read};
 use crate::params::{PyFunnelParams, funnel_params};
+use crate::policy::PyGreedyPolicy;
 use crate::types::{PyStateLayout, layout_arg, state_arg};
 
 /// The learned multimodal transition model (regions, funnels, rewards and values) with its
@@ -64,34 +65,6 @@ impl PyFunnelModel {
     }
 }
 
-/// An episode's tries, `(region, skill, count)`, from a dict `{(region, skill): count}`.
-fn tries_arg(tries: &Bound<'_, PyDict>) -> PyResult<Vec<(usize, u32, usize)>> {
-    tries
-        .iter()
-        .map(|(key, count)| {
-            let (r, s) = key.extract::<(usize, u32)>().map_err(|_| {
-                errors::value(format!(
-                    "tries: key {key} is not a (region, skill) pair of non-negative integers"
-                ))
-            })?;
-            let n = count.extract::<usize>().map_err(|_| {
-                errors::value(format!(
-                    "tries[({r}, {s})]: {count} is not a non-negative integer"
-                ))
-            })?;
-            Ok((r, s, n))
-        })
-        .collect()
-}
-
-/// How often `tries` says skill `s` was executed from region `r`.
-fn tries_of(tries: &[(usize, u32, usize)], r: usize, s: SkillId) -> usize {
-    tries
-        .iter()
-        .find(|&&(tr, ts, _)| tr == r && ts == s.0)
-        .map_or(0, |t| t.2)
-}
-
 /// A per-skill value query of the model ([`FunnelModel::q_values`],
 /// [`FunnelModel::greedy_values`]).
 type ValueQuery = for<'s> fn(
@@ -100,7 +73,10 @@ type ValueQuery = for<'s> fn(
     &'s mut QueryScratch,
 ) -> Result<&'s [(SkillId, f64)], FunnelError>;
 
-fn values_dict<'py>(py: Python<'py>, values: &[(SkillId, f64)]) -> PyResult<Bound<'py, PyDict>> {
+pub(crate) fn values_dict<'py>(
+    py: Python<'py>,
+    values: &[(SkillId, f64)],
+) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     for (s, v) in values {
         d.set_item(s.0, v)?;
@@ -198,37 +174,11 @@ impl PyFunnelModel {
         Ok(s.map_err(errors::funnel)?.map(|s| s.0))
     }
 
-    /// The greedy skill at `z` after what the episode executed, as the trainer's greedy
-    /// policy chooses it: `tries` maps `(region, skill)` to how often the episode executed
-    /// `skill` from `region` (the `current_region` of the state it started from), and a
-    /// funnel executed before is valued by its retry value (`q_retries`); `None` if the model
-    /// has no funnels.
-    fn greedy_after(
-        &mut self,
-        z: &Bound<'_, PyAny>,
-        tries: &Bound<'_, PyDict>,
-    ) -> PyResult<Option<u32>> {
-        let z = self.state(z)?;
-        let tries = tries_arg(tries)?;
-        let executed = |r: usize, s: SkillId| tries_of(&tries, r, s);
-        let s = self.model.greedy_after(&z, executed, &mut self.scratch);
-        Ok(s.map_err(errors::funnel)?.map(|s| s.0))
-    }
-
-    /// The values `greedy_after` ranks at `z` with `tries`: {skill id: value}.
-    fn greedy_values_after<'py>(
-        &mut self,
-        py: Python<'py>,
-        z: &Bound<'py, PyAny>,
-        tries: &Bound<'py, PyDict>,
-    ) -> PyResult<Bound<'py, PyDict>> {
-        let z = self.state(z)?;
-        let tries = tries_arg(tries)?;
-        let executed = |r: usize, s: SkillId| tries_of(&tries, r, s);
-        let v = self
-            .model
-            .greedy_values_after(&z, executed, &mut self.scratch);
-        values_dict(py, v.map_err(errors::funnel)?)
+    /// The deployed policy over this model (a copy of it): the trainer's greedy policy,
+    /// which remembers its episode; call `reset()` before each episode and `select(z)` at
+    /// each state.
+    fn policy(&self) -> PyGreedyPolicy {
+        PyGreedyPolicy::new(self.model.clone())
     }
 
     /// A skill drawn from the softmax policy at `z` with a ChaCha8 stream seeded by `seed`

@@ -13,43 +13,10 @@ use serde_json::{Map, Value as Json};
 use crate::convert::json_to_py;
 use crate::errors::{self, value};
 
-/// Adds to a `FunnelParams` map (the one with `greedy_prior`) `greedy_cap`,
-/// `greedy_spread_penalty` and `greedy_timeouts`, which serde leaves out at their defaults
-/// so that model files keep their text: Python still sees them.
-fn add_fields_left_out(m: &mut Map<String, Json>) {
-    if !m.contains_key("greedy_prior") {
-        return;
-    }
-    let defaults = FunnelParams::default();
-    let left_out = [
-        ("greedy_cap", serde_json::to_value(defaults.greedy_cap)),
-        (
-            "greedy_spread_penalty",
-            serde_json::to_value(defaults.greedy_spread_penalty),
-        ),
-        (
-            "greedy_timeouts",
-            serde_json::to_value(defaults.greedy_timeouts),
-        ),
-    ];
-    for (field, default) in left_out {
-        if let (false, Ok(default)) = (m.contains_key(field), default) {
-            m.insert(field.into(), default);
-        }
-    }
-}
-
-/// The parameters as a JSON map with every field, including those serde leaves out at their
-/// default.
+/// The parameters as a JSON map with every field.
 fn to_json<T: Serialize>(v: &T) -> PyResult<Map<String, Json>> {
     match serde_json::to_value(v) {
-        Ok(Json::Object(mut m)) => {
-            add_fields_left_out(&mut m);
-            if let Some(Json::Object(funnel)) = m.get_mut("funnel") {
-                add_fields_left_out(funnel);
-            }
-            Ok(m)
-        }
+        Ok(Json::Object(m)) => Ok(m),
         Ok(_) => Err(PyRuntimeError::new_err(
             "parameters did not serialise to a map",
         )),
@@ -110,6 +77,18 @@ fn dict_to_json(d: &Bound<'_, PyDict>, owner: &str) -> PyResult<Map<String, Json
     Ok(m)
 }
 
+/// Whether `field` is a retired field of `owner` (`FunnelParams` or `TrainerParams`): its
+/// value goes to the Rust reader, which drops the value the learner now always uses and
+/// refuses any other by name.
+fn retired(owner: &str, field: &str) -> bool {
+    let named = |table: &[funnel_core::migrate::Retired]| table.iter().any(|r| r.key.name == field);
+    match owner {
+        "FunnelParams" => named(&funnel_core::RETIRED_FUNNEL_FIELDS),
+        "TrainerParams" => named(&recovery::RETIRED_TRAINER_FIELDS),
+        _ => false,
+    }
+}
+
 /// `base` with the fields of `changes` replaced; an unknown field or a value of the wrong
 /// type is a `ValueError` naming the field.
 fn with_fields<T: Serialize + DeserializeOwned>(
@@ -120,13 +99,13 @@ fn with_fields<T: Serialize + DeserializeOwned>(
     let defaults = to_json(base)?;
     let mut merged = defaults.clone();
     for (k, v) in changes {
-        if owner == "FunnelParams" && recovery::MOVED_FROM_FUNNEL.contains(&k.as_str()) {
+        if owner == "FunnelParams" && recovery::MOVED_FROM_FUNNEL.iter().any(|m| m.name == k) {
             return Err(value(format!(
                 "FunnelParams: `{k}` is no longer a funnel parameter; it is a TrainerParams \
                  parameter now: TrainerParams({k}=...)"
             )));
         }
-        if !defaults.contains_key(&k) {
+        if !defaults.contains_key(&k) && !retired(owner, &k) {
             let known: Vec<&str> = defaults.keys().map(String::as_str).collect();
             return Err(value(format!(
                 "{owner}: unknown parameter `{k}`; the parameters are: {}",

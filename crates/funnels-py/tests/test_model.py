@@ -170,22 +170,23 @@ def retried_in_place(params=None):
     )
 
 
-def test_greedy_after_values_a_retry_by_the_records_retries():
+def test_the_policy_values_a_retry_by_the_records_retries():
     # The hand-computed values of funnel-core's test: -4.204 for a first try of skill 0,
     # -5.681 for a retry, below skill 1's -5.083 (timeouts that bootstrap).
-    model = retried_in_place({"fail_timeouts": False})
+    model = retried_in_place({})
     z = np.array([0.0, 0.0, 1.0, 1.0])
     region = model.current_region(z)
-    assert model.greedy(z) == 0 and model.greedy_after(z, {}) == 0
-    assert abs(model.greedy_values(z)[0] - -4.204) < 0.002
-    again = model.greedy_values_after(z, {(region, 0): 1})
+    policy = model.policy()
+    assert model.greedy(z) == 0 and abs(model.greedy_values(z)[0] - -4.204) < 0.002
+    assert policy.select(z) == 0 and policy.tries(region, 0) == 1
+    again = policy.values(z)
     assert abs(again[0] - -5.681) < 0.002 and abs(again[1] - -5.083) < 0.002
-    assert model.greedy_after(z, {(region, 0): 1}) == 1
-    assert model.greedy_after(z, {(region + 1, 0): 3}) == 0  # tries from another region
+    assert policy.select(z) == 1 and policy.tries(region, 1) == 1
+    policy.reset()
+    assert policy.tries(region, 0) == 0 and policy.select(z) == 0
+    assert policy.model.to_ron() == model.to_ron()
     # One value per funnel (-4.770 for skill 0): the retry ranks skill 0 again.
-    one = retried_in_place({"greedy_retry_values": 0, "fail_timeouts": False})
-    assert one.greedy_after(z, {(region, 0): 1}) == 0
-    with pytest.raises(ValueError, match=r"tries: key \(-1, 0\)"):
-        model.greedy_after(z, {(-1, 0): 1})
-    with pytest.raises(ValueError, match=r"tries\[\(0, 0\)\]: -2"):
-        model.greedy_after(z, {(0, 0): -2})
+    one = retried_in_place({"greedy_retry_values": 0}).policy()
+    assert one.select(z) == 0 and one.select(z) == 0
+    with pytest.raises(ValueError, match="z"):
+        policy.select(np.array([0.0, float("nan"), 1.0, 1.0]))

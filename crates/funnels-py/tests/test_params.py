@@ -17,8 +17,8 @@ def test_defaults_are_the_rust_defaults():
 
 
 def test_keywords_and_dicts_agree():
-    a = funnels.FunnelParams(eps_s=3, gamma=0.9, q_update="BatchAverage")
-    b = funnels.FunnelParams({"eps_s": 3.0, "gamma": 0.9, "q_update": "BatchAverage"})
+    a = funnels.FunnelParams(eps_s=3, gamma=0.9, q_update="PerSample")
+    b = funnels.FunnelParams({"eps_s": 3.0, "gamma": 0.9, "q_update": "PerSample"})
     assert a == b and a.eps_s == 3.0
     assert a.replace(gamma=0.5).gamma == 0.5 and a.gamma == 0.9
     assert funnels.FunnelParams(a.to_dict()) == a
@@ -61,7 +61,8 @@ def test_a_bad_funnel_value_names_its_field(field, value):
         ("p_gen", 2.0),
         ("successor_threshold", 1.0),
         ("seed", -3),
-        ("evaluation_policy", "Random"),
+        ("evaluation_policy", "Softmax"),
+        ("greedy_repeat_limit", 3),
     ],
 )
 def test_a_bad_trainer_value_names_its_field(field, value):

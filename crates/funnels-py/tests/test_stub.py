@@ -3,6 +3,8 @@
 import ast
 import pathlib
 
+import pytest
+
 import funnels
 
 STUB = pathlib.Path(__file__).resolve().parents[1] / "funnels.pyi"
@@ -41,25 +43,26 @@ def test_the_parameter_stubs_name_every_field():
     assert stub_fields("TrainerParams") == set(funnels.TrainerParams().to_dict()) - {"funnel"}
 
 
-def test_a_field_left_out_of_model_files_at_its_default_can_be_set():
-    assert funnels.FunnelParams().greedy_cap == "None"
-    p = funnels.FunnelParams(greedy_cap="RealisedReturns")
-    assert p.greedy_cap == "RealisedReturns"
-    assert p.to_dict()["greedy_cap"] == "RealisedReturns"
-    assert funnels.TrainerParams().to_dict()["funnel"]["greedy_cap"] == "None"
-    assert funnels.FunnelParams().greedy_spread_penalty == 0.0
-    q = funnels.FunnelParams(greedy_spread_penalty=1.0)
-    assert q.to_dict()["greedy_spread_penalty"] == 1.0
-    assert funnels.TrainerParams().to_dict()["funnel"]["greedy_spread_penalty"] == 0.0
-    assert funnels.FunnelParams().greedy_timeouts == "Bootstrap"
-    assert funnels.FunnelParams(greedy_timeouts="Fail").to_dict()["greedy_timeouts"] == "Fail"
-    assert funnels.FunnelParams().fail_timeouts is False
-    # Always written out, so the RON reads back as set.
-    on = funnels.FunnelParams(fail_timeouts=True)
-    assert on.to_dict()["fail_timeouts"] is True
-    assert "fail_timeouts: true" in on.to_ron()
-    assert funnels.FunnelParams(on.to_dict()).fail_timeouts is True
-    assert funnels.TrainerParams().to_dict()["funnel"]["fail_timeouts"] is False
+def test_retired_fields_are_refused_unless_at_the_kept_value():
+    # Measured and not adopted (docs/DECISIONS.md): the value the learner now always uses is
+    # accepted and dropped, any other is refused by name with the last commit that ran it.
+    assert funnels.FunnelParams(greedy_cap="None") == funnels.FunnelParams()
+    assert funnels.TrainerParams(evaluation_policy="Greedy") == funnels.TrainerParams()
+    for field, value in [
+        ("greedy_cap", "RealisedReturns"),
+        ("greedy_spread_penalty", 1.0),
+        ("greedy_timeouts", "Fail"),
+        ("fail_timeouts", True),
+        ("greedy_prior", "Chain"),
+        ("q_update", "BatchAverage"),
+    ]:
+        with pytest.raises(ValueError, match=f"`{field}: {value}`.*689973c"):
+            funnels.FunnelParams(**{field: value})
+    assert "greedy_cap" not in funnels.FunnelParams().to_dict()
+    assert "evaluation_policy" not in funnels.TrainerParams().to_dict()
+
+
+def test_retry_values_are_always_written():
     assert funnels.FunnelParams().greedy_retry_values == 1
     assert funnels.FunnelParams(greedy_retry_values=2).to_dict()["greedy_retry_values"] == 2
     # 0 is written out, so the RON reads back as 0, not the default.

@@ -8,15 +8,10 @@
 //! Options: `--seeds N` (20), `--exploration N` (50), `--training N` (100), `--eval M` (100),
 //! `--every K` (25), `--only PREFIX` (run the conditions whose name starts with it, besides the default), `--verbose` (one line per seed).
 
-use funnel_core::{
-    FunnelParams, GreedyCap, GreedyPrior, GreedyTimeouts, QUpdate, SkillGate, error_chain,
-};
+use funnel_core::{FunnelParams, QUpdate, SkillGate, error_chain};
 use rayon::prelude::*;
 use recovery::toy::{ToyEnv, demonstration};
-use recovery::{
-    CandidateFilter, EvaluationPolicy, NoObserver, RecoveryError, SuccessorWeighting, Trainer,
-    TrainerParams, TrainingSelection,
-};
+use recovery::{NoObserver, RecoveryError, Trainer, TrainerParams};
 
 struct Args {
     seeds: u64,
@@ -64,45 +59,16 @@ fn conditions() -> Vec<Condition> {
         let fp = f(p.funnel.clone());
         p.funnel(fp)
     }
+    // The live choices only: the options measured and not adopted were retired with their
+    // measurements in docs/DECISIONS.md (the last commit that runs them: 689973c).
     vec![
         ("default", |p| p),
         ("gate=Literal", |p| {
             funnel(p, |f| f.gate(SkillGate::Literal))
         }),
         ("novelty=off", |p| funnel(p, |f| f.novelty(false))),
-        ("q_update=BatchAverage", |p| {
-            funnel(p, |f| f.q_update(QUpdate::BatchAverage))
-        }),
         ("q_update=PerSample", |p| {
             funnel(p, |f| f.q_update(QUpdate::PerSample))
-        }),
-        ("q_update=BatchGradient", |p| {
-            funnel(p, |f| f.q_update(QUpdate::BatchGradient))
-        }),
-        ("q_update=BatchGradient,alpha=0.01", |p| {
-            funnel(p, |f| f.q_update(QUpdate::BatchGradient).alpha(0.01))
-        }),
-        ("bootstrap_timeouts=false", |p| {
-            funnel(p, |f| f.bootstrap_timeouts(false))
-        }),
-        ("fail_timeouts=true", |p| {
-            funnel(p, |f| f.fail_timeouts(true))
-        }),
-        ("candidate_filter=Improving", |p| {
-            p.candidate_filter(CandidateFilter::Improving)
-        }),
-        ("successor_weighting=Literal", |p| {
-            p.successor_weighting(SuccessorWeighting::Literal)
-        }),
-        ("training_selection=AllSkills", |p| {
-            p.training_selection(TrainingSelection::AllSkills)
-        }),
-        ("training_selection=AllSkills,p_gen=0", |p| {
-            p.training_selection(TrainingSelection::AllSkills)
-                .p_gen(0.0)
-        }),
-        ("evaluation=Softmax", |p| {
-            p.evaluation_policy(EvaluationPolicy::Softmax)
         }),
         ("p_gen=0 (no recovery skills)", |p| p.p_gen(0.0)),
         (
@@ -116,28 +82,8 @@ fn conditions() -> Vec<Condition> {
         ("greedy_prior_count=0 (paper: greedy on q)", |p| {
             funnel(p, |f| f.greedy_prior_count(0.0))
         }),
-        ("greedy_repeat_limit=3", |p| p.greedy_repeat_limit(Some(3))),
-        ("greedy_repeat_limit=5", |p| p.greedy_repeat_limit(Some(5))),
         ("greedy_prior_count=3", |p| {
             funnel(p, |f| f.greedy_prior_count(3.0))
-        }),
-        ("greedy_prior=Once", |p| {
-            funnel(p, |f| f.greedy_prior(GreedyPrior::Once))
-        }),
-        ("greedy_prior=Returns", |p| {
-            funnel(p, |f| f.greedy_prior(GreedyPrior::Returns))
-        }),
-        ("greedy_prior=GreedyReturns", |p| {
-            funnel(p, |f| f.greedy_prior(GreedyPrior::GreedyReturns))
-        }),
-        ("greedy_prior=RepeatsFail", |p| {
-            funnel(p, |f| f.greedy_prior(GreedyPrior::RepeatsFail))
-        }),
-        ("greedy_cap=RealisedReturns", |p| {
-            funnel(p, |f| f.greedy_cap(GreedyCap::RealisedReturns))
-        }),
-        ("greedy_spread_penalty=1", |p| {
-            funnel(p, |f| f.greedy_spread_penalty(1.0))
         }),
         ("greedy_retry_values=0", |p| {
             funnel(p, |f| f.greedy_retry_values(0))
@@ -145,20 +91,11 @@ fn conditions() -> Vec<Condition> {
         ("greedy_retry_values=2", |p| {
             funnel(p, |f| f.greedy_retry_values(2))
         }),
-        ("greedy_timeouts=Fail", |p| {
-            funnel(p, |f| f.greedy_timeouts(GreedyTimeouts::Fail))
-        }),
         (
             "validation_episodes=0 (paper: deploy every new model)",
             |p| p.validation_episodes(0),
         ),
         ("validation_episodes=100", |p| p.validation_episodes(100)),
-        ("greedy_prior_count=0, greedy_cap=RealisedReturns", |p| {
-            funnel(p, |f| {
-                f.greedy_prior_count(0.0)
-                    .greedy_cap(GreedyCap::RealisedReturns)
-            })
-        }),
     ]
 }
 

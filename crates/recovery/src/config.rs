@@ -1,39 +1,18 @@
 //! The run configuration: [`TrainerParams`] (plain data, serde, defaults) is checked into a
 //! [`TrainerConfig`], the only type the [`crate::Trainer`] accepts.
 
-use funnel_core::migrate::{Scalar, Within, take_fields};
+use funnel_core::migrate::{
+    Key, Retired, Scalar, Within, check_retired, retired_keys, take_fields,
+};
 use funnel_core::{FunnelConfig, FunnelParams, WRITTEN_FIELDS, set_written_fields};
 use serde::{Deserialize, Deserializer, Serialize};
 
-use crate::{CandidateFilter, RecoveryError, SuccessorWeighting};
-
-/// How frozen policies choose skills at the checkpoints.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub enum EvaluationPolicy {
-    /// Default: `argmax_a Q(z, a)`. A frozen policy is judged by what it has learned, not by
-    /// its exploration noise; the softmax at temperature 1 keeps choosing clearly worse
-    /// skills when Q-values differ by less than a few units.
-    Greedy,
-    /// The training policy's softmax `pi(a|z) ∝ exp(Q(z, a) / T)` without skill generation.
-    Softmax,
-}
-
-/// Which skills the softmax policy of the training episodes chooses from.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub enum TrainingSelection {
-    /// Default: the skills the model's gate allows in the current region (with the default
-    /// `gate: Region`, those with a funnel there), as in evaluation.
-    Gated,
-    /// Every skill with a funnel anywhere, valued with the paper's normalised weights,
-    /// whatever the gate: the paper's literal policy, used only to explore. Evaluation stays
-    /// gated, so a frozen policy cannot collapse the way the literal gate can.
-    AllSkills,
-}
+use crate::RecoveryError;
 
 /// Everything a run needs, with defaults. Deserialisable from RON with any subset of fields;
 /// call [`TrainerParams::check`] to get a usable [`TrainerConfig`].
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
+#[serde(remote = "Self", default, deny_unknown_fields)]
 pub struct TrainerParams {
     /// Model and value hyperparameters (`temperature`, `gamma`, `gate`, `novelty`,
     /// `q_update`, ...). A configuration that still gives `successor_threshold` or `p_gen`
@@ -52,10 +31,6 @@ pub struct TrainerParams {
     pub checkpoint_every: usize,
     /// `M`: frozen evaluation episodes per checkpoint. Paper: 100.
     pub evaluation_episodes: usize,
-    /// How frozen policies choose skills.
-    pub evaluation_policy: EvaluationPolicy,
-    /// Which skills the training episodes' softmax chooses from.
-    pub training_selection: TrainingSelection,
     /// Also evaluate the demonstrated sequence on the same `M` evaluation episodes.
     pub evaluate_demonstration: bool,
     /// Safety cap on skills per policy episode (the environment's time limit normally ends
@@ -68,22 +43,12 @@ pub struct TrainerParams {
     /// Probability per skill selection in a training episode of generating a recovery skill.
     /// Paper: 0.1.
     pub p_gen: f64,
-    /// The heuristic's value filter.
-    pub candidate_filter: CandidateFilter,
-    /// How experiences weigh in the successor relation.
-    pub successor_weighting: SuccessorWeighting,
     /// When the heuristic proposes a skill whose goal lies within this distance (pose units,
     /// cm) of an existing skill's goal with the same gripper command, that skill is executed
     /// instead of adding a copy. `None` is the paper's literal rule: every proposal becomes a
     /// new skill. Default 0.5 cm, half the 1 cm action noise (docs/DECISIONS.md: literal
     /// libraries held up to 7 copies of one goal, each with a few noisy samples).
     pub reuse_radius: Option<f64>,
-    /// With `Some(k)`, the greedy evaluation policy executes a skill at most `k` times from
-    /// the same region within an episode; after that it takes the next best skill the gate
-    /// allows there (or the best, if every allowed skill has had its `k`). Retries stay
-    /// possible, an endless loop on one state does not. `None` is the paper's plain
-    /// `argmax_a Q(z, a)`. Training episodes are not affected.
-    pub greedy_repeat_limit: Option<usize>,
     /// `V`: validation episodes per checkpoint. With `V > 0`, every checkpoint runs the newly
     /// fitted model's evaluation policy on `V` episodes of a stream of their own (never the
     /// evaluation's), and deploys it when it succeeds in at least as many of them as the
@@ -103,16 +68,11 @@ impl Default for TrainerParams {
             training_episodes: 100,
             checkpoint_every: 25,
             evaluation_episodes: 100,
-            evaluation_policy: EvaluationPolicy::Greedy,
-            training_selection: TrainingSelection::Gated,
             evaluate_demonstration: true,
             max_steps: 200,
             successor_threshold: 0.1,
             p_gen: 0.1,
-            candidate_filter: CandidateFilter::Discounted,
-            successor_weighting: SuccessorWeighting::Responsibility,
             reuse_radius: Some(0.5),
-            greedy_repeat_limit: None,
             validation_episodes: 50,
         }
     }
@@ -131,10 +91,6 @@ funnel_core::builder_setters! { TrainerParams {
     checkpoint_every: usize,
     /// Sets `evaluation_episodes`.
     evaluation_episodes: usize,
-    /// Sets `evaluation_policy`.
-    evaluation_policy: EvaluationPolicy,
-    /// Sets `training_selection`.
-    training_selection: TrainingSelection,
     /// Sets `evaluate_demonstration`.
     evaluate_demonstration: bool,
     /// Sets `max_steps`.
@@ -143,33 +99,87 @@ funnel_core::builder_setters! { TrainerParams {
     successor_threshold: f64,
     /// Sets `p_gen`.
     p_gen: f64,
-    /// Sets `candidate_filter`.
-    candidate_filter: CandidateFilter,
-    /// Sets `successor_weighting`.
-    successor_weighting: SuccessorWeighting,
     /// Sets `reuse_radius`.
     reuse_radius: Option<f64>,
-    /// Sets `greedy_repeat_limit`.
-    greedy_repeat_limit: Option<usize>,
     /// Sets `validation_episodes`.
     validation_episodes: usize,
 }}
 
 /// The fields older builds kept in [`TrainerParams::funnel`] (as `FunnelParams` fields).
-pub const MOVED_FROM_FUNNEL: &[&str] = &["successor_threshold", "p_gen"];
+pub const MOVED_FROM_FUNNEL: &[Key] = &[Key::scalar("successor_threshold"), Key::scalar("p_gen")];
 
 /// The fields taken out of `funnel` in a file a program wrote: those of [`MOVED_FROM_FUNNEL`],
 /// and those of [`funnel_core::WRITTEN_FIELDS`] ([`funnel_core::set_written_fields`]).
-const WRITTEN_FUNNEL_FIELDS: &[&str] = &[
-    "successor_threshold",
-    "p_gen",
+const WRITTEN_FUNNEL_FIELDS: &[Key] = &[
+    MOVED_FROM_FUNNEL[0],
+    MOVED_FROM_FUNNEL[1],
     WRITTEN_FIELDS[0],
-    WRITTEN_FIELDS[1],
 ];
 
 /// The trainer field that files of builds before it leave out: they deployed every
 /// checkpoint's newest model, which `validation_episodes: 0` keeps.
 const VALIDATION_FIELD: &str = "validation_episodes";
+const VALIDATION_KEY: [Key; 1] = [Key::scalar(VALIDATION_FIELD)];
+
+/// The fields of [`TrainerParams`] that were measured, not adopted and removed. A file may
+/// hold them with the value the trainer now always uses; any other value is refused
+/// ([`funnel_core::migrate::Retired::check`]).
+pub const RETIRED_TRAINER_FIELDS: [Retired; 5] = [
+    Retired {
+        key: Key::word("evaluation_policy", &["Greedy", "Softmax"]),
+        kept: Scalar::Word("Greedy"),
+        decision: "docs/DECISIONS.md, section 9",
+    },
+    Retired {
+        key: Key::word("training_selection", &["Gated", "AllSkills"]),
+        kept: Scalar::Word("Gated"),
+        decision: "docs/DECISIONS.md, section 12",
+    },
+    Retired {
+        key: Key::word("candidate_filter", &["Discounted", "Improving"]),
+        kept: Scalar::Word("Discounted"),
+        decision: "docs/DECISIONS.md, section 6",
+    },
+    Retired {
+        key: Key::word("successor_weighting", &["Responsibility", "Literal"]),
+        kept: Scalar::Word("Responsibility"),
+        decision: "docs/DECISIONS.md, section 8",
+    },
+    Retired {
+        key: Key::scalar("greedy_repeat_limit"),
+        kept: Scalar::Nothing,
+        decision: "docs/DECISIONS.md, sections 18 and 24",
+    },
+];
+
+const RETIRED_KEYS: [Key; 5] = retired_keys(RETIRED_TRAINER_FIELDS);
+
+impl Serialize for TrainerParams {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        TrainerParams::serialize(self, s)
+    }
+}
+
+/// The derived reader of [`TrainerParams`], for [`take_fields`].
+struct Plain(TrainerParams);
+
+impl<'de> Deserialize<'de> for Plain {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        TrainerParams::deserialize(d).map(Plain)
+    }
+}
+
+impl<'de> Deserialize<'de> for TrainerParams {
+    /// Reads the fields as a person writes them (any subset; the others keep their
+    /// defaults), after taking out those of [`RETIRED_TRAINER_FIELDS`]: a retired field with
+    /// the value the trainer now always uses is dropped, any other value is an error that
+    /// names it.
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let (Plain(params), taken) = take_fields(d, "", Within::Top, &RETIRED_KEYS)?;
+        check_retired(&RETIRED_TRAINER_FIELDS, &taken).map_err(serde::de::Error::custom)?;
+        Ok(params)
+    }
+}
 
 /// Reads [`FunnelParams`] as a person writes them ([`TrainerParams::funnel`], or a funnel
 /// configuration file on its own), refusing the fields of [`MOVED_FROM_FUNNEL`] with
@@ -197,16 +207,15 @@ impl TrainerParams {
     /// Reads trainer parameters from a file this or an older build wrote: older builds kept
     /// `successor_threshold` and `p_gen` inside `funnel`; their values are moved to the top
     /// level (where a file also gives one at the top level, the value in `funnel` wins), and
-    /// where the file leaves them out `validation_episodes` is 0,
-    /// `funnel.greedy_retry_values` 0 and `funnel.fail_timeouts` false, the values of the
-    /// builds before them
+    /// where the file leaves them out `validation_episodes` is 0 and
+    /// `funnel.greedy_retry_values` 0, the values of the builds before them
     /// ([`funnel_core::set_written_fields`]). For files a program wrote (run states, results folders), as
     /// `#[serde(deserialize_with = "TrainerParams::deserialize_any_version")]`; a
     /// configuration a person writes is read with `Deserialize`, which refuses the old place.
     pub fn deserialize_any_version<'de, D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
         let within = Within::FieldAndTop {
             field: "funnel",
-            top: &[VALIDATION_FIELD],
+            top: &VALIDATION_KEY,
         };
         let (mut params, taken): (Self, _) = take_fields(d, "", within, WRITTEN_FUNNEL_FIELDS)?;
         let number = |field: &str, v: Scalar| v.number(field).map_err(serde::de::Error::custom);
@@ -265,9 +274,6 @@ impl TrainerParams {
         {
             let reason = "must be finite and >= 0 (or None)";
             return Err(invalid("reuse_radius", r, reason));
-        }
-        if self.greedy_repeat_limit == Some(0) {
-            return Err(invalid("greedy_repeat_limit", 0, "must be >= 1 (or None)"));
         }
         Ok(TrainerConfig {
             params: self,
@@ -413,7 +419,7 @@ mod tests {
 
     #[test]
     fn a_configuration_with_the_old_place_names_the_new_one() {
-        for field in MOVED_FROM_FUNNEL {
+        for field in MOVED_FROM_FUNNEL.iter().map(|k| k.name) {
             let text = format!("(funnel: (gamma: 0.9, {field}: 0.2))");
             let err = ron::from_str::<TrainerParams>(&text)
                 .unwrap_err()
@@ -437,15 +443,10 @@ mod tests {
             .p_gen(0.0)
             .successor_threshold(0.2);
         // Builds before retry values were on by default left them out when 0, and had no
-        // `fail_timeouts` and no validation.
+        // validation.
         let off = want
             .clone()
-            .funnel(
-                want.funnel
-                    .clone()
-                    .greedy_retry_values(0)
-                    .fail_timeouts(false),
-            )
+            .funnel(want.funnel.clone().greedy_retry_values(0))
             .validation_episodes(0);
         assert_eq!(old, off);
         let text = ron::ser::to_string(&want).unwrap();
@@ -470,38 +471,56 @@ mod tests {
         assert_eq!(person.funnel.greedy_retry_values, 1);
     }
 
+    /// A file may hold a retired trainer field at the value the trainer now always uses (a
+    /// run state of an earlier build does); any other value is refused with a message that
+    /// names it, and so is a retired funnel field, also in a written file.
     #[test]
-    fn fail_timeouts_left_out_of_a_written_file_were_off_and_of_a_configuration_are_the_default() {
-        let read = |text: &str| {
+    fn retired_fields_are_refused_unless_at_the_kept_value() {
+        let kept = "(evaluation_policy: Greedy, training_selection: Gated, \
+                    candidate_filter: Discounted, successor_weighting: Responsibility, \
+                    greedy_repeat_limit: None, seed: 4, funnel: (fail_timeouts: false))";
+        let want = TrainerParams::default().seed(4);
+        assert_eq!(ron::from_str::<TrainerParams>(kept).unwrap(), want);
+        let mut de = ron::Deserializer::from_str(kept).unwrap();
+        let written = TrainerParams::deserialize_any_version(&mut de).unwrap();
+        assert_eq!(written.seed, 4);
+        for (text, field) in [
+            (
+                "(evaluation_policy: Softmax)",
+                "`evaluation_policy: Softmax`",
+            ),
+            (
+                "(training_selection: AllSkills)",
+                "`training_selection: AllSkills`",
+            ),
+            (
+                "(candidate_filter: Improving)",
+                "`candidate_filter: Improving`",
+            ),
+            (
+                "(successor_weighting: Literal)",
+                "`successor_weighting: Literal`",
+            ),
+            ("(greedy_repeat_limit: Some(5))", "`greedy_repeat_limit: 5`"),
+            ("(funnel: (fail_timeouts: true))", "`fail_timeouts: true`"),
+        ] {
+            let err = ron::from_str::<TrainerParams>(text)
+                .unwrap_err()
+                .to_string();
+            assert!(err.contains(field), "{text}: {err}");
+            assert!(err.contains("commit 689973c"), "{text}: {err}");
             let mut de = ron::Deserializer::from_str(text).unwrap();
-            TrainerParams::deserialize_any_version(&mut de).map(|p| p.funnel.fail_timeouts)
-        };
-        assert!(!read("(funnel: (gamma: 0.9))").unwrap());
-        assert!(read("(funnel: (fail_timeouts: true))").unwrap());
-        let err = read("(funnel: (fail_timeouts: 1))")
-            .unwrap_err()
-            .to_string();
-        assert!(
-            err.contains("`fail_timeouts`: 1 is not true or false"),
-            "{err}"
-        );
-        let err = read("(funnel: (p_gen: true))").unwrap_err().to_string();
-        assert!(err.contains("`p_gen`: true is not a number"), "{err}");
-        let person: TrainerParams = ron::from_str("(funnel: (gamma: 0.9))").unwrap();
-        assert_eq!(
-            person.funnel.fail_timeouts,
-            FunnelParams::default().fail_timeouts
-        );
-        for on in [false, true] {
-            let p = TrainerParams::default().funnel(FunnelParams::default().fail_timeouts(on));
-            let written = ron::to_string(&p).unwrap();
+            let err = TrainerParams::deserialize_any_version(&mut de)
+                .unwrap_err()
+                .to_string();
+            assert!(err.contains(field), "written {text}: {err}");
+        }
+        let written = ron::to_string(&TrainerParams::default()).unwrap();
+        for retired in RETIRED_TRAINER_FIELDS {
             assert!(
-                written.contains(&format!("fail_timeouts:{on}")),
+                !written.contains(&format!("{}:", retired.key.name)),
                 "{written}"
             );
-            assert_eq!(read(&written).unwrap(), on);
-            let again: TrainerParams = ron::from_str(&written).unwrap();
-            assert_eq!(again.funnel.fail_timeouts, on);
         }
     }
 

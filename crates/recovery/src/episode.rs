@@ -2,15 +2,15 @@
 //! generation.
 
 use funnel_core::{
-    AugmentedState, Experience, FunnelError, FunnelModel, QueryScratch, Skill, SkillEnvironment,
-    SkillGate, SkillId, StateLayout, Terminal, Transition,
+    AugmentedState, Experience, FunnelModel, GreedyPolicy, QueryScratch, Skill, SkillEnvironment,
+    SkillId, StateLayout, Terminal, Transition,
 };
 use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::heuristic::{CandidateReport, propose};
-use crate::{CandidateFilter, Phase, RecoveryError, SkillLibrary, SuccessorGraph};
+use crate::{Phase, RecoveryError, SkillLibrary, SuccessorGraph};
 
 /// How an episode ended.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -246,7 +246,6 @@ where
 /// Skill generation inside a training episode.
 pub(crate) struct Generation<'a> {
     pub graph: &'a SuccessorGraph,
-    pub filter: CandidateFilter,
     pub p_gen: f64,
     /// Execute an existing skill within this distance of a proposal instead of adding one.
     pub reuse_radius: Option<f64>,
@@ -257,78 +256,26 @@ pub(crate) struct Generation<'a> {
 /// How a policy episode selects skills.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(crate) enum Selection {
-    /// `argmax_a Q(z, a)` over the skills the model's gate allows (with retry values,
-    /// `funnel.greedy_retry_values`, a skill already executed from the current region in
-    /// this episode is valued by them); with a repeat limit `k`, a skill already executed `k`
-    /// times from the current region in this episode is passed over for the next best,
-    /// unless every allowed skill has been.
-    Greedy {
-        /// `TrainerParams::greedy_repeat_limit`.
-        repeat_limit: Option<usize>,
-    },
-    /// The model's softmax over the skills its gate allows.
+    /// The deployed policy, [`GreedyPolicy`]: the greedy values over the skills the model's
+    /// gate allows, a skill already executed from the current region in this episode valued
+    /// by its retry value.
+    Greedy,
+    /// The model's softmax over the skills its gate allows (training).
     Softmax,
-    /// Softmax over every skill with a funnel, each valued with the paper's normalised
-    /// weights (`FunnelModel::q_values_with` and `SkillGate::Literal`), whatever the gate.
-    SoftmaxAll,
 }
 
-/// How often each skill was executed from each region in the current episode.
-#[derive(Default)]
-struct RepeatCounts {
-    counts: Vec<(usize, SkillId, usize)>,
-}
-
-impl RepeatCounts {
-    fn get(&self, region: usize, skill: SkillId) -> usize {
-        self.counts
-            .iter()
-            .find(|(r, s, _)| *r == region && *s == skill)
-            .map_or(0, |c| c.2)
-    }
-
-    fn bump(&mut self, region: usize, skill: SkillId) {
-        match self
-            .counts
-            .iter_mut()
-            .find(|(r, s, _)| *r == region && *s == skill)
-        {
-            Some(c) => c.2 += 1,
-            None => self.counts.push((region, skill, 1)),
-        }
-    }
-}
-
-/// The greedy choice after what the episode executed: the skills are valued by
-/// [`FunnelModel::greedy_values_after`] (a funnel executed from its region before in this
-/// episode by its retry value, where the model has one), and under a repeat limit the best
-/// allowed skill that was executed fewer than `limit` times from the current region is
-/// taken, or the best allowed skill if every one was. Ties go to the first skill, as in
-/// [`FunnelModel::greedy`].
-fn greedy_with_limit(
-    model: &FunnelModel,
-    z: &AugmentedState,
-    limit: usize,
-    counts: &mut RepeatCounts,
-    scratch: &mut QueryScratch,
-) -> Result<Option<SkillId>, FunnelError> {
-    let region = model.current_region(z, scratch)?;
-    let values = model.greedy_values_after(z, |r, s| counts.get(r, s), scratch)?;
-    let better = |best: Option<(SkillId, f64)>, v: f64| best.is_none_or(|(_, b)| v > b);
-    let (mut fresh, mut any) = (None, None);
-    for &(s, v) in values {
-        if better(any, v) {
-            any = Some((s, v));
-        }
-        if counts.get(region, s) < limit && better(fresh, v) {
-            fresh = Some((s, v));
-        }
-    }
-    let pick = fresh.or(any).map(|(s, _)| s);
-    if let Some(s) = pick {
-        counts.bump(region, s);
-    }
-    Ok(pick)
+/// One policy episode: the model, its selection and generation, and where it stands in the
+/// run.
+pub(crate) struct PolicyEpisode<'a> {
+    pub model: &'a FunnelModel,
+    /// Skill generation (training episodes only).
+    pub generation: Option<Generation<'a>>,
+    pub selection: Selection,
+    /// `TrainerParams::max_steps`.
+    pub max_steps: usize,
+    pub phase: Phase,
+    pub episode: usize,
+    pub env_seed: u64,
 }
 
 /// The heuristic's proposal from the current region of `z`: an existing skill within
@@ -344,7 +291,7 @@ fn generate(
     scratch: &mut QueryScratch,
 ) -> Result<Option<SkillId>, RecoveryError> {
     let current = model.current_region(z, scratch)?;
-    let (proposal, report) = propose(model, g.graph, library, current, g.filter);
+    let (proposal, report) = propose(model, g.graph, library, current);
     let existing = proposal.as_ref().and_then(|p| {
         g.reuse_radius
             .and_then(|r| library.find_similar(&p.goal, p.gripper, r))
@@ -368,27 +315,18 @@ fn generate(
     Ok(Some(id))
 }
 
-/// The skill the policy `selection` picks at `z`.
+/// The skill the policy `selection` picks at `z` (`policy` is the greedy one, with its
+/// episode's memory).
 fn select(
-    model: &FunnelModel,
+    policy: &mut GreedyPolicy<&FunnelModel>,
     selection: Selection,
     z: &AugmentedState,
-    counts: &mut RepeatCounts,
     rng: &mut ChaCha8Rng,
     scratch: &mut QueryScratch,
 ) -> Result<SkillId, RecoveryError> {
-    let retries = model.config().retry_levels() > 0;
     let pick = match selection {
-        Selection::Greedy { repeat_limit: None } if !retries => model.greedy(z, scratch)?,
-        Selection::Greedy { repeat_limit } => {
-            let limit = repeat_limit.unwrap_or(usize::MAX);
-            greedy_with_limit(model, z, limit, counts, scratch)?
-        }
-        Selection::Softmax => model.sample(z, rng, scratch)?,
-        Selection::SoftmaxAll => {
-            let values = model.q_values_with(z, SkillGate::Literal, scratch)?;
-            funnel_core::softmax_draw(values, model.config().temperature, rng)
-        }
+        Selection::Greedy => policy.select(z)?,
+        Selection::Softmax => policy.model().sample(z, rng, scratch)?,
     };
     pick.ok_or_else(|| RecoveryError::Invalid {
         what: "model",
@@ -396,21 +334,14 @@ fn select(
     })
 }
 
-/// Runs a policy episode: each step, with probability `p_gen` (when `generation` is given)
-/// the heuristic proposes a recovery skill which is added to `library` and executed;
-/// otherwise, or when it proposes nothing, the policy selects a skill. `hook` sees every
-/// step; the episode fails with [`RecoveryError::Hook`] when it does.
-#[allow(clippy::too_many_arguments)]
+/// Runs a policy episode: each step, with probability `p_gen` (when the episode has
+/// generation) the heuristic proposes a recovery skill which is added to `library` and
+/// executed; otherwise, or when it proposes nothing, the policy selects a skill. `hook` sees
+/// every step; the episode fails with [`RecoveryError::Hook`] when it does.
 pub(crate) fn run_policy<E: SkillEnvironment, H: EpisodeHook<E> + ?Sized>(
     env: &mut E,
-    model: &FunnelModel,
+    mut ep: PolicyEpisode<'_>,
     library: &mut SkillLibrary,
-    mut generation: Option<Generation<'_>>,
-    selection: Selection,
-    max_steps: usize,
-    phase: Phase,
-    episode: usize,
-    env_seed: u64,
     rng: &mut ChaCha8Rng,
     scratch: &mut QueryScratch,
     experiences: &mut Vec<Experience>,
@@ -418,21 +349,21 @@ pub(crate) fn run_policy<E: SkillEnvironment, H: EpisodeHook<E> + ?Sized>(
 ) -> Result<EpisodeRecord, RecoveryError> {
     let layout = env.layout();
     let start = experiences.len();
-    let mut record = EpisodeRecord::new(phase, episode);
-    let mut counts = RepeatCounts::default();
-    let Some(mut z) = reset(env, layout, env_seed, &mut record, hook)? else {
+    let mut record = EpisodeRecord::new(ep.phase, ep.episode);
+    let mut policy = ep.model.policy();
+    let Some(mut z) = reset(env, layout, ep.env_seed, &mut record, hook)? else {
         return Ok(record);
     };
-    for _ in 0..max_steps {
-        let chosen = match generation.as_mut() {
+    for _ in 0..ep.max_steps {
+        let chosen = match ep.generation.as_mut() {
             Some(g) if rng.random::<f64>() < g.p_gen => {
-                generate(g, model, library, &z, episode, &mut record, scratch)?
+                generate(g, ep.model, library, &z, ep.episode, &mut record, scratch)?
             }
             _ => None,
         };
         let id = match chosen {
             Some(id) => id,
-            None => select(model, selection, &z, &mut counts, rng, scratch)?,
+            None => select(&mut policy, ep.selection, &z, rng, scratch)?,
         };
         let skill = library.get(id).ok_or_else(|| RecoveryError::Invalid {
             what: "model",

@@ -16,21 +16,6 @@ use serde::{Deserialize, Serialize};
 
 use crate::TrainerConfig;
 
-/// How the experiences are weighted in the successor probability.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub enum SuccessorWeighting {
-    /// Default. Each experience counts with its *normalised* region weights: `z_t` belongs to
-    /// region `i` with weight `phi_i(z_t) / sum_k phi_k(z_t)`, and `z'_t` to region `j` with
-    /// `phi_j(z'_t) / sum_k phi_k(z'_t)` (or wholly to the goal). The result is the empirical
-    /// probability of the next region given the current one, and is not dominated by the few
-    /// experiences that sit in the narrowest Gaussians.
-    Responsibility,
-    /// The paper's formula with raw densities (in log space). An experience weighs
-    /// `phi_i(z_t) sum_k phi_k(z'_t)`, so transitions into sharp regions dominate and
-    /// transitions into the goal (which lies outside every region) barely count.
-    Literal,
-}
-
 /// A node of the successor graph: a region of the model, or the goal.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 pub enum Node {
@@ -239,7 +224,12 @@ impl Sums {
 
 impl SuccessorGraph {
     /// Computes the relation over `experiences` (the whole log) for the regions of `model`,
-    /// with `config`'s threshold `h` (`successor_threshold`) and `successor_weighting`.
+    /// with `config`'s threshold `h` (`successor_threshold`). Each experience counts with its
+    /// normalised region weights: `z_t` belongs to region `i` with weight
+    /// `phi_i(z_t) / sum_k phi_k(z_t)`, and `z'_t` to region `j` with
+    /// `phi_j(z'_t) / sum_k phi_k(z'_t)` (or wholly to the goal), so `P(j | i)` is the
+    /// empirical next-region distribution (the paper weighs by the raw densities,
+    /// docs/DECISIONS.md section 8).
     ///
     /// # Errors
     /// If an experience holds a non-finite value.
@@ -251,7 +241,6 @@ impl SuccessorGraph {
         experiences: &[Experience],
         config: &TrainerConfig,
     ) -> Result<Self, FunnelError> {
-        let weighting = config.successor_weighting;
         let nr = model.regions().len();
         let goal = nr;
         let mut sums = Sums::new(model, nr + 1);
@@ -263,7 +252,7 @@ impl SuccessorGraph {
             log_densities(model, &e.z, &mut feat, &mut a)?;
             let lse_a = log_sum_exp(&a);
             log_densities(model, &e.z_next, &mut feat, &mut b)?;
-            // ln sum_k phi_k(z'_t) (the literal weight's second factor).
+            // ln sum_k phi_k(z'_t).
             let log_mass = log_sum_exp(&b);
             dest.clear();
             if e.terminal == Some(Terminal::Goal) {
@@ -274,11 +263,7 @@ impl SuccessorGraph {
                     sums.count_entering(best, e.skill);
                 }
             }
-            let source = |l: f64| match weighting {
-                SuccessorWeighting::Responsibility => l - lse_a,
-                SuccessorWeighting::Literal => l + log_mass,
-            };
-            sums.add(e.skill, &a, source, &dest);
+            sums.add(e.skill, &a, |l: f64| l - lse_a, &dest);
         }
         Ok(sums.into_graph(config.successor_threshold))
     }

@@ -6,29 +6,6 @@ use serde::{Deserialize, Serialize};
 
 use crate::{Node, RecoveryRule, SkillLibrary, SuccessorGraph};
 
-/// The value filter applied to candidates (docs/DECISIONS.md, section 6).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub enum CandidateFilter {
-    /// The paper's rule, default: drop a candidate `c` when `q_current > gamma * q_c`. With
-    /// negative rewards `gamma * q_c > q_c`, so candidates up to `1/gamma - 1` (5% at
-    /// `gamma = 0.95`) *worse* than the current region still pass: near-equal neighbours
-    /// get explored, clearly worse ones do not.
-    Discounted,
-    /// Stricter: drop a candidate unless it is strictly better, `q_c > q_current`.
-    Improving,
-}
-
-impl CandidateFilter {
-    /// Whether the filter drops a candidate of value `candidate` seen from a current region
-    /// of value `current`, with discount `gamma`.
-    pub fn rejects(self, current: f64, candidate: f64, gamma: f64) -> bool {
-        match self {
-            CandidateFilter::Discounted => current > gamma * candidate,
-            CandidateFilter::Improving => current >= candidate,
-        }
-    }
-}
-
 /// A region the heuristic considered as a target.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Candidate {
@@ -124,7 +101,6 @@ pub fn candidates(
     graph: &SuccessorGraph,
     library: &SkillLibrary,
     current: usize,
-    filter: CandidateFilter,
 ) -> CandidateReport {
     let nr = graph.regions();
     assert!(current < nr, "region {current} of {nr}");
@@ -167,16 +143,13 @@ pub fn candidates(
                 match (current_value, candidate.value) {
                     (_, None) => Some(Rejection::NoValue),
                     (None, Some(_)) => None,
-                    (Some(q), Some(qc)) => {
-                        let drop = match filter {
-                            CandidateFilter::Discounted => q > gamma * qc,
-                            CandidateFilter::Improving => q >= qc,
-                        };
-                        drop.then_some(Rejection::NotValuable {
-                            current: q,
-                            candidate: qc,
-                        })
-                    }
+                    // The paper's filter: drop `c` when `q_current > gamma * q_c`. With
+                    // negative rewards candidates up to `1/gamma - 1` (5 % at 0.95) worse
+                    // than the current region still pass (docs/DECISIONS.md, section 6).
+                    (Some(q), Some(qc)) => (q > gamma * qc).then_some(Rejection::NotValuable {
+                        current: q,
+                        candidate: qc,
+                    }),
                 }
             };
         match rejection {
@@ -193,9 +166,8 @@ pub fn propose(
     graph: &SuccessorGraph,
     library: &SkillLibrary,
     current: usize,
-    filter: CandidateFilter,
 ) -> (Option<Proposal>, CandidateReport) {
-    let report = candidates(model, graph, library, current, filter);
+    let report = candidates(model, graph, library, current);
     let proposal = report.best().map(|c| {
         let pose = model.layout().pose;
         let goal = model.regions()[c.region].gaussian.mean()[..pose].to_vec();

@@ -12,13 +12,13 @@ pub mod toy;
 mod trainer;
 
 pub use config::{
-    EvaluationPolicy, MOVED_FROM_FUNNEL, TrainerConfig, TrainerParams, TrainingSelection,
-    funnel_without_moved, moved_message,
+    MOVED_FROM_FUNNEL, RETIRED_TRAINER_FIELDS, TrainerConfig, TrainerParams, funnel_without_moved,
+    moved_message,
 };
 pub use episode::{EpisodeEnd, EpisodeHook, EpisodeRecord, HookError, run_demonstration};
 pub use error::RecoveryError;
-pub use graph::{Node, SuccessorGraph, SuccessorWeighting};
-pub use heuristic::{Candidate, CandidateFilter, CandidateReport, Proposal, Rejection};
+pub use graph::{Node, SuccessorGraph};
+pub use heuristic::{Candidate, CandidateReport, Proposal, Rejection};
 pub use library::{LIBRARY_FORMAT_VERSION, RecoveryRule, SkillLibrary, SkillOrigin};
 pub use seed::{Phase, environment_seed};
 pub use trainer::{

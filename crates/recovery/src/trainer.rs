@@ -8,18 +8,17 @@ use funnel_core::{
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::episode::{Generation, Selection, run_policy};
+use crate::episode::{Generation, PolicyEpisode, Selection, run_policy};
 use crate::error::{parse_error, ser_error};
 use crate::heuristic::CandidateReport;
 use crate::seed::episode_streams;
 use crate::{
-    EpisodeHook, EpisodeRecord, EvaluationPolicy, Phase, RecoveryError, SkillLibrary, SkillOrigin,
-    SuccessorGraph, TrainerConfig, TrainingSelection, run_demonstration,
+    EpisodeHook, EpisodeRecord, Phase, RecoveryError, SkillLibrary, SkillOrigin, SuccessorGraph,
+    TrainerConfig, run_demonstration,
 };
 
 /// Version of the run file format written by [`Trainer::save`]. [`Trainer::load`] also reads
-/// the older versions: version 1 predates `greedy_repeat_limit` (its runs evaluated without
-/// the limit, and are resumed that way); versions 1 and 2 hold `successor_threshold` and
+/// the older versions: versions 1 and 2 hold `successor_threshold` and
 /// `p_gen` inside the parameters' `funnel`, read as the trainer parameters they are now;
 /// versions 1 to 3 predate validation (`validation_episodes: 0`, every checkpoint deployed its
 /// own model). The model inside is a model file of its own version (see
@@ -580,25 +579,25 @@ impl Trainer {
         let mut experiences = Vec::new();
         let mut reports = Vec::new();
         let mut scratch = QueryScratch::default();
-        let record = run_policy(
-            env,
+        let ep = PolicyEpisode {
             model,
-            &mut self.library,
-            Some(Generation {
+            generation: Some(Generation {
                 graph,
-                filter: cfg.candidate_filter,
                 p_gen: cfg.p_gen,
                 reuse_radius: cfg.reuse_radius,
                 reports: &mut reports,
             }),
-            match cfg.training_selection {
-                TrainingSelection::Gated => Selection::Softmax,
-                TrainingSelection::AllSkills => Selection::SoftmaxAll,
-            },
-            cfg.max_steps,
-            Phase::Training,
+            selection: Selection::Softmax,
+            max_steps: cfg.max_steps,
+            phase: Phase::Training,
             episode,
             env_seed,
+        };
+        let library = &mut self.library;
+        let record = run_policy(
+            env,
+            ep,
+            library,
             &mut rng,
             &mut scratch,
             &mut experiences,
@@ -716,22 +715,19 @@ impl Trainer {
     }
 
     /// Runs evaluation episode `episode` of checkpoint `checkpoint` again, exactly as the
-    /// trainer ran it (same environment seed and policy stream), with `model` frozen, the
-    /// skills of `library` and the evaluation settings of `config` (this run's, or a copy
-    /// with other evaluation settings, e.g. `greedy_repeat_limit`, to evaluate the same
-    /// model under another policy); episode indices beyond the run's `evaluation_episodes`
-    /// are fresh episodes of the same stream. `hook` sees every step.
+    /// trainer ran it (same environment seed, the deployed [`funnel_core::GreedyPolicy`]),
+    /// with `model` frozen (the checkpoint's, or another, e.g. with other greedy values) and
+    /// the skills of `library`; episode indices beyond the run's `evaluation_episodes` are
+    /// fresh episodes of the same stream. `hook` sees every step.
     ///
     /// # Errors
     /// [`RecoveryError::Hook`] when the hook fails, or a model that selects no skill or a
     /// skill the library lacks ([`RecoveryError::Invalid`]).
-    #[allow(clippy::too_many_arguments)]
     pub fn replay_evaluation<E, H>(
         &self,
         env: &mut E,
         model: &FunnelModel,
         library: &mut SkillLibrary,
-        config: &TrainerConfig,
         checkpoint: usize,
         episode: usize,
         hook: &mut H,
@@ -743,7 +739,7 @@ impl Trainer {
         let run = EvaluationRun {
             model: Some(model),
             seed: self.config.seed,
-            config,
+            config: &self.config,
             phase: Phase::Evaluation { checkpoint },
         };
         let mut scratch = QueryScratch::default();
@@ -788,10 +784,9 @@ impl Trainer {
     /// Loads a run written by [`Trainer::save`]; everything is validated and the successor
     /// graph is recomputed from the model and the experiences.
     pub fn load(text: &str) -> Result<Self, RecoveryError> {
-        let mut file: RunFile = ron::from_str(text).map_err(|e| parse_error("run state", e))?;
+        let file: RunFile = ron::from_str(text).map_err(|e| parse_error("run state", e))?;
         match file.format_version {
-            1 => file.params.greedy_repeat_limit = None,
-            2 | 3 | RUN_FORMAT_VERSION => {}
+            1..=RUN_FORMAT_VERSION => {}
             v => {
                 return Err(internal(&format!(
                     "format version {v}, this build reads 1 to {RUN_FORMAT_VERSION}: \
@@ -930,28 +925,16 @@ where
             hook,
         );
     };
-    let cfg = run.config;
-    let selection = match cfg.evaluation_policy {
-        EvaluationPolicy::Greedy => Selection::Greedy {
-            repeat_limit: cfg.greedy_repeat_limit,
-        },
-        EvaluationPolicy::Softmax => Selection::Softmax,
-    };
-    run_policy(
-        env,
+    let ep = PolicyEpisode {
         model,
-        library,
-        None,
-        selection,
-        cfg.max_steps,
+        generation: None,
+        selection: Selection::Greedy,
+        max_steps: run.config.max_steps,
         phase,
         episode,
         env_seed,
-        &mut rng,
-        scratch,
-        &mut experiences,
-        hook,
-    )
+    };
+    run_policy(env, ep, library, &mut rng, scratch, &mut experiences, hook)
 }
 
 /// [`RecoveryError::Factory`] with `e` as its source.

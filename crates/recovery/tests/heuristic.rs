@@ -9,8 +9,7 @@
 use funnel_core::{AugmentedState, Experience, FunnelModel, FunnelParams, SkillId, Terminal};
 use recovery::heuristic::{candidates, propose};
 use recovery::{
-    CandidateFilter, Node, RecoveryRule, Rejection, SkillLibrary, SuccessorGraph,
-    SuccessorWeighting, TrainerConfig, TrainerParams,
+    Node, RecoveryRule, Rejection, SkillLibrary, SuccessorGraph, TrainerConfig, TrainerParams,
 };
 
 const S: [f64; 2] = [0.0, 0.0];
@@ -91,17 +90,19 @@ fn region_at(model: &FunnelModel, p: [f64; 2]) -> usize {
     best
 }
 
-/// The trainer configuration with `weighting` and the successor threshold `h`.
-fn trainer(weighting: SuccessorWeighting, h: f64) -> TrainerConfig {
-    let p = TrainerParams::default().successor_weighting(weighting);
-    p.successor_threshold(h).check().unwrap()
+/// The trainer configuration with the successor threshold `h`.
+fn trainer(h: f64) -> TrainerConfig {
+    TrainerParams::default()
+        .successor_threshold(h)
+        .check()
+        .unwrap()
 }
 
-fn fixture(direct: bool, weighting: SuccessorWeighting) -> Fixture {
+fn fixture(direct: bool) -> Fixture {
     let config = FunnelParams::default().check().unwrap();
     let exps = experiences(direct);
     let (model, _) = FunnelModel::fit(&exps, &config).unwrap();
-    let graph = SuccessorGraph::build(&model, &exps, &trainer(weighting, 0.1)).unwrap();
+    let graph = SuccessorGraph::build(&model, &exps, &trainer(0.1)).unwrap();
     let (s, a, b, e) = (
         region_at(&model, S),
         region_at(&model, A),
@@ -125,46 +126,34 @@ fn library(n: u32) -> SkillLibrary {
 
 #[test]
 fn successor_and_predecessor_sets_match_the_task_graph() {
-    // (The literal weighting agrees on S, A and E; B differs, see the next test.)
-    for weighting in [
-        SuccessorWeighting::Responsibility,
-        SuccessorWeighting::Literal,
-    ] {
-        let f = fixture(false, weighting);
-        let g = &f.graph;
-        let succ = |i| g.successors(i).collect::<Vec<_>>();
-        let sorted = |mut v: Vec<Node>| {
-            v.sort();
-            v
-        };
-        assert_eq!(succ(f.s), vec![Node::Region(f.a)], "{weighting:?}");
-        assert_eq!(
-            succ(f.a),
-            sorted(vec![Node::Region(f.b), Node::Region(f.e)]),
-            "{weighting:?}"
-        );
-        assert_eq!(succ(f.e), vec![Node::Region(f.e)], "{weighting:?}");
-        if weighting == SuccessorWeighting::Literal {
-            continue;
-        }
-        let pred = |i| g.predecessors(i).collect::<Vec<_>>();
-        assert_eq!(pred(f.a), vec![f.s]);
-        assert_eq!(pred(f.b), vec![f.a]);
-        let mut pe = vec![f.a, f.e];
-        pe.sort();
-        assert_eq!(pred(f.e), pe);
-        assert!(pred(f.s).is_empty());
-        // Hand count: 2 of the 8 transitions from A go to E.
-        if weighting == SuccessorWeighting::Responsibility {
-            assert!((g.probability(f.a, Node::Region(f.e)) - 0.25).abs() < 1e-6);
-            assert!((g.probability(f.a, Node::Region(f.b)) - 0.75).abs() < 1e-6);
-        }
-    }
+    let f = fixture(false);
+    let g = &f.graph;
+    let succ = |i| g.successors(i).collect::<Vec<_>>();
+    let sorted = |mut v: Vec<Node>| {
+        v.sort();
+        v
+    };
+    assert_eq!(succ(f.s), vec![Node::Region(f.a)]);
+    assert_eq!(
+        succ(f.a),
+        sorted(vec![Node::Region(f.b), Node::Region(f.e)])
+    );
+    assert_eq!(succ(f.e), vec![Node::Region(f.e)]);
+    let pred = |i| g.predecessors(i).collect::<Vec<_>>();
+    assert_eq!(pred(f.a), vec![f.s]);
+    assert_eq!(pred(f.b), vec![f.a]);
+    let mut pe = vec![f.a, f.e];
+    pe.sort();
+    assert_eq!(pred(f.e), pe);
+    assert!(pred(f.s).is_empty());
+    // Hand count: 2 of the 8 transitions from A go to E.
+    assert!((g.probability(f.a, Node::Region(f.e)) - 0.25).abs() < 1e-6);
+    assert!((g.probability(f.a, Node::Region(f.b)) - 0.75).abs() < 1e-6);
 }
 
 #[test]
 fn transitions_into_the_goal_go_to_the_goal_node() {
-    let f = fixture(false, SuccessorWeighting::Responsibility);
+    let f = fixture(false);
     // B's only successor is the goal, although the goal state (30, 0) is nearest to B's
     // region: without the explicit goal node it would count as B -> B.
     assert_eq!(
@@ -181,7 +170,7 @@ fn the_threshold_h_decides_membership() {
     // With h = 0.3 the 25% branch into E is no longer a successor of A.
     let config = FunnelParams::default().check().unwrap();
     let (model, _) = FunnelModel::fit(&exps, &config).unwrap();
-    let h = trainer(SuccessorWeighting::Responsibility, 0.3);
+    let h = trainer(0.3);
     let g = SuccessorGraph::build(&model, &exps, &h).unwrap();
     let (a, b) = (region_at(&model, A), region_at(&model, B));
     assert_eq!(g.successors(a).collect::<Vec<_>>(), vec![Node::Region(b)]);
@@ -197,8 +186,7 @@ fn far_away_states_do_not_underflow() {
     exps.push(far);
     let config = FunnelParams::default().novelty(false).check().unwrap();
     let (model, _) = FunnelModel::fit(&exps[..exps.len() - 1], &config).unwrap();
-    let g =
-        SuccessorGraph::build(&model, &exps, &trainer(SuccessorWeighting::Literal, 0.1)).unwrap();
+    let g = SuccessorGraph::build(&model, &exps, &trainer(0.1)).unwrap();
     for i in 0..g.regions() {
         let total: f64 = (0..g.regions())
             .map(|j| g.probability(i, Node::Region(j)))
@@ -210,10 +198,10 @@ fn far_away_states_do_not_underflow() {
 
 #[test]
 fn candidates_are_predecessors_and_successors_successors() {
-    let f = fixture(false, SuccessorWeighting::Responsibility);
+    let f = fixture(false);
     let lib = library(3);
     // From E: backtrack to A (its predecessor); E itself is never a candidate.
-    let r = candidates(&f.model, &f.graph, &lib, f.e, CandidateFilter::Discounted);
+    let r = candidates(&f.model, &f.graph, &lib, f.e);
     let all: Vec<_> = r
         .kept
         .iter()
@@ -222,7 +210,7 @@ fn candidates_are_predecessors_and_successors_successors() {
         .collect();
     assert_eq!(all, vec![(f.a, RecoveryRule::Backtrack)]);
     // From S: skip to A's successors B and E.
-    let r = candidates(&f.model, &f.graph, &lib, f.s, CandidateFilter::Discounted);
+    let r = candidates(&f.model, &f.graph, &lib, f.s);
     let mut all: Vec<_> = r
         .kept
         .iter()
@@ -237,11 +225,11 @@ fn candidates_are_predecessors_and_successors_successors() {
 
 #[test]
 fn value_filter_keeps_the_repair_and_drops_worse_targets() {
-    let f = fixture(false, SuccessorWeighting::Responsibility);
+    let f = fixture(false);
     let lib = library(3);
     // From the dead end E, A is much better: the backtrack is kept and proposed, aimed at
     // A's mean.
-    let (p, r) = propose(&f.model, &f.graph, &lib, f.e, CandidateFilter::Discounted);
+    let (p, r) = propose(&f.model, &f.graph, &lib, f.e);
     let p = p.expect("a backtrack from the dead end");
     assert_eq!(
         (p.from_region, p.to_region, p.rule),
@@ -251,7 +239,7 @@ fn value_filter_keeps_the_repair_and_drops_worse_targets() {
     assert_eq!(p.goal, mean[..2].to_vec());
     assert_eq!(r.best().map(|c| c.region), Some(f.a));
     // From S, the skip to B is kept, the skip into the dead end E is dropped for its value.
-    let r = candidates(&f.model, &f.graph, &lib, f.s, CandidateFilter::Discounted);
+    let r = candidates(&f.model, &f.graph, &lib, f.s);
     assert_eq!(
         r.kept.iter().map(|c| c.region).collect::<Vec<_>>(),
         vec![f.b]
@@ -261,7 +249,7 @@ fn value_filter_keeps_the_repair_and_drops_worse_targets() {
         [(c, Rejection::NotValuable { .. })] if c.region == f.e
     ));
     // From B, backtracking to the worse A is dropped.
-    let r = candidates(&f.model, &f.graph, &lib, f.b, CandidateFilter::Discounted);
+    let r = candidates(&f.model, &f.graph, &lib, f.b);
     assert!(r.kept.is_empty());
     assert!(matches!(
         r.rejected.as_slice(),
@@ -271,27 +259,11 @@ fn value_filter_keeps_the_repair_and_drops_worse_targets() {
 }
 
 #[test]
-fn discounted_filter_lets_slightly_worse_candidates_through_improving_does_not() {
-    // gamma = 0.95, negative values: a candidate 4% worse passes the paper's rule
-    // (q > gamma q_c is false), and fails the strict one; 6% worse fails both.
-    let gamma = 0.95;
-    assert!(!CandidateFilter::Discounted.rejects(-10.0, -10.4, gamma));
-    assert!(CandidateFilter::Improving.rejects(-10.0, -10.4, gamma));
-    assert!(CandidateFilter::Discounted.rejects(-10.0, -10.6, gamma));
-    assert!(CandidateFilter::Improving.rejects(-10.0, -10.6, gamma));
-    // A better candidate passes both; an equal one only the discounted rule.
-    assert!(!CandidateFilter::Discounted.rejects(-10.0, -9.0, gamma));
-    assert!(!CandidateFilter::Improving.rejects(-10.0, -9.0, gamma));
-    assert!(!CandidateFilter::Discounted.rejects(-10.0, -10.0, gamma));
-    assert!(CandidateFilter::Improving.rejects(-10.0, -10.0, gamma));
-}
-
-#[test]
 fn candidates_reachable_by_an_existing_skill_are_dropped() {
     // Skill a3 already jumps S -> B: the skip S -> B is not generated again.
-    let f = fixture(true, SuccessorWeighting::Responsibility);
+    let f = fixture(true);
     let lib = library(4);
-    let r = candidates(&f.model, &f.graph, &lib, f.s, CandidateFilter::Discounted);
+    let r = candidates(&f.model, &f.graph, &lib, f.s);
     assert!(
         r.rejected
             .iter()
@@ -303,10 +275,10 @@ fn candidates_reachable_by_an_existing_skill_are_dropped() {
 
 #[test]
 fn candidates_already_generated_are_dropped() {
-    let f = fixture(false, SuccessorWeighting::Responsibility);
+    let f = fixture(false);
     let mut lib = library(3);
     let id = lib.add_recovery(A.to_vec(), None, f.e, f.a, RecoveryRule::Backtrack, 0);
-    let (p, r) = propose(&f.model, &f.graph, &lib, f.e, CandidateFilter::Discounted);
+    let (p, r) = propose(&f.model, &f.graph, &lib, f.e);
     assert_eq!(p, None, "nothing left: fall back to the policy");
     assert_eq!(
         r.rejected
@@ -318,23 +290,10 @@ fn candidates_already_generated_are_dropped() {
 }
 
 #[test]
-fn literal_weights_lose_the_goal_and_invent_a_successor() {
-    // The paper's raw-density form: an experience weighs phi_B(z_t) * sum_k phi_k(z'_t).
-    // Goal states lie outside every region, so B's goal transitions weigh ~1e-76 of the
-    // stuck E -> E transitions 8 cm away, and B's successor comes out as E, never the goal.
-    let f = fixture(false, SuccessorWeighting::Literal);
-    assert_eq!(
-        f.graph.successors(f.b).collect::<Vec<_>>(),
-        vec![Node::Region(f.e)]
-    );
-    assert!(f.graph.probability(f.b, Node::Goal) < 1e-50);
-}
-
-#[test]
 fn candidates_without_a_funnel_have_no_value_and_are_dropped() {
     // A region X at (20, 16) that states reach (from B) but no skill starts from: the model
     // has no funnel there, so it has no value. (Made by adding X to a saved model.)
-    let f = fixture(false, SuccessorWeighting::Responsibility);
+    let f = fixture(false);
     let text = f.model.to_ron().unwrap();
     let x = "        Region(\n            gaussian: GaussianData(\n                mean: [20.0, 16.0, 1.0],\n                cov: [0.2, 0.0, 0.0, 0.0, 0.2, 0.0, 0.0, 0.0, 0.01],\n            ),\n            origin: Clustered(samples: 4),\n        ),\n    ],\n    funnels: [";
     assert!(text.contains("    ],\n    funnels: ["));
@@ -345,20 +304,9 @@ fn candidates_without_a_funnel_have_no_value_and_are_dropped() {
     for k in 0..4 {
         exps.push(exp(B, 2, [20.0, 16.0], -1.0, None, k, 5));
     }
-    let graph = SuccessorGraph::build(
-        &model,
-        &exps,
-        &trainer(SuccessorWeighting::Responsibility, 0.1),
-    )
-    .unwrap();
+    let graph = SuccessorGraph::build(&model, &exps, &trainer(0.1)).unwrap();
     assert!(graph.is_successor(f.b, Node::Region(xr)));
-    let r = candidates(
-        &model,
-        &graph,
-        &library(3),
-        f.a,
-        CandidateFilter::Discounted,
-    );
+    let r = candidates(&model, &graph, &library(3), f.a);
     assert!(
         r.rejected
             .iter()

@@ -1,10 +1,9 @@
 //! The whole loop on the toy environment (see `recovery::toy` for its task graph).
 
-use funnel_core::{FunnelParams, GreedyPrior, Skill, SkillId};
+use funnel_core::{FunnelParams, Skill, SkillId};
 use recovery::toy::{ToyEnv, demonstration};
 use recovery::{
-    CandidateFilter, Event, NoObserver, Node, RecoveryError, RecoveryRule, SkillOrigin, Step,
-    Trainer, TrainerParams,
+    Event, NoObserver, Node, RecoveryError, RecoveryRule, SkillOrigin, Step, Trainer, TrainerParams,
 };
 
 fn params(seed: u64) -> TrainerParams {
@@ -85,7 +84,7 @@ impl RuleChecker {
         if let (Some(q), Some(qc)) = (
             model.region_value(from_region),
             model.region_value(to_region),
-        ) && CandidateFilter::Discounted.rejects(q, qc, gamma)
+        ) && q > gamma * qc
         {
             self.violations
                 .push(format!("{}: fails the value filter", skill.id));
@@ -212,16 +211,18 @@ fn checkpoint_curve_is_identical_on_one_and_two_threads() {
 /// `p_gen` 0.5 and `h` 0.2 (then inside the parameters' `funnel`), each skill's origin inside
 /// the skill and its model a version 1 model file: it loads with those values where they are
 /// now, equals the same run made with this build up to that point, and ends as that build's
-/// run ended (3 checkpoints at 1.0, 6 skills). That build's greedy rule, `Returns`, and its
-/// repeat limit, `None`, are in the file (and in the parameters, whatever the default); its
-/// retry values, 0, are left out of it, and read as 0 whatever the default, and it had no
-/// `fail_timeouts`, which reads as false, and no validation, which reads as 0.
+/// run ended (3 checkpoints at 1.0, 6 skills). Its retry values, 0, are left out of it, and
+/// read as 0 whatever the default, and it had no validation, which reads as 0. The retired
+/// fields it holds (`bootstrap_timeouts`, `weight_floor`, `evaluation_policy`, ...) are at
+/// the values the learner now always uses, but for that build's greedy rule, `Returns`,
+/// which is refused by name; the file with `GreedyReturns` in its place resumes.
 #[test]
 fn a_version_2_run_state_resumes() {
-    let funnel = FunnelParams::default()
-        .greedy_prior(GreedyPrior::Returns)
-        .greedy_retry_values(0)
-        .fail_timeouts(false);
+    let v2 = include_str!("data/run-v2.ron");
+    let e = Trainer::load(v2).err().unwrap().to_string();
+    assert!(e.contains("`greedy_prior: Returns`"), "{e}");
+    let v2 = v2.replace("greedy_prior: Returns", "greedy_prior: GreedyReturns");
+    let funnel = FunnelParams::default().greedy_retry_values(0);
     let p = TrainerParams::default()
         .funnel(funnel)
         .seed(3)
@@ -231,9 +232,8 @@ fn a_version_2_run_state_resumes() {
         .evaluation_episodes(3)
         .p_gen(0.5)
         .successor_threshold(0.2)
-        .greedy_repeat_limit(None)
         .validation_episodes(0);
-    let mut old = Trainer::load(include_str!("data/run-v2.ron")).unwrap();
+    let mut old = Trainer::load(&v2).unwrap();
     assert_eq!(old.config().params(), &p);
     assert!(matches!(
         old.library().origin(SkillId(4)),
@@ -245,7 +245,13 @@ fn a_version_2_run_state_resumes() {
         now.step(&mut env, &ToyEnv::factory, &mut NoObserver)
             .unwrap();
     }
-    assert_eq!(old.save().unwrap(), now.save().unwrap());
+    // Everything but the greedy values the old rule fitted (the next update refits them).
+    let without_greedy = |t: &Trainer| -> String {
+        let text = t.save().unwrap();
+        let lines = text.split("\\n").filter(|l| !l.contains("q_greedy"));
+        lines.collect::<Vec<_>>().join("\\n")
+    };
+    assert_eq!(without_greedy(&old), without_greedy(&now));
     old.run(&ToyEnv::factory, &mut NoObserver).unwrap();
     assert_eq!(old.success_curve(), [(0, 1.0), (2, 1.0), (4, 1.0)]);
     assert_eq!(old.library().len(), 6);
@@ -431,31 +437,6 @@ fn observer_sees_every_step_and_episode() {
     assert_eq!(
         c.iter().map(|c| c.training_episodes).collect::<Vec<_>>(),
         vec![0, 4, 6]
-    );
-}
-
-#[test]
-fn all_skills_training_tries_demonstrated_skills_in_new_regions() {
-    // With the gate, a demonstrated skill only ever runs where it has a funnel, so new
-    // (region, demonstrated skill) funnels are rare; the literal training softmax tries
-    // every skill everywhere and creates many. Evaluation stays gated in both.
-    let demo_funnels = |sel: recovery::TrainingSelection| {
-        let mut t = trainer(
-            params(4)
-                .training_episodes(15)
-                .checkpoint_every(15)
-                .evaluation_episodes(10)
-                .training_selection(sel),
-        );
-        t.run(&ToyEnv::factory, &mut NoObserver).unwrap();
-        let m = t.model().unwrap();
-        m.funnels().iter().filter(|f| f.skill.0 < 4).count()
-    };
-    let gated = demo_funnels(recovery::TrainingSelection::Gated);
-    let all = demo_funnels(recovery::TrainingSelection::AllSkills);
-    assert!(
-        all > gated + 2,
-        "AllSkills {all} vs Gated {gated} demonstrated-skill funnels"
     );
 }
 

@@ -1,5 +1,6 @@
-//! The greedy policy's repeat limit and the episode hook, on a hand-made task whose model
-//! believes in a shortcut that the environment never lets happen:
+//! The deployed policy ([`funnel_core::GreedyPolicy`]) in the trainer's evaluations, and the
+//! episode hook, on a hand-made task whose model believes in a shortcut that the environment
+//! never lets happen:
 //!
 //! ```text
 //!   in the data:   S (0,0) --a0--> goal                         (a0 valued best from S)
@@ -15,8 +16,8 @@ use funnel_core::{
     StateLayout, Terminal, Transition,
 };
 use recovery::{
-    EpisodeEnd, EpisodeHook, HookError, RecoveryError, SkillLibrary, Trainer, TrainerConfig,
-    TrainerParams,
+    EpisodeEnd, EpisodeHook, EpisodeRecord, HookError, RecoveryError, SkillLibrary, Trainer,
+    TrainerConfig, TrainerParams,
 };
 
 const S: [f64; 2] = [0.0, 0.0];
@@ -55,26 +56,9 @@ fn model() -> FunnelModel {
 /// on this task: a0 reaches the goal from S in 10 episodes and in 10 others stays at S twice
 /// before the time runs out; a1 (S to M) and a2 (M to the goal) 10 times each, apart. With
 /// one value per funnel a0 is valued -4.770 above a1's -5.083, before and after a try; with
-/// a retry value, a0's first try is valued -4.204 and its retry -5.681, below a1. These are
-/// the values of timeouts that bootstrap; with `fail_timeouts` see
-/// [`model_with_failed_timeouts`].
+/// a retry value, a0's first try is valued -4.204 and its retry -5.681, below a1.
 fn model_with_retries(retry_values: usize) -> FunnelModel {
-    let params = FunnelParams {
-        greedy_retry_values: retry_values,
-        fail_timeouts: false,
-        ..FunnelParams::default()
-    };
-    retry_model(params)
-}
-
-/// The data of [`model_with_retries`] with timeouts that fail (`fail_timeouts`) and `n` retry
-/// values. Without them the 10 timed-out retries end at the floor -20, and so do the first
-/// tries they followed: a0 is valued `(10 * -1 + 20 * -20 - 20) / 31 = -13.87`, below a1's
-/// -5.083, before a try. With one, the first tries are cut where a1 is greedy after one try,
-/// and a0's first try keeps -4.204.
-fn model_with_failed_timeouts(retry_values: usize) -> FunnelModel {
-    let params = FunnelParams::default().fail_timeouts(true);
-    retry_model(params.greedy_retry_values(retry_values))
+    retry_model(FunnelParams::default().greedy_retry_values(retry_values))
 }
 
 fn retry_model(params: FunnelParams) -> FunnelModel {
@@ -138,85 +122,42 @@ impl SkillEnvironment for StuckWorld {
     }
 }
 
-fn config(limit: Option<usize>) -> TrainerConfig {
+fn config() -> TrainerConfig {
     TrainerParams {
         max_steps: 12,
-        greedy_repeat_limit: limit,
         ..TrainerParams::default()
     }
     .check()
     .unwrap()
 }
 
-fn replay<H: EpisodeHook<StuckWorld>>(
-    limit: Option<usize>,
-    hook: &mut H,
-) -> Result<recovery::EpisodeRecord, RecoveryError> {
-    replay_model(&model(), limit, hook)
+fn replay<H: EpisodeHook<StuckWorld>>(hook: &mut H) -> Result<EpisodeRecord, RecoveryError> {
+    replay_model(&model(), hook)
 }
 
 fn replay_model<H: EpisodeHook<StuckWorld>>(
     model: &FunnelModel,
-    limit: Option<usize>,
     hook: &mut H,
-) -> Result<recovery::EpisodeRecord, RecoveryError> {
-    let trainer = Trainer::new(config(None), library().demonstration().to_vec()).unwrap();
+) -> Result<EpisodeRecord, RecoveryError> {
+    let trainer = Trainer::new(config(), library().demonstration().to_vec()).unwrap();
     let mut world = StuckWorld { at: S };
-    trainer.replay_evaluation(
-        &mut world,
-        model,
-        &mut library(),
-        &config(limit),
-        0,
-        0,
-        hook,
-    )
+    trainer.replay_evaluation(&mut world, model, &mut library(), 0, 0, hook)
 }
 
 #[test]
 fn with_retry_values_the_greedy_policy_leaves_a_skill_whose_retries_failed_in_the_record() {
-    let looping = replay_model(&model_with_retries(0), None, &mut ()).unwrap();
+    let looping = replay_model(&model_with_retries(0), &mut ()).unwrap();
     assert_eq!(looping.skills, vec![SkillId(0); 12]);
-    let r = replay_model(&model_with_retries(1), None, &mut ()).unwrap();
+    let r = replay_model(&model_with_retries(1), &mut ()).unwrap();
     assert_eq!(r.skills, vec![SkillId(0), SkillId(1), SkillId(2)]);
     assert_eq!(r.end, EpisodeEnd::Goal);
-    // Under a repeat limit too, a retry is valued by its retry value.
-    let limited = replay_model(&model_with_retries(1), Some(5), &mut ()).unwrap();
-    assert_eq!(limited.skills, r.skills);
-    let failed = replay_model(&model_with_failed_timeouts(0), None, &mut ()).unwrap();
-    assert_eq!(failed.skills, vec![SkillId(1), SkillId(2)]);
-    let default = replay_model(&model_with_failed_timeouts(1), None, &mut ()).unwrap();
-    assert_eq!(default.skills, r.skills);
 }
 
 #[test]
-fn without_a_limit_the_greedy_policy_loops_on_the_stuck_skill() {
-    let r = replay(None, &mut ()).unwrap();
+fn without_retries_in_the_record_the_greedy_policy_loops_on_the_stuck_skill() {
+    let r = replay(&mut ()).unwrap();
     assert_eq!(r.end, EpisodeEnd::StepLimit);
     assert_eq!(r.skills, vec![SkillId(0); 12]);
-}
-
-#[test]
-fn with_a_limit_it_takes_the_next_best_skill_after_k_tries() {
-    for k in [1, 2, 5] {
-        let r = replay(Some(k), &mut ()).unwrap();
-        let mut expected = vec![SkillId(0); k];
-        expected.extend([SkillId(1), SkillId(2)]);
-        assert_eq!(r.skills, expected, "limit {k}");
-        assert_eq!(r.end, EpisodeEnd::Goal);
-    }
-}
-
-#[test]
-fn a_limit_of_zero_is_refused_by_name() {
-    let e = TrainerParams {
-        greedy_repeat_limit: Some(0),
-        ..TrainerParams::default()
-    }
-    .check()
-    .unwrap_err()
-    .to_string();
-    assert!(e.contains("greedy_repeat_limit"), "{e}");
 }
 
 /// Counts the calls; fails at the skill numbered `fail_at` (1-based), if any.
@@ -252,7 +193,7 @@ impl EpisodeHook<StuckWorld> for Counter {
 #[test]
 fn the_hook_sees_the_reset_and_every_skill() {
     let mut hook = Counter::default();
-    let r = replay(Some(2), &mut hook).unwrap();
+    let r = replay(&mut hook).unwrap();
     assert_eq!(hook.resets, 1);
     assert_eq!(hook.skills, r.skills);
 }
@@ -263,7 +204,7 @@ fn a_failing_hook_ends_the_episode_with_its_error_as_the_source() {
         fail_at: Some(2),
         ..Counter::default()
     };
-    let e = replay(Some(2), &mut hook).unwrap_err();
+    let e = replay(&mut hook).unwrap_err();
     assert!(matches!(e, RecoveryError::Hook { step: 2, .. }), "{e:?}");
     let source = std::error::Error::source(&e).map(|s| s.to_string());
     assert_eq!(source.as_deref(), Some("camera unplugged"));
@@ -273,23 +214,104 @@ fn a_failing_hook_ends_the_episode_with_its_error_as_the_source() {
     );
 }
 
+/// A run file of version 1 (written before the repeat limit, retired since) resumes, and so
+/// does one that says the limit was off; one that set a limit is refused by name; a newer
+/// version is refused.
 #[test]
-fn a_version_1_run_file_is_resumed_without_the_limit() {
-    let trainer = Trainer::new(config(Some(3)), library().demonstration().to_vec()).unwrap();
+fn older_run_files_are_resumed_and_a_repeat_limit_is_refused() {
+    let trainer = Trainer::new(config(), library().demonstration().to_vec()).unwrap();
     let text = trainer.save().unwrap();
     assert!(text.contains("format_version: 4"), "{text}");
-    let old = text
-        .replace("format_version: 4", "format_version: 1")
-        .replace("greedy_repeat_limit: Some(3),", "");
-    let loaded = Trainer::load(&old).unwrap();
-    assert_eq!(loaded.config().greedy_repeat_limit, None);
-    assert_eq!(
-        Trainer::load(&text).unwrap().config().greedy_repeat_limit,
-        Some(3)
-    );
+    assert!(!text.contains("greedy_repeat_limit"), "{text}");
+    let v1 = text.replace("format_version: 4", "format_version: 1");
+    assert_eq!(Trainer::load(&v1).unwrap().config(), trainer.config());
+    let with = |limit: &str| {
+        text.replace(
+            "(\n    format_version: 4,\n    params: (",
+            &format!(
+                "(\n    format_version: 3,\n    params: (\n        greedy_repeat_limit: {limit},"
+            ),
+        )
+    };
+    let off = with("None");
+    assert_ne!(off, text);
+    assert_eq!(Trainer::load(&off).unwrap().config(), trainer.config());
+    let e = Trainer::load(&with("Some(3)")).err().unwrap().to_string();
+    assert!(e.contains("`greedy_repeat_limit: 3`"), "{e}");
     let e = Trainer::load(&text.replace("format_version: 4", "format_version: 5"))
         .err()
         .unwrap()
         .to_string();
     assert!(e.contains("format version 5"), "{e}");
+}
+
+/// What the trainer evaluated is what the deployed policy chooses: on every recorded
+/// evaluation episode of a toy run's checkpoints, a [`funnel_core::GreedyPolicy`] of the
+/// checkpoint's deployed model, reset and asked at each state the episode visited, picks the
+/// skills the trainer recorded.
+#[test]
+fn the_deployed_policy_chooses_what_the_evaluation_recorded() {
+    use recovery::toy::{ToyEnv, demonstration};
+    let params = TrainerParams::default()
+        .seed(3)
+        .exploration_episodes(30)
+        .training_episodes(40)
+        .checkpoint_every(20)
+        .evaluation_episodes(20)
+        .validation_episodes(5);
+    let mut trainer = Trainer::new(params.check().unwrap(), demonstration()).unwrap();
+    let mut env = ToyEnv::factory().unwrap();
+    let mut compared = 0;
+    while trainer.next_step() != recovery::Step::Done {
+        let step = trainer
+            .step(&mut env, &ToyEnv::factory, &mut recovery::NoObserver)
+            .unwrap();
+        let recovery::Step::Evaluate { checkpoint: k } = step else {
+            continue;
+        };
+        let model = trainer.deployed_model().unwrap().clone();
+        for record in &trainer.checkpoints()[k].evaluation.episodes {
+            let mut states = States::default();
+            let mut library = trainer.library().clone();
+            let again = trainer
+                .replay_evaluation(
+                    &mut env,
+                    &model,
+                    &mut library,
+                    k,
+                    record.episode,
+                    &mut states,
+                )
+                .unwrap();
+            let at = format!("checkpoint {k}, episode {}", record.episode);
+            assert_eq!(again.skills, record.skills, "{at}");
+            let mut policy = model.policy();
+            policy.reset();
+            let chosen: Vec<SkillId> = states.visited[..record.skills.len()]
+                .iter()
+                .map(|z| policy.select(z).unwrap().unwrap())
+                .collect();
+            assert_eq!(chosen, record.skills, "{at}");
+            compared += record.skills.len();
+        }
+    }
+    assert!(compared > 100, "{compared} choices compared");
+}
+
+/// The states an episode visited: its start and every state a skill ended in.
+#[derive(Default)]
+struct States {
+    visited: Vec<AugmentedState>,
+}
+
+impl<E> EpisodeHook<E> for States {
+    fn after_reset(&mut self, _: &mut E, z: &AugmentedState) -> Result<(), HookError> {
+        self.visited.push(z.clone());
+        Ok(())
+    }
+
+    fn after_skill(&mut self, _: &mut E, _: &Skill, tr: &Transition) -> Result<(), HookError> {
+        self.visited.push(tr.next.clone());
+        Ok(())
+    }
 }
