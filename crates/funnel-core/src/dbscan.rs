@@ -1,6 +1,7 @@
-//! DBSCAN (Ester et al. 1996) over any pairwise distance, with an optional grid index
-//! ([`dbscan`]), and a faster grid DBSCAN over points stored as rows ([`dbscan_points`],
-//! what Algorithm 1 uses). Both give the same result.
+//! DBSCAN (Ester et al. 1996) over any pairwise distance ([`dbscan`], what Algorithm 1 uses
+//! to merge Gaussians), and a faster grid DBSCAN over points stored as rows
+//! ([`dbscan_points`], what Algorithm 1 uses to cluster experiences). Both give the same
+//! result.
 //!
 //! Neighbourhoods are strict, `D(x_i, x_j) < eps`, as in the paper, and include the point
 //! itself; a point with at least `min_samples` neighbours is a core point. Clusters are
@@ -8,8 +9,6 @@
 //! core point) joins the lowest-numbered cluster with a core point within `eps`. The result
 //! depends only on the input order (and the core-point partition not even on that). Noise
 //! points are reported as `None`.
-
-use std::collections::HashMap;
 
 use crate::FunnelError;
 
@@ -77,97 +76,6 @@ impl<F: Fn(usize, usize) -> f64> Neighbours for BruteForce<F> {
             }
         }
         false
-    }
-}
-
-/// A uniform grid over up to three coordinates of each point, cell size `eps`, then an exact
-/// check with the distance closure. Returns exactly the neighbours [`BruteForce`] returns,
-/// provided `dist(i, j) >= |x_i[k] - x_j[k]|` for every indexed coordinate `k` (true for
-/// `D_z`, since `||ds|| >= |ds_k|`).
-pub struct GridIndex<F> {
-    eps: f64,
-    keys: Vec<[i64; 3]>,
-    cells: HashMap<[i64; 3], Vec<usize>>,
-    dims: usize,
-    dist: F,
-}
-
-impl<F: Fn(usize, usize) -> f64> GridIndex<F> {
-    /// Indexes `n` points by `coords(i)` (the first up-to-three entries are used).
-    pub fn new<'a, C>(n: usize, eps: f64, coords: C, dist: F) -> Self
-    where
-        C: Fn(usize) -> &'a [f64],
-    {
-        let dims = (0..n).map(|i| coords(i).len()).min().unwrap_or(0).min(3);
-        let mut keys = Vec::with_capacity(n);
-        let mut cells: HashMap<[i64; 3], Vec<usize>> = HashMap::new();
-        for i in 0..n {
-            let c = coords(i);
-            let mut key = [0i64; 3];
-            for (k, slot) in key.iter_mut().enumerate().take(dims) {
-                *slot = (c[k] / eps).floor() as i64;
-            }
-            keys.push(key);
-            cells.entry(key).or_default().push(i);
-        }
-        Self {
-            eps,
-            keys,
-            cells,
-            dims,
-            dist,
-        }
-    }
-}
-
-impl<F: Fn(usize, usize) -> f64> GridIndex<F> {
-    /// Calls `visit(j)` for every candidate in the cells around `i` until it returns false.
-    fn scan(&self, i: usize, mut visit: impl FnMut(usize) -> bool) {
-        let base = self.keys[i];
-        let span = |k: usize| if k < self.dims { -1..=1 } else { 0..=0 };
-        for dx in span(0) {
-            for dy in span(1) {
-                for dz in span(2) {
-                    let key = [base[0] + dx, base[1] + dy, base[2] + dz];
-                    if let Some(cell) = self.cells.get(&key) {
-                        for &j in cell {
-                            if !visit(j) {
-                                return;
-                            }
-                        }
-                    }
-                }
-            }
-        }
-    }
-}
-
-impl<F: Fn(usize, usize) -> f64> Neighbours for GridIndex<F> {
-    fn len(&self) -> usize {
-        self.keys.len()
-    }
-    fn neighbours(&self, i: usize, out: &mut Vec<usize>) {
-        self.neighbours_where(i, &|_| true, out);
-    }
-    fn neighbours_where(&self, i: usize, keep: &dyn Fn(usize) -> bool, out: &mut Vec<usize>) {
-        out.clear();
-        self.scan(i, |j| {
-            if keep(j) && (j == i || (self.dist)(i, j) < self.eps) {
-                out.push(j);
-            }
-            true
-        });
-        out.sort_unstable();
-    }
-    fn has_at_least(&self, i: usize, k: usize) -> bool {
-        let mut count = 0;
-        self.scan(i, |j| {
-            if j == i || (self.dist)(i, j) < self.eps {
-                count += 1;
-            }
-            count < k
-        });
-        count >= k
     }
 }
 

@@ -259,8 +259,6 @@ impl<'de> Visitor<'de> for WordVisitor {
 pub enum Within {
     /// In the struct being read itself.
     Top,
-    /// In the struct held by this field of the struct being read.
-    Field(&'static str),
     /// In the struct held by `field`, and also the fields named in `top` of the struct being
     /// read itself (both go into the one list of fields taken out).
     FieldAndTop {
@@ -296,7 +294,6 @@ where
             let value = StructSeed { name, seed, take }.deserialize(d)?;
             return Ok((value, taken));
         }
-        Within::Field(field) => (field, &[][..]),
         Within::FieldAndTop { field, top } => (field, top),
     };
     let route = Route { field, take, top };

@@ -748,19 +748,7 @@ impl FunnelModel {
         z: &AugmentedState,
         scratch: &'s mut QueryScratch,
     ) -> Result<&'s [(SkillId, f64)], FunnelError> {
-        self.q_values_with(z, self.config.gate, scratch)
-    }
-
-    /// [`FunnelModel::q_values`] with the gate given by the caller (e.g. the literal gate
-    /// while exploring during training, the model's own for evaluation).
-    #[track_caller]
-    pub fn q_values_with<'s>(
-        &self,
-        z: &AugmentedState,
-        gate: SkillGate,
-        scratch: &'s mut QueryScratch,
-    ) -> Result<&'s [(SkillId, f64)], FunnelError> {
-        self.values_into(z, gate, scratch, |f| f.q)
+        self.values_into(z, self.config.gate, scratch, |f| f.q)
     }
 
     /// The values the greedy policy ranks, for every selectable skill at `z`: the

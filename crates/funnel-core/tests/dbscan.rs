@@ -1,8 +1,6 @@
 //! DBSCAN on small crafted sets (expected clusters worked out by hand) and properties.
 
-use funnel_core::dbscan::{
-    BruteForce, Clustering, GridAxis, GridIndex, Neighbours, dbscan, dbscan_points,
-};
+use funnel_core::dbscan::{BruteForce, Clustering, GridAxis, dbscan, dbscan_points};
 use proptest::prelude::*;
 
 fn one_d(points: &[f64], eps: f64, min_samples: usize) -> funnel_core::dbscan::Clustering {
@@ -91,28 +89,6 @@ proptest! {
             prop_assert_eq!(c2.core[k], c1.core[o]);
         }
     }
-
-    #[test]
-    fn grid_index_returns_brute_force_neighbours(
-        pts in prop::collection::vec(prop::collection::vec(-6.0f64..6.0, 4), 1..80),
-        eps in 0.3f64..3.0,
-    ) {
-        let n = pts.len();
-        let dist = |i: usize, j: usize| {
-            let s: f64 = (0..2).map(|k| (pts[i][k] - pts[j][k]).powi(2)).sum::<f64>().sqrt();
-            let o: f64 = (2..4).map(|k| (pts[i][k] - pts[j][k]).powi(2)).sum::<f64>().sqrt();
-            s + o
-        };
-        let brute = BruteForce::new(n, eps, dist);
-        let grid = GridIndex::new(n, eps, |i| &pts[i][..], dist);
-        let (mut a, mut b) = (Vec::new(), Vec::new());
-        for i in 0..n {
-            brute.neighbours(i, &mut a);
-            grid.neighbours(i, &mut b);
-            prop_assert_eq!(&a, &b);
-        }
-        prop_assert_eq!(dbscan(&brute, 3), dbscan(&grid, 3));
-    }
 }
 
 /// Textbook DBSCAN (Ester et al. 1996): full neighbour lists, labels assigned when popped.
@@ -171,8 +147,6 @@ proptest! {
         let d = |i: usize, j: usize| ((pts[i].0 - pts[j].0).powi(2) + (pts[i].1 - pts[j].1).powi(2)).sqrt();
         let want = reference_dbscan(n, eps, min_samples, d);
         prop_assert_eq!(&dbscan(&BruteForce::new(n, eps, d), min_samples).labels, &want);
-        let coords: Vec<[f64; 2]> = pts.iter().map(|p| [p.0, p.1]).collect();
-        prop_assert_eq!(&dbscan(&GridIndex::new(n, eps, |i| &coords[i][..], d), min_samples).labels, &want);
     }
 }
 
