@@ -3,7 +3,7 @@
 //! with retry values for a funnel executed again in its episode (docs/ALGORITHM.md).
 
 use crate::qfit::QFitReport;
-use crate::weights::{WeightMatrix, total_weights};
+use crate::weights::WeightMatrix;
 
 /// Pseudo-experiences that shrink every funnel's greedy value: `count` of them, each with
 /// the value `value`.
@@ -49,7 +49,7 @@ struct ReturnsScratch {
 
 /// The record's retries: per experience the funnel it executed (its most weighted input), the
 /// first experience of its episode, and which try of that funnel in the episode it was (0 for
-/// the first, at most `levels`).
+/// the first, at most `levels`). With 0 levels every try is valued as a first try.
 struct Retries {
     top: Vec<Option<u32>>,
     start: Vec<usize>,
@@ -90,6 +90,9 @@ impl Retries {
     /// The retry level of funnel `f` after experience `t`: how often its episode executed it
     /// up to and including `t`, at most `levels`.
     fn tries(&self, t: usize, f: u32) -> usize {
+        if self.levels == 0 {
+            return 0;
+        }
         let done = self.top[self.start[t]..=t]
             .iter()
             .filter(|&&g| g == Some(f));
@@ -106,45 +109,29 @@ impl Retries {
     }
 }
 
-/// How funnel values are read at an experience: plainly, or after its episode's tries.
-#[derive(Clone, Copy)]
-struct Valuer<'a> {
-    retries: Option<&'a Retries>,
-}
-
-impl Valuer<'_> {
+impl Retries {
     /// Experience `t`'s target `r + gamma max_{a'} Q(z', a')`.
-    fn target(self, w: &WeightMatrix, t: usize, vals: (&[f64], &[f64]), gamma: f64) -> f64 {
-        let c = w.class[t] as usize;
-        match self.retries {
-            Some(r) => w.class_target_by(c, |i| r.value(t, i, vals), gamma),
-            None => w.class_target(c, vals.0, gamma),
-        }
+    fn target(&self, w: &WeightMatrix, t: usize, vals: (&[f64], &[f64]), gamma: f64) -> f64 {
+        w.class_target_by(w.class[t] as usize, |i| self.value(t, i, vals), gamma)
     }
 
     /// Whether experience `t + 1`'s skill is worse, at its start, than the best selectable
     /// value there: the step left the greedy policy.
-    fn leaves_greedy(self, w: &WeightMatrix, t: usize, vals: (&[f64], &[f64])) -> bool {
-        let c = w.class[t] as usize;
-        match self.retries {
-            Some(r) => {
-                let value = |i| r.value(t, i, vals);
-                w.q_input_by(t + 1, value) < w.v_next_by(c, value)
-            }
-            None => w.q_input(t + 1, vals.0) < w.v_next(c, vals.0),
-        }
+    fn leaves_greedy(&self, w: &WeightMatrix, t: usize, vals: (&[f64], &[f64])) -> bool {
+        let value = |i| self.value(t, i, vals);
+        w.q_input_by(t + 1, value) < w.v_next_by(w.class[t] as usize, value)
     }
 }
 
 /// Per funnel, the input-weighted mean of the discounted returns its experiences realised
 /// into `out`: `G_t = r_t + gamma G_{t+1}` where `follow[t]`, else the target under `vals`.
-/// With retries, `out` averages the first tries and the scratch's `num_re`/`den_re` sum the
-/// retries, level by level. A funnel without input weight gets its value in `vals.0`.
+/// `out` averages the first tries and the scratch's `num_re`/`den_re` sum the retries, level
+/// by level. A funnel without input weight gets its value in `vals.0`.
 fn returns_into(
     w: &WeightMatrix,
     vals: (&[f64], &[f64]),
     (gamma, follow): (f64, &[bool]),
-    valuer: Valuer<'_>,
+    retries: &Retries,
     scratch: &mut ReturnsScratch,
     out: &mut [f64],
 ) {
@@ -162,24 +149,23 @@ fn returns_into(
         g[t] = if follow[t] {
             w.reward[t] + gamma * next
         } else {
-            valuer.target(w, t, vals, gamma)
+            retries.target(w, t, vals, gamma)
         };
         next = g[t];
     }
     let nf = vals.0.len();
-    for buf in [&mut *num, &mut *den] {
+    let nr = retries.levels * nf;
+    for (buf, len) in [
+        (&mut *num, nf),
+        (&mut *den, nf),
+        (&mut *num_re, nr),
+        (&mut *den_re, nr),
+    ] {
         buf.clear();
-        buf.resize(nf, 0.0);
-    }
-    if let Some(r) = valuer.retries {
-        for buf in [&mut *num_re, &mut *den_re] {
-            buf.clear();
-            buf.resize(r.levels * nf, 0.0);
-        }
+        buf.resize(len, 0.0);
     }
     for (t, gt) in g.iter().enumerate() {
-        let level = valuer.retries.map_or(0, |r| r.level[t]);
-        let (n, d, at) = match level {
+        let (n, d, at) = match retries.level[t] {
             0 => (&mut *num, &mut *den, 0),
             k => (&mut *num_re, &mut *den_re, (k - 1) * nf),
         };
@@ -213,16 +199,12 @@ pub(crate) fn fit_greedy(
     continues: &[bool],
     p: GreedyFitParams,
 ) -> GreedyValues {
-    let retries = (p.retry_levels > 0).then(|| Retries::new(w, continues, p.retry_levels, q.len()));
-    let valuer = Valuer {
-        retries: retries.as_ref(),
-    };
+    let retries = Retries::new(w, continues, p.retry_levels, q.len());
     let mut v = q.to_vec();
     let mut follow = continues.to_vec();
     let mut fit = ReturnsFit {
-        weight: total_weights(w, q.len()),
         g: vec![0.0; q.len()],
-        v_re: retries.as_ref().map_or(Vec::new(), |r| q.repeat(r.levels)),
+        v_re: q.repeat(retries.levels),
         scratch: ReturnsScratch::default(),
         sweeps_left: p.max_sweeps,
         report: QFitReport {
@@ -232,9 +214,9 @@ pub(crate) fn fit_greedy(
         },
     };
     loop {
-        let settled = fit.converge(w, &mut v, (&follow, valuer), p);
+        let settled = fit.converge(w, &mut v, (&follow, &retries), p);
         let vals = (v.as_slice(), fit.v_re.as_slice());
-        let cut = cut_non_greedy_steps(w, vals, valuer, &mut follow);
+        let cut = cut_non_greedy_steps(w, vals, &retries, &mut follow);
         if !cut || fit.sweeps_left == 0 {
             fit.report.converged = settled && !cut;
             break;
@@ -249,7 +231,6 @@ pub(crate) fn fit_greedy(
 
 /// The buffers, the remaining sweep budget and the report of [`fit_greedy`].
 struct ReturnsFit {
-    weight: Vec<f64>,
     g: Vec<f64>,
     /// The retry values (empty without retries).
     v_re: Vec<f64>,
@@ -266,7 +247,7 @@ impl ReturnsFit {
         &mut self,
         w: &WeightMatrix,
         v: &mut [f64],
-        (follow, valuer): (&[bool], Valuer<'_>),
+        (follow, retries): (&[bool], &Retries),
         p: GreedyFitParams,
     ) -> bool {
         let prior = p.prior;
@@ -274,21 +255,14 @@ impl ReturnsFit {
             self.sweeps_left -= 1;
             let vals = (&*v, self.v_re.as_slice());
             let ends = (p.gamma, follow);
-            returns_into(w, vals, ends, valuer, &mut self.scratch, &mut self.g);
-            let weight = if valuer.retries.is_some() {
-                &self.scratch.den
-            } else {
-                &self.weight
-            };
+            returns_into(w, vals, ends, retries, &mut self.scratch, &mut self.g);
             let mut change: f64 = 0.0;
-            for ((vi, gi), wi) in v.iter_mut().zip(&self.g).zip(weight) {
+            for ((vi, gi), wi) in v.iter_mut().zip(&self.g).zip(&self.scratch.den) {
                 let next = (wi * gi + prior.count * prior.value) / (wi + prior.count);
                 change = change.max((next - *vi).abs());
                 *vi = next;
             }
-            if valuer.retries.is_some() {
-                change = change.max(self.shrink_retries(v, prior.count));
-            }
+            change = change.max(self.shrink_retries(v, prior.count));
             self.report.sweeps += 1;
             self.report.max_change = change;
             if change < p.tolerance {
@@ -325,12 +299,12 @@ impl ReturnsFit {
 fn cut_non_greedy_steps(
     w: &WeightMatrix,
     vals: (&[f64], &[f64]),
-    valuer: Valuer<'_>,
+    retries: &Retries,
     follow: &mut [bool],
 ) -> bool {
     let mut cut = false;
     for (t, f) in follow.iter_mut().enumerate() {
-        if *f && valuer.leaves_greedy(w, t, vals) {
+        if *f && retries.leaves_greedy(w, t, vals) {
             *f = false;
             cut = true;
         }

@@ -150,17 +150,6 @@ impl Scalar {
             ))
         }
     }
-
-    /// The bool.
-    ///
-    /// # Errors
-    /// A number, said with the field's name.
-    pub fn boolean(self, field: &str) -> Result<bool, String> {
-        match self {
-            Scalar::Bool(b) => Ok(b),
-            other => Err(format!("`{field}`: {other} is not true or false")),
-        }
-    }
 }
 
 impl<'de> Deserialize<'de> for Scalar {
@@ -284,34 +273,35 @@ where
     T: Deserialize<'de>,
 {
     let mut taken = Taken::new();
-    let take = Take {
+    let (field, top) = match within {
+        Within::Top => (None, keys),
+        Within::FieldAndTop { field, top } => (Some(field), top),
+    };
+    let route = Route {
+        field,
+        top,
         keys,
         taken: &mut taken,
     };
     let seed = std::marker::PhantomData::<T>;
-    let (field, top) = match within {
-        Within::Top => {
-            let value = StructSeed { name, seed, take }.deserialize(d)?;
-            return Ok((value, taken));
-        }
-        Within::FieldAndTop { field, top } => (field, top),
-    };
-    let route = Route { field, take, top };
-    let value = d.deserialize_struct(name, &[], RouteVisitor { seed, route })?;
+    let value = StructSeed { name, seed, route }.deserialize(d)?;
     Ok((value, taken))
 }
 
-/// The names to take out and where their values go.
-struct Take<'a> {
+/// What to take out of a struct: the fields named in `top`, and, inside the struct held by
+/// `field`, those named in `keys`; their values go to `taken`.
+struct Route<'a> {
+    field: Option<&'static str>,
+    top: &'static [Key],
     keys: &'static [Key],
     taken: &'a mut Taken,
 }
 
-/// Deserialises a struct with `seed`, taking `take`'s keys out of it first.
+/// Deserialises a struct with `seed`, taking out what `route` names first.
 struct StructSeed<'a, S> {
     name: &'static str,
     seed: S,
-    take: Take<'a>,
+    route: Route<'a>,
 }
 
 impl<'de, S: DeserializeSeed<'de>> DeserializeSeed<'de> for StructSeed<'_, S> {
@@ -328,61 +318,6 @@ impl<'de, S: DeserializeSeed<'de>> Visitor<'de> for StructSeed<'_, S> {
         f.write_str("a struct")
     }
     fn visit_map<A: MapAccess<'de>>(self, map: A) -> Result<S::Value, A::Error> {
-        let without = Without {
-            map,
-            take: self.take,
-        };
-        self.seed.deserialize(MapAccessDeserializer::new(without))
-    }
-}
-
-/// A struct's fields without the ones `take` names, whose values it records.
-struct Without<'a, A> {
-    map: A,
-    take: Take<'a>,
-}
-
-impl<'de, A: MapAccess<'de>> MapAccess<'de> for Without<'_, A> {
-    type Error = A::Error;
-    fn next_key_seed<K: DeserializeSeed<'de>>(
-        &mut self,
-        seed: K,
-    ) -> Result<Option<K::Value>, A::Error> {
-        while let Some(key) = self.map.next_key::<String>()? {
-            match self.take.keys.iter().find(|k| k.name == key) {
-                Some(k) => {
-                    let v = self.map.next_value_seed(KeySeed(*k))?;
-                    self.take.taken.push((k.name, v));
-                }
-                None => return seed.deserialize(key.into_deserializer()).map(Some),
-            }
-        }
-        Ok(None)
-    }
-    fn next_value_seed<V: DeserializeSeed<'de>>(&mut self, seed: V) -> Result<V::Value, A::Error> {
-        self.map.next_value_seed(seed)
-    }
-}
-
-/// Reads the field `field` of a struct through [`StructSeed`], takes out the fields named in
-/// `top`, and reads the others as they are.
-struct Route<'a> {
-    field: &'static str,
-    take: Take<'a>,
-    top: &'static [Key],
-}
-
-struct RouteVisitor<'a, S> {
-    seed: S,
-    route: Route<'a>,
-}
-
-impl<'de, S: DeserializeSeed<'de>> Visitor<'de> for RouteVisitor<'_, S> {
-    type Value = S::Value;
-    fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str("a struct")
-    }
-    fn visit_map<A: MapAccess<'de>>(self, map: A) -> Result<S::Value, A::Error> {
         let routed = Routed {
             map,
             route: self.route,
@@ -392,6 +327,7 @@ impl<'de, S: DeserializeSeed<'de>> Visitor<'de> for RouteVisitor<'_, S> {
     }
 }
 
+/// A struct's fields without the ones its route takes out, whose values it records.
 struct Routed<'a, A> {
     map: A,
     route: Route<'a>,
@@ -404,31 +340,32 @@ impl<'de, A: MapAccess<'de>> MapAccess<'de> for Routed<'_, A> {
         &mut self,
         seed: K,
     ) -> Result<Option<K::Value>, A::Error> {
-        loop {
-            let Some(key) = self.map.next_key::<String>()? else {
-                return Ok(None);
-            };
+        while let Some(key) = self.map.next_key::<String>()? {
             if let Some(k) = self.route.top.iter().find(|k| k.name == key) {
                 let v = self.map.next_value_seed(KeySeed(*k))?;
-                self.route.take.taken.push((k.name, v));
+                self.route.taken.push((k.name, v));
                 continue;
             }
-            self.in_field = key == self.route.field;
+            self.in_field = self.route.field == Some(key.as_str());
             return seed.deserialize(key.into_deserializer()).map(Some);
         }
+        Ok(None)
     }
     fn next_value_seed<V: DeserializeSeed<'de>>(&mut self, seed: V) -> Result<V::Value, A::Error> {
         if !self.in_field {
             return self.map.next_value_seed(seed);
         }
-        let take = Take {
-            keys: self.route.take.keys,
-            taken: self.route.take.taken,
+        let keys = self.route.keys;
+        let route = Route {
+            field: None,
+            top: keys,
+            keys,
+            taken: self.route.taken,
         };
         self.map.next_value_seed(StructSeed {
             name: "",
             seed,
-            take,
+            route,
         })
     }
 }

@@ -66,6 +66,26 @@ pub struct Funnel {
     pub q_retries: Vec<f64>,
 }
 
+impl Funnel {
+    /// A new funnel, before any reward or value is fitted.
+    fn new(region: usize, skill: SkillId) -> Self {
+        Self {
+            region,
+            skill,
+            reward: 0.0,
+            q: 0.0,
+            q_greedy: None,
+            q_retries: Vec::new(),
+        }
+    }
+
+    /// Drops the greedy and retry values.
+    fn clear_greedy(&mut self) {
+        self.q_greedy = None;
+        self.q_retries.clear();
+    }
+}
+
 /// What a model update did.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct FitReport {
@@ -257,14 +277,7 @@ impl FunnelModel {
         let funnels = a1
             .funnels
             .iter()
-            .map(|&(region, skill)| Funnel {
-                region,
-                skill,
-                reward: 0.0,
-                q: 0.0,
-                q_greedy: None,
-                q_retries: Vec::new(),
-            })
+            .map(|&(region, skill)| Funnel::new(region, skill))
             .collect();
         let mut model = Self {
             config: config.clone(),
@@ -395,14 +408,7 @@ impl FunnelModel {
                 .iter()
                 .any(|f| f.region == r && f.skill == e.skill)
             {
-                self.funnels.push(Funnel {
-                    region: r,
-                    skill: e.skill,
-                    reward: 0.0,
-                    q: 0.0,
-                    q_greedy: None,
-                    q_retries: Vec::new(),
-                });
+                self.funnels.push(Funnel::new(r, e.skill));
             }
             e.z_next.features_into(with_mode, &mut feat_next);
             region_of_next.push(self.argmax_region(&feat_next, &mut log_r));
@@ -488,10 +494,7 @@ impl FunnelModel {
         // A count of 0 is valid whenever the model's other parameters were.
         if let Ok(config) = params.check() {
             self.config = config;
-            self.funnels.iter_mut().for_each(|f| {
-                f.q_greedy = None;
-                f.q_retries.clear();
-            });
+            self.funnels.iter_mut().for_each(Funnel::clear_greedy);
         }
         self
     }
@@ -507,10 +510,7 @@ impl FunnelModel {
     ) -> Option<QFitReport> {
         let cfg = &self.config;
         if cfg.greedy_prior_count == 0.0 {
-            self.funnels.iter_mut().for_each(|f| {
-                f.q_greedy = None;
-                f.q_retries.clear();
-            });
+            self.funnels.iter_mut().for_each(Funnel::clear_greedy);
             return None;
         }
         let params = GreedyFitParams {
@@ -583,10 +583,6 @@ impl FunnelModel {
         validate_experiences(log, Some(self.layout))?;
         let mut next = self.clone();
         next.config = params.check()?;
-        next.funnels.iter_mut().for_each(|f| {
-            f.q_greedy = None;
-            f.q_retries.clear();
-        });
         next.update_inner(log)?;
         Ok(next)
     }

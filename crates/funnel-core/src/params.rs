@@ -269,14 +269,14 @@ impl Default for FunnelParams {
 }
 
 /// Chained setters `fn field(self, value) -> Self` for a plain params struct (used by this
-/// crate's and `recovery`'s params types).
+/// crate's and `recovery`'s params types), each documented "Sets `field`.".
 #[doc(hidden)]
 #[macro_export]
 macro_rules! builder_setters {
-    ($target:ty { $($(#[$doc:meta])* $name:ident : $ty:ty),* $(,)? }) => {
+    ($target:ty { $($name:ident : $ty:ty),* $(,)? }) => {
         impl $target {
             $(
-                $(#[$doc])*
+                #[doc = concat!("Sets `", stringify!($name), "`.")]
                 #[must_use]
                 pub fn $name(mut self, value: $ty) -> Self {
                     self.$name = value;
@@ -288,46 +288,11 @@ macro_rules! builder_setters {
 }
 
 builder_setters! { FunnelParams {
-    /// Sets `eps_s`.
-    eps_s: f64,
-    /// Sets `eps_phi`.
-    eps_phi: f64,
-    /// Sets `min_samples`.
-    min_samples: usize,
-    /// Sets `use_contact_modes`.
-    use_contact_modes: bool,
-    /// Sets `mode_distance_weight`.
-    mode_distance_weight: f64,
-    /// Sets `cov_floor_pose`.
-    cov_floor_pose: f64,
-    /// Sets `cov_floor_mode`.
-    cov_floor_mode: f64,
-    /// Sets `gamma`.
-    gamma: f64,
-    /// Sets `alpha`.
-    alpha: f64,
-    /// Sets `tolerance`.
-    tolerance: f64,
-    /// Sets `max_sweeps`.
-    max_sweeps: usize,
-    /// Sets `q_update`.
-    q_update: QUpdate,
-    /// Sets `gate`.
-    gate: SkillGate,
-    /// Sets `novelty`.
-    novelty: bool,
-    /// Sets `novelty_quantile`.
-    novelty_quantile: f64,
-    /// Sets `novelty_var_pose`.
-    novelty_var_pose: f64,
-    /// Sets `novelty_var_mode`.
-    novelty_var_mode: f64,
-    /// Sets `temperature`.
-    temperature: f64,
-    /// Sets `greedy_prior_count`.
-    greedy_prior_count: f64,
-    /// Sets `greedy_retry_values`.
-    greedy_retry_values: usize,
+    eps_s: f64, eps_phi: f64, min_samples: usize, use_contact_modes: bool,
+    mode_distance_weight: f64, cov_floor_pose: f64, cov_floor_mode: f64, gamma: f64,
+    alpha: f64, tolerance: f64, max_sweeps: usize, q_update: QUpdate, gate: SkillGate,
+    novelty: bool, novelty_quantile: f64, novelty_var_pose: f64, novelty_var_mode: f64,
+    temperature: f64, greedy_prior_count: f64, greedy_retry_values: usize,
 }}
 
 fn invalid(

@@ -188,12 +188,8 @@ impl WeightMatrix {
         best
     }
 
-    /// `max_{a'} Q(z', a')` over the groups of class `c`, or 0 if there are none.
-    pub(crate) fn v_next(&self, c: usize, q: &[f64]) -> f64 {
-        self.v_next_by(c, |i| q[i])
-    }
-
-    /// [`WeightMatrix::v_next`] with funnel `i` valued `value(i)`.
+    /// `max_{a'} Q(z', a')` over the groups of class `c` with funnel `i` valued `value(i)`,
+    /// or 0 if there are none.
     pub(crate) fn v_next_by(&self, c: usize, value: impl Fn(usize) -> f64 + Copy) -> f64 {
         self.best_group_by(c, value)
             .map(|(v, _)| v)

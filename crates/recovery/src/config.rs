@@ -79,29 +79,9 @@ impl Default for TrainerParams {
 }
 
 funnel_core::builder_setters! { TrainerParams {
-    /// Sets `funnel`.
-    funnel: FunnelParams,
-    /// Sets `seed`.
-    seed: u64,
-    /// Sets `exploration_episodes`.
-    exploration_episodes: usize,
-    /// Sets `training_episodes`.
-    training_episodes: usize,
-    /// Sets `checkpoint_every`.
-    checkpoint_every: usize,
-    /// Sets `evaluation_episodes`.
-    evaluation_episodes: usize,
-    /// Sets `evaluate_demonstration`.
-    evaluate_demonstration: bool,
-    /// Sets `max_steps`.
-    max_steps: usize,
-    /// Sets `successor_threshold`.
-    successor_threshold: f64,
-    /// Sets `p_gen`.
-    p_gen: f64,
-    /// Sets `reuse_radius`.
-    reuse_radius: Option<f64>,
-    /// Sets `validation_episodes`.
+    funnel: FunnelParams, seed: u64, exploration_episodes: usize, training_episodes: usize,
+    checkpoint_every: usize, evaluation_episodes: usize, evaluate_demonstration: bool,
+    max_steps: usize, successor_threshold: f64, p_gen: f64, reuse_radius: Option<f64>,
     validation_episodes: usize,
 }}
 
