@@ -15,6 +15,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 
 use funnel_core::{AugmentedState, Skill, SkillEnvironment, StateLayout, Transition};
+use recovery::formats::{StoredParams, results_params_version};
 use recovery::{NoObserver, Step, Trainer, TrainerParams, environment_seed};
 use serde::{Deserialize, Serialize};
 use sim_mujoco::{Robot, StepTally};
@@ -50,8 +51,12 @@ pub fn paper_training_episodes(task: &str) -> usize {
     }
 }
 
-/// A whole experiment: what `experiments run` was asked to do, fully resolved.
+/// A whole experiment: what `experiments run` was asked to do, fully resolved. Written to a
+/// results folder as `experiment.ron` with every field and its format version
+/// ([`EXPERIMENT_FORMAT_VERSION`]); a file of an older build is upgraded as
+/// `recovery::formats` says.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "ExperimentFile", into = "ExperimentFile")]
 pub struct Experiment {
     /// Task names.
     pub tasks: Vec<String>,
@@ -65,21 +70,80 @@ pub struct Experiment {
     /// Base seed.
     pub seed: u64,
     /// Trainer parameters, except `seed`, `training_episodes` (per task, below) and
-    /// `funnel.use_contact_modes` (per condition). A folder written before `successor_threshold`
-    /// and `p_gen` moved out of `funnel` is read with them where they are now.
-    #[serde(deserialize_with = "TrainerParams::deserialize_any_version")]
+    /// `funnel.use_contact_modes` (per condition).
     pub params: TrainerParams,
     /// Training episodes per task, in the order of `tasks`.
     pub training_episodes: Vec<usize>,
     /// Swept parameters (`experiments sweep`); empty for a plain run. Every setting (their
     /// cross product) runs the whole grid with the same seeds, so settings are paired too.
-    #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub sweep: Vec<SweepParam>,
     /// Each task's [`Task::fingerprint`] on `robot`, in the order of `tasks`: a results
     /// folder refuses a different task under the same name (the mismatch names the line).
     /// Empty when read from a folder written before fingerprints.
-    #[serde(default)]
     pub task_fingerprints: Vec<String>,
+}
+
+/// Version of `experiment.ron` this build writes (0: the files before it had a version).
+pub const EXPERIMENT_FORMAT_VERSION: u32 = 1;
+
+/// [`Experiment`] as `experiment.ron` holds it.
+#[derive(Serialize, Deserialize)]
+struct ExperimentFile {
+    #[serde(default)]
+    format_version: u32,
+    tasks: Vec<String>,
+    robot: RobotKind,
+    conditions: Vec<Condition>,
+    runs: usize,
+    seed: u64,
+    params: StoredParams,
+    training_episodes: Vec<usize>,
+    #[serde(default)]
+    sweep: Vec<SweepParam>,
+    #[serde(default)]
+    task_fingerprints: Vec<String>,
+}
+
+impl TryFrom<ExperimentFile> for Experiment {
+    type Error = String;
+    fn try_from(f: ExperimentFile) -> Result<Self, String> {
+        if f.format_version > EXPERIMENT_FORMAT_VERSION {
+            return Err(format!(
+                "format version {}, this build reads 0 to {EXPERIMENT_FORMAT_VERSION}: written \
+                 by a newer build, read it with that build",
+                f.format_version
+            ));
+        }
+        let params = f.params.upgrade(results_params_version(f.format_version))?;
+        Ok(Self {
+            tasks: f.tasks,
+            robot: f.robot,
+            conditions: f.conditions,
+            runs: f.runs,
+            seed: f.seed,
+            params,
+            training_episodes: f.training_episodes,
+            sweep: f.sweep,
+            task_fingerprints: f.task_fingerprints,
+        })
+    }
+}
+
+impl From<Experiment> for ExperimentFile {
+    fn from(e: Experiment) -> Self {
+        Self {
+            format_version: EXPERIMENT_FORMAT_VERSION,
+            tasks: e.tasks,
+            robot: e.robot,
+            conditions: e.conditions,
+            runs: e.runs,
+            seed: e.seed,
+            params: StoredParams::current(e.params),
+            training_episodes: e.training_episodes,
+            sweep: e.sweep,
+            task_fingerprints: e.task_fingerprints,
+        }
+    }
 }
 
 /// One cell of the grid.

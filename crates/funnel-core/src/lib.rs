@@ -26,8 +26,7 @@ pub use model::{
     softmax_draw,
 };
 pub use params::{
-    FunnelConfig, FunnelParams, QUpdate, RETIRED_FUNNEL_FIELDS, RETRY_VALUES_FIELD, SkillGate,
-    WEIGHT_FLOOR, WRITTEN_FIELDS, set_written_fields,
+    FunnelConfig, FunnelParams, QUpdate, RETIRED_FUNNEL_FIELDS, SkillGate, WEIGHT_FLOOR,
 };
 pub use policy::GreedyPolicy;
 pub use qfit::QFitReport;

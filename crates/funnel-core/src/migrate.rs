@@ -1,17 +1,105 @@
-//! Reading files written before a field moved out of a struct or was retired: [`take_fields`]
-//! deserialises a struct with some fields taken out, and returns their values; [`Retired`]
-//! checks a retired field's value.
+//! Reading the files of older builds, in one place: every file a program of this workspace
+//! writes and reads back carries a `format_version`; the reader takes the fields of older
+//! versions out unparsed ([`take_fields`]) and upgrades the file step by step to the current
+//! version; the writer writes every field. [`Retired`] checks a retired field's value.
 //!
-//! Used for this crate's model files of version 1 (which held the recovery heuristic's
-//! `successor_threshold` and `p_gen` in [`crate::FunnelParams`]), for the retired fields of
-//! [`crate::FunnelParams`], and by the `recovery` crate for its parameters. Works with any
-//! self-describing format (RON, JSON).
+//! | file | version | what the next version changed | an older file reads |
+//! |---|---|---|---|
+//! | model ([`crate::FunnelModel::to_ron`]) | 1 | the parameters lost `successor_threshold` and `p_gen` (the recovery heuristic's) | without them |
+//! | | 2 | every field written; version 2 builds left out `greedy_retry_values` when 0, `q_greedy` when none and `q_retries` when empty | them as 0, none, empty |
+//! | | 3 | (current) | |
+//!
+//! The model steps are [`ModelParams::upgrade`]; the run-state, library and results-folder
+//! steps are in the `recovery` crate's `formats` module, which uses [`retry_values_step`] for
+//! the funnel parameters those files hold. Works with any self-describing format (RON, JSON).
 
-use serde::Deserialize;
 use serde::de::value::MapAccessDeserializer;
 use serde::de::{
     DeserializeSeed, Deserializer, EnumAccess, IntoDeserializer, MapAccess, VariantAccess, Visitor,
 };
+use serde::{Deserialize, Serialize};
+
+use crate::FunnelParams;
+use crate::params::MAX_RETRY_VALUES;
+
+/// The name of `FunnelParams::greedy_retry_values` in files.
+const RETRY_VALUES: &str = "greedy_retry_values";
+
+/// `greedy_retry_values`, which older builds left out of their files when 0.
+pub const RETRY_VALUES_KEY: Key = Key::scalar(RETRY_VALUES);
+
+/// The step from files whose writers left `greedy_retry_values` out when 0 (model files up to
+/// version 2, run states up to 4, results folders up to 0): the value taken out of the file
+/// ([`RETRY_VALUES_KEY`]) where it has one, else 0 for such a file and the default for a file
+/// that writes every field.
+///
+/// # Errors
+/// A value that is not a whole number from 0 to 16, said with the field's name.
+pub fn retry_values_step(
+    params: &mut FunnelParams,
+    taken: &Taken,
+    every_field_written: bool,
+) -> Result<(), String> {
+    match taken.iter().find(|(k, _)| *k == RETRY_VALUES) {
+        Some((_, v)) => params.greedy_retry_values = v.whole(RETRY_VALUES, MAX_RETRY_VALUES)?,
+        None if !every_field_written => params.greedy_retry_values = 0,
+        None => {}
+    }
+    Ok(())
+}
+
+/// The fields taken out of a model file's parameters: the two only version 1 held, and
+/// [`RETRY_VALUES_KEY`].
+const MODEL_TAKEN: &[Key] = &[
+    Key::scalar("successor_threshold"),
+    Key::scalar("p_gen"),
+    RETRY_VALUES_KEY,
+];
+
+/// A model file's parameters as read, before [`ModelParams::upgrade`].
+pub(crate) struct ModelParams {
+    params: FunnelParams,
+    taken: Taken,
+}
+
+impl ModelParams {
+    /// The parameters as written by this build.
+    pub(crate) fn current(params: FunnelParams) -> Self {
+        Self {
+            params,
+            taken: Taken::new(),
+        }
+    }
+
+    /// The parameters of a model file of format `version`, upgraded to the current one.
+    ///
+    /// # Errors
+    /// A field only version 1 held in a later file, or a bad `greedy_retry_values`.
+    pub(crate) fn upgrade(self, version: u32) -> Result<FunnelParams, String> {
+        let Self { mut params, taken } = self;
+        let version_1_only = taken.iter().find(|(k, _)| *k != RETRY_VALUES);
+        if let (Some((field, _)), 2..) = (version_1_only, version) {
+            return Err(format!(
+                "`{field}` is not a model parameter (only version 1 files held it)"
+            ));
+        }
+        retry_values_step(&mut params, &taken, version >= 3)?;
+        Ok(params)
+    }
+}
+
+impl Serialize for ModelParams {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        self.params.serialize(s)
+    }
+}
+
+impl<'de> Deserialize<'de> for ModelParams {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let (params, taken) = take_fields(d, "FunnelParams", Within::Top, MODEL_TAKEN)?;
+        Ok(Self { params, taken })
+    }
+}
 
 /// Fields taken out of a struct: their names and values, in the order they were read.
 pub type Taken = Vec<(&'static str, Scalar)>;

@@ -8,13 +8,12 @@ use crate::algorithm1::{ClusterReport, algorithm1};
 use crate::chi2::chi2_quantile;
 use crate::features::regulariser;
 use crate::greedy::{GreedyFitParams, Prior, fit_greedy};
-use crate::migrate::{Key, Taken, Within, take_fields};
+use crate::migrate::ModelParams;
 use crate::qfit::{QFitParams, QFitReport, fit_q};
 use crate::weights::WeightMatrix;
 use crate::{
     AugmentedState, Experience, FunnelConfig, FunnelError, FunnelParams, Gaussian, SkillGate,
-    SkillId, StateLayout, Terminal, WEIGHT_FLOOR, WRITTEN_FIELDS, set_written_fields,
-    validate_experiences,
+    SkillId, StateLayout, Terminal, WEIGHT_FLOOR, validate_experiences,
 };
 
 /// Where a region came from.
@@ -56,13 +55,13 @@ pub struct Funnel {
     pub q: f64,
     /// Pessimistic value for the greedy policy (`FunnelParams::greedy_prior_count`); `None`
     /// when that is 0, and then the greedy policy uses `q`.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub q_greedy: Option<f64>,
     /// Greedy values of executing the funnel again in an episode that already executed it
     /// (`FunnelParams::greedy_retry_values`): entry `k - 1` for the `(k + 1)`-th try, the
     /// last one also for every later try. Empty otherwise, and then a retry is valued like
     /// a first try.
-    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    #[serde(default)]
     pub q_retries: Vec<f64>,
 }
 
@@ -118,19 +117,9 @@ pub struct QueryScratch {
     values: Vec<(SkillId, f64)>,
 }
 
-/// Version of the model file format written by [`FunnelModel::to_ron`].
-/// [`FunnelModel::from_ron`] also reads version 1, whose parameters held the recovery
-/// heuristic's `successor_threshold` and `p_gen` (a model does not use them; they are dropped).
-pub const MODEL_FORMAT_VERSION: u32 = 2;
-
-/// The fields taken out of a model file's parameters before they are read: the two a version
-/// 1 file held besides today's [`FunnelParams`] (`successor_threshold`, `p_gen`), and
-/// those of [`crate::WRITTEN_FIELDS`] ([`crate::set_written_fields`]).
-const TAKEN_OUT: &[Key] = &[
-    Key::scalar("successor_threshold"),
-    Key::scalar("p_gen"),
-    WRITTEN_FIELDS[0],
-];
+/// Version of the model file format written by [`FunnelModel::to_ron`];
+/// [`FunnelModel::from_ron`] reads every version from 1 ([`crate::migrate`]).
+pub const MODEL_FORMAT_VERSION: u32 = 3;
 
 /// The learned multimodal transition model with its values.
 ///
@@ -152,38 +141,11 @@ pub struct FunnelModel {
 #[derive(Serialize, Deserialize)]
 struct ModelFile {
     format_version: u32,
-    params: StoredParams,
+    params: ModelParams,
     layout: StateLayout,
     experiences_seen: usize,
     regions: Vec<Region>,
     funnels: Vec<Funnel>,
-}
-
-/// A model file's parameters, with the fields only version 1 held taken out.
-struct StoredParams {
-    params: FunnelParams,
-    version_1_only: Taken,
-}
-
-impl Serialize for StoredParams {
-    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        self.params.serialize(s)
-    }
-}
-
-impl<'de> Deserialize<'de> for StoredParams {
-    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        let (mut params, taken): (FunnelParams, Taken) =
-            take_fields(d, "FunnelParams", Within::Top, TAKEN_OUT)?;
-        let (written, version_1_only): (Taken, Taken) = taken
-            .into_iter()
-            .partition(|(k, _)| WRITTEN_FIELDS.iter().any(|w| w.name == *k));
-        set_written_fields(&mut params, &written).map_err(serde::de::Error::custom)?;
-        Ok(Self {
-            params,
-            version_1_only,
-        })
-    }
 }
 
 /// Normalised weights from log-weights (log-sum-exp), dropping those below `floor` and
@@ -906,10 +868,7 @@ impl FunnelModel {
     pub fn to_ron(&self) -> Result<String, FunnelError> {
         let file = ModelFile {
             format_version: MODEL_FORMAT_VERSION,
-            params: StoredParams {
-                params: self.config.params().clone(),
-                version_1_only: Taken::new(),
-            },
+            params: ModelParams::current(self.config.params().clone()),
             layout: self.layout,
             experiences_seen: self.experiences_seen,
             regions: self.regions.clone(),
@@ -930,23 +889,15 @@ impl FunnelModel {
             col: e.span.start.col,
             message: e.code.to_string(),
         })?;
-        match (file.format_version, file.params.version_1_only.first()) {
-            (1, _) | (MODEL_FORMAT_VERSION, None) => {}
-            (MODEL_FORMAT_VERSION, Some((field, _))) => {
-                return Err(FunnelError::InvalidModel {
-                    reason: format!(
-                        "`{field}` is not a model parameter (only version 1 files held it)"
-                    ),
-                });
-            }
-            (found, _) => {
-                return Err(FunnelError::UnsupportedVersion {
-                    found,
-                    expected: MODEL_FORMAT_VERSION,
-                });
-            }
+        if !(1..=MODEL_FORMAT_VERSION).contains(&file.format_version) {
+            return Err(FunnelError::UnsupportedVersion {
+                found: file.format_version,
+                expected: MODEL_FORMAT_VERSION,
+            });
         }
-        let config = file.params.params.check()?;
+        let params = (file.params.upgrade(file.format_version))
+            .map_err(|reason| FunnelError::InvalidModel { reason })?;
+        let config = params.check()?;
         let d = file.layout.feature_dim(config.use_contact_modes);
         let bad = |reason: String| FunnelError::InvalidModel { reason };
         for (r, region) in file.regions.iter().enumerate() {

@@ -5,7 +5,7 @@ use serde::{Deserialize, Deserializer, Serialize};
 
 use crate::FunnelError;
 use crate::migrate::{
-    Key, Retired, Scalar, Taken, Within, check_retired, retired_keys, retired_message, take_fields,
+    Key, Retired, Scalar, Within, check_retired, retired_keys, retired_message, take_fields,
 };
 
 /// Form of the Q update swept over all experiences (docs/DECISIONS.md, section 4).
@@ -182,8 +182,8 @@ pub struct FunnelParams {
     /// again, and one whose retries worked still is. At most 16; 0 turns it off. Retry
     /// values are greedy values: with `greedy_prior_count` 0 there are none
     /// ([`FunnelParams::retry_levels`]). Our choice: 1 (docs/DECISIONS.md, section 26).
-    /// Always written: a file a program wrote without it comes from a build that left it out
-    /// when 0, and reads as 0 ([`set_written_fields`]).
+    /// Builds before every field was written left it out when 0: such a file reads it as 0
+    /// ([`crate::migrate`]).
     pub greedy_retry_values: usize,
 }
 
@@ -214,32 +214,7 @@ impl<'de> Deserialize<'de> for FunnelParams {
 }
 
 /// The largest `FunnelParams::greedy_retry_values`.
-const MAX_RETRY_VALUES: usize = 16;
-
-/// The name of `FunnelParams::greedy_retry_values` in files.
-pub const RETRY_VALUES_FIELD: &str = "greedy_retry_values";
-
-/// The fields of [`FunnelParams`] whose absence from a file a program wrote means the value
-/// of the builds before them, not today's default: [`RETRY_VALUES_FIELD`]. Readers of such
-/// files take them out unparsed ([`crate::migrate::take_fields`]) and give them to
-/// [`set_written_fields`].
-pub const WRITTEN_FIELDS: [Key; 1] = [Key::scalar(RETRY_VALUES_FIELD)];
-
-/// Sets the fields of [`WRITTEN_FIELDS`] in `params` from those taken out of a file a program
-/// wrote (other names in `taken` are left alone): `greedy_retry_values` 0 where the file
-/// leaves it out (the builds before this one left it out when 0). This build always writes
-/// it.
-///
-/// # Errors
-/// A value that is not a whole number from 0 to 16, said with the field's name.
-pub fn set_written_fields(params: &mut FunnelParams, taken: &Taken) -> Result<(), String> {
-    let found = taken.iter().find(|(k, _)| *k == RETRY_VALUES_FIELD);
-    params.greedy_retry_values = match found {
-        Some((_, v)) => v.whole(RETRY_VALUES_FIELD, MAX_RETRY_VALUES)?,
-        None => 0,
-    };
-    Ok(())
-}
+pub(crate) const MAX_RETRY_VALUES: usize = 16;
 
 impl Default for FunnelParams {
     fn default() -> Self {

@@ -5,8 +5,9 @@
 //! `q`, `q_greedy` and `q_retries`, printed in round-trip precision), the mean values' fit
 //! report, and Algorithm 1's regions (mean, covariance, log-determinant and member list of
 //! each). The parameters are left out so that a parameter that is added or retired does not
-//! move a digest by its line alone; what the model learned is what the committed experiment
-//! results depend on. The expected digests were computed with this file's cases at commit
+//! move a digest by its line alone, and the text is taken in the form of model format 2
+//! (which left out an empty `q_greedy` and `q_retries`; format 3 writes every field): what
+//! the model learned is what the committed experiment results depend on. The expected digests were computed with this file's cases at commit
 //! 689973c (the last with the retired options; the cases are written so that they compile
 //! there and here), and every one is unchanged by their retirement, the 10k and 100k cases
 //! included.
@@ -39,7 +40,10 @@ fn digest(spec: ChainSpec, n: usize, params: FunnelParams) -> u64 {
     };
     let layout = validate_experiences(&data, None).unwrap();
     let a1 = algorithm1(&data, layout, &cfg).unwrap();
-    fnv1a(&mut h, without_params(&model.to_ron().unwrap()).as_bytes());
+    fnv1a(
+        &mut h,
+        as_format_2(&without_params(&model.to_ron().unwrap())).as_bytes(),
+    );
     let learned = (report.clusters, report.regions, report.novel_regions);
     let sizes = (report.funnels, report.weights, report.q_fit);
     fnv1a(&mut h, format!("{learned:?}{sizes:?}").as_bytes());
@@ -55,6 +59,20 @@ fn digest(spec: ChainSpec, n: usize, params: FunnelParams) -> u64 {
         format!("{:?}{:?}", a1.funnels, a1.report).as_bytes(),
     );
     h
+}
+
+/// A model file's text as format 2 wrote it: without the lines of an empty `q_greedy` and
+/// `q_retries`, and with its version 2.
+fn as_format_2(text: &str) -> String {
+    let kept = text.lines().filter(|l| {
+        let l = l.trim();
+        l != "q_greedy: None," && l != "q_retries: [],"
+    });
+    let mut out = kept.collect::<Vec<_>>().join("\n");
+    if text.ends_with('\n') {
+        out.push('\n');
+    }
+    out.replacen("format_version: 3,", "format_version: 2,", 1)
 }
 
 /// A model file's text without its `params: FunnelParams(...)` block.

@@ -1,6 +1,7 @@
 //! The learned model: validation, a chain whose values are known by hand, an end-to-end task
 //! with two error modes, serialisation, and bad input.
 
+use funnel_core::synthetic::ChainSpec;
 use funnel_core::{
     AugmentedState, Experience, FunnelError, FunnelModel, FunnelParams, QUpdate, QueryScratch,
     RegionOrigin, SkillGate, SkillId, Terminal,
@@ -349,9 +350,10 @@ fn fitting_is_deterministic_and_ron_round_trips() {
 }
 
 /// A version 1 file (written before `successor_threshold` and `p_gen` left the parameters)
-/// reads as the same model as its version 2 form, and is written back as version 2 without
-/// the retired fields it holds at the values the learner now always uses. (The fixture was
-/// written with `greedy_prior: Chain`, retired since; it says `GreedyReturns` here, and
+/// reads as the same model as its version 2 form, and is written back as version 3 with
+/// every field and without the retired fields it holds at the values the learner now always
+/// uses. (The fixture was written with `greedy_prior: Chain`, retired since; it says
+/// `GreedyReturns` here, and
 /// [`retired_fields_in_a_model_file_are_refused_unless_at_the_kept_value`] checks the
 /// refusal of `Chain`.)
 #[test]
@@ -374,9 +376,39 @@ fn version_1_model_files_are_read() {
     assert_eq!(old, FunnelModel::from_ron(&v2).unwrap());
     assert_eq!(old.config().greedy_retry_values, 0);
     let written = old.to_ron().unwrap();
-    let line = "        greedy_retry_values: 0,\n";
-    assert!(written.contains(line), "{written}");
-    assert_eq!(written.replacen(line, "", 1).trim_end(), v2.trim_end());
+    assert_every_field_written(&written, old.funnels().len());
+    assert_eq!(FunnelModel::from_ron(&written).unwrap(), old);
+}
+
+/// Version 3 writes every field: the version, the retry values and each funnel's greedy and
+/// retry values, also where they are 0, none or empty.
+fn assert_every_field_written(text: &str, funnels: usize) {
+    assert!(text.contains("format_version: 3,"), "{text}");
+    assert!(text.contains("greedy_retry_values: "), "{text}");
+    assert_eq!(text.matches("q_greedy: ").count(), funnels, "{text}");
+    assert_eq!(text.matches("q_retries: ").count(), funnels, "{text}");
+}
+
+/// A version 2 file of the last build that wrote it (tests/data/model-v2.ron, commit cce5abc:
+/// 60 experiences of the synthetic chain, seed 60, retry values 0, so that it leaves out
+/// every funnel's empty `q_retries`) reads as the model this build fits to the same data,
+/// and is written back as version 3 with every field. A version 2 file without
+/// `greedy_retry_values` (the builds before retry values) reads them as 0.
+#[test]
+fn version_2_model_files_are_read() {
+    let v2 = include_str!("data/model-v2.ron");
+    assert!(!v2.contains("q_retries"), "the fixture shows the omission");
+    let old = FunnelModel::from_ron(v2).unwrap();
+    let data = ChainSpec::default().experiences(60, &mut ChaCha8Rng::seed_from_u64(60));
+    let cfg = FunnelParams::default()
+        .greedy_retry_values(0)
+        .check()
+        .unwrap();
+    assert_eq!(old, FunnelModel::fit(&data, &cfg).unwrap().0);
+    assert_every_field_written(&old.to_ron().unwrap(), old.funnels().len());
+    let line = "greedy_retry_values: 0,";
+    let left_out = FunnelModel::from_ron(&v2.replacen(line, "", 1)).unwrap();
+    assert_eq!(left_out, old);
 }
 
 /// A model file may hold a retired field at the value the learner now always uses; any other
@@ -442,24 +474,36 @@ fn retired_fields_in_a_model_file_are_refused_unless_at_the_kept_value() {
     }
 }
 
-/// Model files always say their retry values; those of earlier builds left them out when 0
-/// (their default): such a file reads with 0, not today's default, and a value that is no
-/// count is refused.
+/// A version 3 file says its retry values; one a person edited to leave them out reads the
+/// default, as a configuration does, while a version 2 file without them reads 0 (the
+/// builds that wrote those left them out when 0); a value that is no count is refused.
 #[test]
-fn a_model_file_without_retry_values_was_written_with_them_off() {
+fn retry_values_left_out_read_by_the_files_version() {
     let cfg = FunnelParams::default().check().unwrap();
     let (m, _) = FunnelModel::fit(&retried_in_place(), &cfg).unwrap();
     let text = m.to_ron().unwrap();
     assert_eq!(FunnelModel::from_ron(&text).unwrap(), m);
     let line = "greedy_retry_values: 1,";
     assert!(text.contains(line), "{text}");
-    let old = FunnelModel::from_ron(&text.replacen(line, "", 1)).unwrap();
-    assert_eq!(old.config().greedy_retry_values, 0);
-    refused_with_line(
-        &text,
-        (line, "greedy_retry_values: 0.5,"),
-        "`greedy_retry_values`: 0.5",
+    let edited = FunnelModel::from_ron(&text.replacen(line, "", 1)).unwrap();
+    assert_eq!(edited.config().greedy_retry_values, 1);
+    let v2 = text
+        .replacen(line, "", 1)
+        .replacen("format_version: 3", "format_version: 2", 1);
+    assert_eq!(
+        FunnelModel::from_ron(&v2)
+            .unwrap()
+            .config()
+            .greedy_retry_values,
+        0
     );
+    let half = text.replacen(line, "greedy_retry_values: 0.5,", 1);
+    match FunnelModel::from_ron(&half) {
+        Err(FunnelError::InvalidModel { reason }) => {
+            assert!(reason.contains("`greedy_retry_values`: 0.5"), "{reason}")
+        }
+        other => panic!("{other:?}"),
+    }
 }
 
 /// The model file `text` with `line.0` replaced by `line.1` is refused as a parse error whose
@@ -483,13 +527,13 @@ fn malformed_model_files_are_rejected_with_position() {
         Err(FunnelError::ModelParse { line, .. }) => assert!(line > 1),
         other => panic!("{other:?}"),
     }
-    let wrong_version = text.replacen("format_version: 2", "format_version: 99", 1);
+    let wrong_version = text.replacen("format_version: 3", "format_version: 99", 1);
     let refused = FunnelModel::from_ron(&wrong_version).unwrap_err();
     assert_eq!(
         refused,
         FunnelError::UnsupportedVersion {
             found: 99,
-            expected: 2
+            expected: 3
         }
     );
     assert!(refused.to_string().contains("read it with that build"));

@@ -94,7 +94,6 @@ impl PyFunnelModel {
     /// or `None` (the defaults). Identical to Rust's `FunnelModel::fit` on the same data.
     #[staticmethod]
     #[pyo3(signature = (z, a, r, z_next, done, layout, params = None, *, timeout = None, duration = None))]
-    #[allow(clippy::too_many_arguments)]
     fn fit(
         z: &Bound<'_, PyAny>,
         a: &Bound<'_, PyAny>,
@@ -129,7 +128,6 @@ impl PyFunnelModel {
     /// Updates the model with the experiences seen so far (the log it was fitted on,
     /// possibly longer). Returns the update's report; on error the model is unchanged.
     #[pyo3(signature = (z, a, r, z_next, done, *, timeout = None, duration = None))]
-    #[allow(clippy::too_many_arguments)]
     fn update(
         &mut self,
         py: Python<'_>,

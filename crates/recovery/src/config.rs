@@ -4,7 +4,7 @@
 use funnel_core::migrate::{
     Key, Retired, Scalar, Within, check_retired, retired_keys, take_fields,
 };
-use funnel_core::{FunnelConfig, FunnelParams, WRITTEN_FIELDS, set_written_fields};
+use funnel_core::{FunnelConfig, FunnelParams};
 use serde::{Deserialize, Deserializer, Serialize};
 
 use crate::RecoveryError;
@@ -88,19 +88,6 @@ funnel_core::builder_setters! { TrainerParams {
 /// The fields older builds kept in [`TrainerParams::funnel`] (as `FunnelParams` fields).
 pub const MOVED_FROM_FUNNEL: &[Key] = &[Key::scalar("successor_threshold"), Key::scalar("p_gen")];
 
-/// The fields taken out of `funnel` in a file a program wrote: those of [`MOVED_FROM_FUNNEL`],
-/// and those of [`funnel_core::WRITTEN_FIELDS`] ([`funnel_core::set_written_fields`]).
-const WRITTEN_FUNNEL_FIELDS: &[Key] = &[
-    MOVED_FROM_FUNNEL[0],
-    MOVED_FROM_FUNNEL[1],
-    WRITTEN_FIELDS[0],
-];
-
-/// The trainer field that files of builds before it leave out: they deployed every
-/// checkpoint's newest model, which `validation_episodes: 0` keeps.
-const VALIDATION_FIELD: &str = "validation_episodes";
-const VALIDATION_KEY: [Key; 1] = [Key::scalar(VALIDATION_FIELD)];
-
 /// The fields of [`TrainerParams`] that were measured, not adopted and removed. A file may
 /// hold them with the value the trainer now always uses; any other value is refused
 /// ([`funnel_core::migrate::Retired::check`]).
@@ -181,40 +168,6 @@ pub fn moved_message(field: &str) -> String {
         "`funnel.{field}`: `{field}` is no longer a funnel parameter; it is at the top level \
          of the trainer parameters now (write `{field}: ...` next to `funnel`, not inside it)"
     )
-}
-
-impl TrainerParams {
-    /// Reads trainer parameters from a file this or an older build wrote: older builds kept
-    /// `successor_threshold` and `p_gen` inside `funnel`; their values are moved to the top
-    /// level (where a file also gives one at the top level, the value in `funnel` wins), and
-    /// where the file leaves them out `validation_episodes` is 0 and
-    /// `funnel.greedy_retry_values` 0, the values of the builds before them
-    /// ([`funnel_core::set_written_fields`]). For files a program wrote (run states, results folders), as
-    /// `#[serde(deserialize_with = "TrainerParams::deserialize_any_version")]`; a
-    /// configuration a person writes is read with `Deserialize`, which refuses the old place.
-    pub fn deserialize_any_version<'de, D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        let within = Within::FieldAndTop {
-            field: "funnel",
-            top: &VALIDATION_KEY,
-        };
-        let (mut params, taken): (Self, _) = take_fields(d, "", within, WRITTEN_FUNNEL_FIELDS)?;
-        let number = |field: &str, v: Scalar| v.number(field).map_err(serde::de::Error::custom);
-        let whole = |field: &str, v: Scalar| {
-            v.whole(field, u32::MAX as usize)
-                .map_err(serde::de::Error::custom)
-        };
-        params.validation_episodes = 0;
-        for &(field, value) in &taken {
-            match field {
-                "p_gen" => params.p_gen = number(field, value)?,
-                "successor_threshold" => params.successor_threshold = number(field, value)?,
-                VALIDATION_FIELD => params.validation_episodes = whole(field, value)?,
-                _ => {}
-            }
-        }
-        set_written_fields(&mut params.funnel, &taken).map_err(serde::de::Error::custom)?;
-        Ok(params)
-    }
 }
 
 fn invalid(field: &'static str, value: impl ToString, reason: &'static str) -> RecoveryError {
@@ -411,59 +364,12 @@ mod tests {
     }
 
     #[test]
-    fn files_of_older_builds_move_the_fields() {
-        let read = |text: &str| {
-            let mut de = ron::Deserializer::from_str(text).unwrap();
-            TrainerParams::deserialize_any_version(&mut de).unwrap()
-        };
-        let old = read("(seed: 3, funnel: (p_gen: 0.0, gamma: 0.9, successor_threshold: 0.2))");
-        let want = TrainerParams::default()
-            .seed(3)
-            .funnel(FunnelParams::default().gamma(0.9))
-            .p_gen(0.0)
-            .successor_threshold(0.2);
-        // Builds before retry values were on by default left them out when 0, and had no
-        // validation.
-        let off = want
-            .clone()
-            .funnel(want.funnel.clone().greedy_retry_values(0))
-            .validation_episodes(0);
-        assert_eq!(old, off);
-        let text = ron::ser::to_string(&want).unwrap();
-        assert!(text.contains("greedy_retry_values:1"), "{text}");
-        assert_eq!(read(&text), want);
-        assert_eq!(ron::from_str::<TrainerParams>(&text).unwrap(), want);
-    }
-
-    #[test]
-    fn retry_values_left_out_of_a_written_file_were_off_and_of_a_configuration_are_the_default() {
-        let read = |text: &str| {
-            let mut de = ron::Deserializer::from_str(text).unwrap();
-            TrainerParams::deserialize_any_version(&mut de).map(|p| p.funnel.greedy_retry_values)
-        };
-        assert_eq!(read("(funnel: (gamma: 0.9))").unwrap(), 0);
-        assert_eq!(read("(funnel: (greedy_retry_values: 2))").unwrap(), 2);
-        let err = read("(funnel: (greedy_retry_values: 1.5))")
-            .unwrap_err()
-            .to_string();
-        assert!(err.contains("`greedy_retry_values`: 1.5"), "{err}");
-        let person: TrainerParams = ron::from_str("(funnel: (gamma: 0.9))").unwrap();
-        assert_eq!(person.funnel.greedy_retry_values, 1);
-    }
-
-    /// A file may hold a retired trainer field at the value the trainer now always uses (a
-    /// run state of an earlier build does); any other value is refused with a message that
-    /// names it, and so is a retired funnel field, also in a written file.
-    #[test]
     fn retired_fields_are_refused_unless_at_the_kept_value() {
         let kept = "(evaluation_policy: Greedy, training_selection: Gated, \
                     candidate_filter: Discounted, successor_weighting: Responsibility, \
                     greedy_repeat_limit: None, seed: 4, funnel: (fail_timeouts: false))";
         let want = TrainerParams::default().seed(4);
         assert_eq!(ron::from_str::<TrainerParams>(kept).unwrap(), want);
-        let mut de = ron::Deserializer::from_str(kept).unwrap();
-        let written = TrainerParams::deserialize_any_version(&mut de).unwrap();
-        assert_eq!(written.seed, 4);
         for (text, field) in [
             (
                 "(evaluation_policy: Softmax)",
@@ -489,8 +395,7 @@ mod tests {
                 .to_string();
             assert!(err.contains(field), "{text}: {err}");
             assert!(err.contains("commit 689973c"), "{text}: {err}");
-            let mut de = ron::Deserializer::from_str(text).unwrap();
-            let err = TrainerParams::deserialize_any_version(&mut de)
+            let err = ron::from_str::<crate::formats::StoredParams>(text)
                 .unwrap_err()
                 .to_string();
             assert!(err.contains(field), "written {text}: {err}");
@@ -504,25 +409,12 @@ mod tests {
         }
     }
 
+    /// A configuration a person writes leaves fields out for their defaults.
     #[test]
-    fn validation_left_out_of_a_written_file_was_off_and_of_a_configuration_is_the_default() {
-        let read = |text: &str| {
-            let mut de = ron::Deserializer::from_str(text).unwrap();
-            TrainerParams::deserialize_any_version(&mut de).map(|p| p.validation_episodes)
-        };
-        assert_eq!(read("(seed: 2, funnel: (gamma: 0.9))").unwrap(), 0);
-        assert_eq!(read("(validation_episodes: 7, seed: 2)").unwrap(), 7);
-        for bad in ["-1", "2.5", "true"] {
-            let err = read(&format!("(validation_episodes: {bad})"))
-                .unwrap_err()
-                .to_string();
-            assert!(err.contains("`validation_episodes`"), "{bad}: {err}");
-        }
-        let person: TrainerParams = ron::from_str("(seed: 2)").unwrap();
+    fn fields_left_out_of_a_configuration_are_the_defaults() {
+        let person: TrainerParams = ron::from_str("(seed: 2, funnel: (gamma: 0.9))").unwrap();
         assert_eq!(person.validation_episodes, 50);
-        let written = ron::to_string(&TrainerParams::default()).unwrap();
-        assert!(written.contains("validation_episodes:50"), "{written}");
-        assert_eq!(read(&written).unwrap(), 50);
+        assert_eq!(person.funnel.greedy_retry_values, 1);
     }
 
     #[test]

@@ -4,6 +4,7 @@
 mod config;
 mod episode;
 mod error;
+pub mod formats;
 mod graph;
 pub mod heuristic;
 mod library;
@@ -17,10 +18,9 @@ pub use config::{
 };
 pub use episode::{EpisodeEnd, EpisodeHook, EpisodeRecord, HookError, run_demonstration};
 pub use error::RecoveryError;
+pub use formats::RUN_FORMAT_VERSION;
 pub use graph::{Node, SuccessorGraph};
 pub use heuristic::{Candidate, CandidateReport, Proposal, Rejection};
 pub use library::{LIBRARY_FORMAT_VERSION, RecoveryRule, SkillLibrary, SkillOrigin};
 pub use seed::{Phase, environment_seed};
-pub use trainer::{
-    Checkpoint, Evaluation, Event, NoObserver, Observer, RUN_FORMAT_VERSION, Step, Trainer,
-};
+pub use trainer::{Checkpoint, Evaluation, Event, NoObserver, Observer, Step, Trainer};

@@ -10,20 +10,13 @@ use serde::{Deserialize, Serialize};
 
 use crate::episode::{Generation, PolicyEpisode, Selection, run_policy};
 use crate::error::{parse_error, ser_error};
+use crate::formats::{RUN_FORMAT_VERSION, StoredParams};
 use crate::heuristic::CandidateReport;
 use crate::seed::episode_streams;
 use crate::{
     EpisodeHook, EpisodeRecord, Phase, RecoveryError, SkillLibrary, SkillOrigin, SuccessorGraph,
     TrainerConfig, run_demonstration,
 };
-
-/// Version of the run file format written by [`Trainer::save`]. [`Trainer::load`] also reads
-/// the older versions: versions 1 and 2 hold `successor_threshold` and
-/// `p_gen` inside the parameters' `funnel`, read as the trainer parameters they are now;
-/// versions 1 to 3 predate validation (`validation_episodes: 0`, every checkpoint deployed its
-/// own model). The model inside is a model file of its own version (see
-/// [`funnel_core::MODEL_FORMAT_VERSION`]).
-pub const RUN_FORMAT_VERSION: u32 = 4;
 
 /// The next unit of work of a run, in the order they happen.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -230,8 +223,7 @@ pub struct Trainer {
 #[derive(Serialize, Deserialize)]
 struct RunFile {
     format_version: u32,
-    #[serde(deserialize_with = "crate::TrainerParams::deserialize_any_version")]
-    params: crate::TrainerParams,
+    params: StoredParams,
     layout: Option<StateLayout>,
     library: SkillLibrary,
     experiences: Vec<Experience>,
@@ -766,7 +758,7 @@ impl Trainer {
             .transpose()?;
         let file = RunFile {
             format_version: RUN_FORMAT_VERSION,
-            params: self.config.params().clone(),
+            params: StoredParams::current(self.config.params().clone()),
             layout: self.layout,
             library: self.library.clone(),
             experiences: self.experiences.clone(),
@@ -785,16 +777,14 @@ impl Trainer {
     /// graph is recomputed from the model and the experiences.
     pub fn load(text: &str) -> Result<Self, RecoveryError> {
         let file: RunFile = ron::from_str(text).map_err(|e| parse_error("run state", e))?;
-        match file.format_version {
-            1..=RUN_FORMAT_VERSION => {}
-            v => {
-                return Err(internal(&format!(
-                    "format version {v}, this build reads 1 to {RUN_FORMAT_VERSION}: \
-                     written by a newer build, read it with that build"
-                )));
-            }
+        let v = file.format_version;
+        if !(1..=RUN_FORMAT_VERSION).contains(&v) {
+            return Err(internal(&format!(
+                "format version {v}, this build reads 1 to {RUN_FORMAT_VERSION}: \
+                 written by a newer build, read it with that build"
+            )));
         }
-        let config = file.params.check()?;
+        let config = file.params.upgrade(v).map_err(|e| internal(&e))?.check()?;
         file.library.validate()?;
         if file.exploration.len() > config.exploration_episodes
             || file.training.len() > config.training_episodes

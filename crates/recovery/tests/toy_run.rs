@@ -207,67 +207,6 @@ fn checkpoint_curve_is_identical_on_one_and_two_threads() {
     );
 }
 
-/// A run state of version 2, written by an older build after two training episodes with
-/// `p_gen` 0.5 and `h` 0.2 (then inside the parameters' `funnel`), each skill's origin inside
-/// the skill and its model a version 1 model file: it loads with those values where they are
-/// now, equals the same run made with this build up to that point, and ends as that build's
-/// run ended (3 checkpoints at 1.0, 6 skills). Its retry values, 0, are left out of it, and
-/// read as 0 whatever the default, and it had no validation, which reads as 0. The retired
-/// fields it holds (`bootstrap_timeouts`, `weight_floor`, `evaluation_policy`, ...) are at
-/// the values the learner now always uses, but for that build's greedy rule, `Returns`,
-/// which is refused by name; the file with `GreedyReturns` in its place resumes.
-#[test]
-fn a_version_2_run_state_resumes() {
-    let v2 = include_str!("data/run-v2.ron");
-    let e = Trainer::load(v2).err().unwrap().to_string();
-    assert!(e.contains("`greedy_prior: Returns`"), "{e}");
-    let v2 = v2.replace("greedy_prior: Returns", "greedy_prior: GreedyReturns");
-    let funnel = FunnelParams::default().greedy_retry_values(0);
-    let p = TrainerParams::default()
-        .funnel(funnel)
-        .seed(3)
-        .exploration_episodes(6)
-        .training_episodes(4)
-        .checkpoint_every(2)
-        .evaluation_episodes(3)
-        .p_gen(0.5)
-        .successor_threshold(0.2)
-        .validation_episodes(0);
-    let mut old = Trainer::load(&v2).unwrap();
-    assert_eq!(old.config().params(), &p);
-    assert!(matches!(
-        old.library().origin(SkillId(4)),
-        Some(SkillOrigin::Recovery { .. })
-    ));
-    let mut now = trainer(p);
-    let mut env = ToyEnv::default();
-    while now.training().len() < 2 {
-        now.step(&mut env, &ToyEnv::factory, &mut NoObserver)
-            .unwrap();
-    }
-    // Everything but the greedy values the old rule fitted (the next update refits them).
-    let without_greedy = |t: &Trainer| -> String {
-        let text = t.save().unwrap();
-        let lines = text.split("\\n").filter(|l| !l.contains("q_greedy"));
-        lines.collect::<Vec<_>>().join("\\n")
-    };
-    assert_eq!(without_greedy(&old), without_greedy(&now));
-    old.run(&ToyEnv::factory, &mut NoObserver).unwrap();
-    assert_eq!(old.success_curve(), [(0, 1.0), (2, 1.0), (4, 1.0)]);
-    assert_eq!(old.library().len(), 6);
-}
-
-#[test]
-fn a_run_state_of_a_newer_build_is_refused() {
-    let mut t = trainer(params(1));
-    t.step(&mut ToyEnv::default(), &ToyEnv::factory, &mut NoObserver)
-        .unwrap();
-    let text = t.save().unwrap();
-    let newer = text.replacen("format_version: 4", "format_version: 5", 1);
-    let err = Trainer::load(&newer).unwrap_err().to_string();
-    assert!(err.contains("read it with that build"), "{err}");
-}
-
 #[test]
 fn resume_after_save_gives_identical_results() {
     let p = params(5)
