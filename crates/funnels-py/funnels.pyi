@@ -253,8 +253,8 @@ class FunnelModel:
         """Every region: `mean` (d,), `cov` (d, d), `origin` (`"clustered"` with `samples`
         or `"novel"` with `experience`)."""
     def funnels(self) -> list[dict[str, Any]]:
-        """Every funnel: `region`, `skill`, `reward`, `q`, `q_greedy`, and `q_retries` when
-        the model has retry values (`greedy_retry_values`)."""
+        """Every funnel: `region`, `skill`, `reward`, `q`, `q_greedy` (None without greedy
+        values) and `q_retries` (empty without retry values, `greedy_retry_values`)."""
     def skills(self) -> list[int]:
         """Skill ids with at least one funnel, ascending."""
     @property

@@ -254,8 +254,8 @@ impl PyFunnelModel {
         Ok(out)
     }
 
-    /// The funnels: dicts with `region`, `skill`, `reward`, `q` and `q_greedy`, and
-    /// `q_retries` when the model has retry values.
+    /// The funnels: dicts with `region`, `skill`, `reward`, `q`, `q_greedy` (`None` without
+    /// greedy values) and `q_retries` (empty without retry values).
     fn funnels(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
         to_py(py, &self.model.funnels())
     }
