@@ -12,34 +12,6 @@
 
 use crate::FunnelError;
 
-/// Answers "which points lie within `eps` of point `i`".
-pub trait Neighbours {
-    /// Number of points.
-    fn len(&self) -> usize;
-    /// Whether there are no points.
-    fn is_empty(&self) -> bool {
-        self.len() == 0
-    }
-    /// Writes the indices `j` with `D(i, j) < eps` (including `i`) into `out`, ascending.
-    /// `out` is cleared first.
-    fn neighbours(&self, i: usize, out: &mut Vec<usize>);
-
-    /// Like [`Neighbours::neighbours`], but only the `j` with `keep(j)`; `keep` is tested
-    /// before the distance, so excluded points cost nothing.
-    fn neighbours_where(&self, i: usize, keep: &dyn Fn(usize) -> bool, out: &mut Vec<usize>) {
-        self.neighbours(i, out);
-        out.retain(|&j| keep(j));
-    }
-
-    /// Whether point `i` has at least `k` neighbours (itself included); may stop counting at
-    /// `k`.
-    fn has_at_least(&self, i: usize, k: usize) -> bool {
-        let mut out = Vec::new();
-        self.neighbours(i, &mut out);
-        out.len() >= k
-    }
-}
-
 /// All-pairs neighbour search over a distance closure: `O(n)` per query.
 pub struct BruteForce<F> {
     n: usize,
@@ -52,19 +24,16 @@ impl<F: Fn(usize, usize) -> f64> BruteForce<F> {
     pub fn new(n: usize, eps: f64, dist: F) -> Self {
         Self { n, eps, dist }
     }
-}
 
-impl<F: Fn(usize, usize) -> f64> Neighbours for BruteForce<F> {
-    fn len(&self) -> usize {
-        self.n
-    }
-    fn neighbours(&self, i: usize, out: &mut Vec<usize>) {
-        self.neighbours_where(i, &|_| true, out);
-    }
+    /// Writes the `j` with `keep(j)` and `D(i, j) < eps` (including `i`) into `out`,
+    /// ascending; `keep` is tested before the distance, so excluded points cost nothing.
     fn neighbours_where(&self, i: usize, keep: &dyn Fn(usize) -> bool, out: &mut Vec<usize>) {
         out.clear();
         out.extend((0..self.n).filter(|&j| keep(j) && (j == i || (self.dist)(i, j) < self.eps)));
     }
+
+    /// Whether point `i` has at least `k` neighbours (itself included); stops counting at
+    /// `k`.
     fn has_at_least(&self, i: usize, k: usize) -> bool {
         let mut count = 0;
         for j in 0..self.n {
@@ -114,9 +83,12 @@ impl Clustering {
 ///
 /// # Panics
 /// If `min_samples` is 0 (a caller bug; [`crate::FunnelParams::check`] rejects it).
-pub fn dbscan<N: Neighbours>(points: &N, min_samples: usize) -> Clustering {
+pub fn dbscan<F: Fn(usize, usize) -> f64>(
+    points: &BruteForce<F>,
+    min_samples: usize,
+) -> Clustering {
     assert!(min_samples >= 1, "dbscan: min_samples must be >= 1");
-    let n = points.len();
+    let n = points.n;
     let mut labels: Vec<Option<usize>> = vec![None; n];
     let mut core = vec![false; n];
     let mut visited = vec![false; n];

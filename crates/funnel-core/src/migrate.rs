@@ -150,22 +150,44 @@ impl Key {
     }
 }
 
-/// A field that was measured, not adopted and removed (docs/DECISIONS.md): a file may still
-/// hold it with the value the code now always uses, and is refused with any other value.
+/// A field that was retired (docs/DECISIONS.md says why): a file may still hold it with the
+/// value the code now always uses, and is refused with any other value.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Retired {
     /// The field, with the variants it could hold.
     pub key: Key,
     /// The value that is now fixed.
     pub kept: Scalar,
-    /// Where the measurement is recorded, e.g. `docs/DECISIONS.md, section 20`.
-    pub decision: &'static str,
+    /// The entry of docs/DECISIONS.md that says why, e.g. `section 20`.
+    pub section: &'static str,
 }
 
 /// The last commit whose code had the retired fields and variants.
 pub const LAST_COMMIT_WITH_RETIRED: &str = "689973c";
 
 impl Retired {
+    /// An enum field whose kept variant is `words[0]`.
+    pub const fn word(
+        name: &'static str,
+        words: &'static [&'static str],
+        section: &'static str,
+    ) -> Self {
+        Self {
+            key: Key::word(name, words),
+            kept: Scalar::Word(words[0]),
+            section,
+        }
+    }
+
+    /// A number, bool or optional field kept at `kept`.
+    pub const fn scalar(name: &'static str, kept: Scalar, section: &'static str) -> Self {
+        Self {
+            key: Key::scalar(name),
+            kept,
+            section,
+        }
+    }
+
     /// `Ok` where `value` is the kept one.
     ///
     /// # Errors
@@ -175,15 +197,16 @@ impl Retired {
         if value == self.kept {
             return Ok(());
         }
-        Err(retired_message(self.key.name, value, self.decision))
+        Err(retired_message(self.key.name, value, self.section))
     }
 }
 
-/// The message for a retired field or variant set to `value`.
-pub fn retired_message(field: &str, value: impl std::fmt::Display, decision: &str) -> String {
+/// The message for a retired field or variant set to `value`, with the DECISIONS `section`
+/// that says why.
+pub fn retired_message(field: &str, value: impl std::fmt::Display, section: &str) -> String {
     format!(
-        "`{field}: {value}` was measured and not adopted ({decision}) and is no longer an \
-         option; commit {LAST_COMMIT_WITH_RETIRED} is the last that runs it"
+        "`{field}: {value}` is no longer an option (docs/DECISIONS.md, {section}: measured and \
+         not adopted, or fixed); commit {LAST_COMMIT_WITH_RETIRED} is the last that runs it"
     )
 }
 

@@ -36,7 +36,7 @@ enum QUpdateName {
 impl TryFrom<QUpdateName> for QUpdate {
     type Error = String;
     fn try_from(name: QUpdateName) -> Result<Self, String> {
-        const WHERE: &str = "docs/DECISIONS.md, section 4";
+        const WHERE: &str = "section 4";
         match name {
             QUpdateName::PerSample => Ok(Self::PerSample),
             QUpdateName::TargetAverage => Ok(Self::TargetAverage),
@@ -67,45 +67,17 @@ pub const WEIGHT_FLOOR: f64 = 1e-9;
 /// hold them with the value the learner now always uses; any other value is refused
 /// ([`crate::migrate::Retired::check`]).
 pub const RETIRED_FUNNEL_FIELDS: [Retired; 7] = [
-    Retired {
-        key: Key::word(
-            "greedy_prior",
-            &["Chain", "Once", "Returns", "GreedyReturns", "RepeatsFail"],
-        ),
-        kept: Scalar::Word("GreedyReturns"),
-        decision: "docs/DECISIONS.md, sections 19-23",
-    },
-    Retired {
-        key: Key::word("greedy_cap", &["None", "RealisedReturns"]),
-        kept: Scalar::Word("None"),
-        decision: "docs/DECISIONS.md, section 20",
-    },
-    Retired {
-        key: Key::scalar("greedy_spread_penalty"),
-        kept: Scalar::Number(0.0),
-        decision: "docs/DECISIONS.md, section 25",
-    },
-    Retired {
-        key: Key::word("greedy_timeouts", &["Bootstrap", "Fail"]),
-        kept: Scalar::Word("Bootstrap"),
-        decision: "docs/DECISIONS.md, section 25",
-    },
-    Retired {
-        key: Key::scalar("fail_timeouts"),
-        kept: Scalar::Bool(false),
-        decision: "docs/DECISIONS.md, section 27",
-    },
-    Retired {
-        key: Key::scalar("bootstrap_timeouts"),
-        kept: Scalar::Bool(true),
-        decision: "docs/DECISIONS.md, section 5",
-    },
-    Retired {
-        key: Key::scalar("weight_floor"),
-        kept: Scalar::Number(WEIGHT_FLOOR),
-        decision: "a fixed sparsity threshold, `funnel_core::WEIGHT_FLOOR`",
-    },
+    Retired::word("greedy_prior", GREEDY_PRIOR_RULES, "sections 19-23"),
+    Retired::word("greedy_cap", &["None", "RealisedReturns"], "section 20"),
+    Retired::scalar("greedy_spread_penalty", Scalar::Number(0.0), "section 25"),
+    Retired::word("greedy_timeouts", &["Bootstrap", "Fail"], "section 25"),
+    Retired::scalar("fail_timeouts", Scalar::Bool(false), "section 27"),
+    Retired::scalar("bootstrap_timeouts", Scalar::Bool(true), "section 5"),
+    Retired::scalar("weight_floor", Scalar::Number(WEIGHT_FLOOR), "section 1"),
 ];
+
+/// The rules `greedy_prior` could name; the first is the one the learner now always uses.
+const GREEDY_PRIOR_RULES: &[&str] = &["GreedyReturns", "Chain", "Once", "Returns", "RepeatsFail"];
 
 const RETIRED_KEYS: [Key; 7] = retired_keys(RETIRED_FUNNEL_FIELDS);
 

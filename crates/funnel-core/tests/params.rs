@@ -79,7 +79,7 @@ fn retired_fields_are_refused_unless_at_the_kept_value() {
     for (text, want) in [
         (
             "(greedy_prior: Once)",
-            "`greedy_prior: Once` was measured and not adopted",
+            "`greedy_prior: Once` is no longer an option",
         ),
         (
             "(greedy_cap: RealisedReturns)",
@@ -96,7 +96,7 @@ fn retired_fields_are_refused_unless_at_the_kept_value() {
         ("(q_update: BatchGradient)", "`q_update: BatchGradient`"),
         ("(q_update: BatchAverage)", "`q_update: BatchAverage`"),
         ("(greedy_prior: Sometimes)", "variant named `Sometimes`"),
-        ("(fail_timeouts: 1)", "`fail_timeouts: 1` was measured"),
+        ("(fail_timeouts: 1)", "`fail_timeouts: 1` is no longer"),
     ] {
         let err = ron::from_str::<FunnelParams>(text).unwrap_err().to_string();
         assert!(err.contains(want), "{text}: {err}");

@@ -92,31 +92,19 @@ pub const MOVED_FROM_FUNNEL: &[Key] = &[Key::scalar("successor_threshold"), Key:
 /// hold them with the value the trainer now always uses; any other value is refused
 /// ([`funnel_core::migrate::Retired::check`]).
 pub const RETIRED_TRAINER_FIELDS: [Retired; 5] = [
-    Retired {
-        key: Key::word("evaluation_policy", &["Greedy", "Softmax"]),
-        kept: Scalar::Word("Greedy"),
-        decision: "docs/DECISIONS.md, section 9",
-    },
-    Retired {
-        key: Key::word("training_selection", &["Gated", "AllSkills"]),
-        kept: Scalar::Word("Gated"),
-        decision: "docs/DECISIONS.md, section 12",
-    },
-    Retired {
-        key: Key::word("candidate_filter", &["Discounted", "Improving"]),
-        kept: Scalar::Word("Discounted"),
-        decision: "docs/DECISIONS.md, section 6",
-    },
-    Retired {
-        key: Key::word("successor_weighting", &["Responsibility", "Literal"]),
-        kept: Scalar::Word("Responsibility"),
-        decision: "docs/DECISIONS.md, section 8",
-    },
-    Retired {
-        key: Key::scalar("greedy_repeat_limit"),
-        kept: Scalar::Nothing,
-        decision: "docs/DECISIONS.md, sections 18 and 24",
-    },
+    Retired::word("evaluation_policy", &["Greedy", "Softmax"], "section 9"),
+    Retired::word("training_selection", &["Gated", "AllSkills"], "section 12"),
+    Retired::word(
+        "candidate_filter",
+        &["Discounted", "Improving"],
+        "section 6",
+    ),
+    Retired::word(
+        "successor_weighting",
+        &["Responsibility", "Literal"],
+        "section 8",
+    ),
+    Retired::scalar("greedy_repeat_limit", Scalar::Nothing, "sections 18 and 24"),
 ];
 
 const RETIRED_KEYS: [Key; 5] = retired_keys(RETIRED_TRAINER_FIELDS);
