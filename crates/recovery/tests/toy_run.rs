@@ -1,6 +1,6 @@
 //! The whole loop on the toy environment (see `recovery::toy` for its task graph).
 
-use funnel_core::{FunnelParams, Skill, SkillId};
+use funnel_core::{Skill, SkillId};
 use recovery::toy::{ToyEnv, demonstration};
 use recovery::{
     Event, NoObserver, Node, RecoveryError, RecoveryRule, SkillOrigin, Step, Trainer, TrainerParams,
