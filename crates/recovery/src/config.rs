@@ -166,11 +166,15 @@ fn invalid(field: &'static str, value: impl ToString, reason: &'static str) -> R
     }
 }
 
-fn at_least_one(field: &'static str, v: usize) -> Result<(), RecoveryError> {
-    if v == 0 {
-        Err(invalid(field, 0, "must be >= 1"))
-    } else {
-        Ok(())
+/// The largest episode count and `max_steps`: a million episodes is weeks of a simulator and
+/// years of a robot, so a larger count is a mistake (and would run for ever).
+pub const MAX_COUNT: usize = 1_000_000;
+
+fn count_in_range(field: &'static str, v: usize, least: usize) -> Result<(), RecoveryError> {
+    match (v < least, v > MAX_COUNT) {
+        (true, _) => Err(invalid(field, v, "must be >= 1")),
+        (_, true) => Err(invalid(field, v, "must be at most 1000000")),
+        _ => Ok(()),
     }
 }
 
@@ -179,10 +183,17 @@ impl TrainerParams {
     /// returns the checked configuration.
     pub fn check(self) -> Result<TrainerConfig, RecoveryError> {
         let funnel = self.funnel.clone().check()?;
-        at_least_one("exploration_episodes", self.exploration_episodes)?;
-        at_least_one("checkpoint_every", self.checkpoint_every)?;
-        at_least_one("evaluation_episodes", self.evaluation_episodes)?;
-        at_least_one("max_steps", self.max_steps)?;
+        let counts = [
+            ("exploration_episodes", self.exploration_episodes, 1),
+            ("training_episodes", self.training_episodes, 0),
+            ("checkpoint_every", self.checkpoint_every, 1),
+            ("evaluation_episodes", self.evaluation_episodes, 1),
+            ("validation_episodes", self.validation_episodes, 0),
+            ("max_steps", self.max_steps, 1),
+        ];
+        for (field, n, least) in counts {
+            count_in_range(field, n, least)?;
+        }
         let h = self.successor_threshold;
         if !(h > 0.0 && h < 1.0) {
             return Err(invalid("successor_threshold", h, "must lie in (0, 1)"));
@@ -304,6 +315,25 @@ mod tests {
         assert_eq!(field_of(d().checkpoint_every(0)), "checkpoint_every");
         assert_eq!(field_of(d().evaluation_episodes(0)), "evaluation_episodes");
         assert_eq!(field_of(d().max_steps(0)), "max_steps");
+        for (p, field) in [
+            (
+                d().exploration_episodes(MAX_COUNT + 1),
+                "exploration_episodes",
+            ),
+            (d().training_episodes(usize::MAX), "training_episodes"),
+            (
+                d().evaluation_episodes(MAX_COUNT + 1),
+                "evaluation_episodes",
+            ),
+            (
+                d().validation_episodes(1_000_000_000_000),
+                "validation_episodes",
+            ),
+            (d().max_steps(MAX_COUNT + 1), "max_steps"),
+        ] {
+            assert_eq!(field_of(p), field);
+        }
+        assert!(d().validation_episodes(MAX_COUNT).check().is_ok());
         assert_eq!(field_of(d().reuse_radius(Some(-1.0))), "reuse_radius");
         assert_eq!(field_of(d().reuse_radius(Some(f64::NAN))), "reuse_radius");
         assert_eq!(field_of(d().p_gen(1.5)), "p_gen");

@@ -13,8 +13,8 @@ pub mod toy;
 mod trainer;
 
 pub use config::{
-    MOVED_FROM_FUNNEL, RETIRED_TRAINER_FIELDS, TrainerConfig, TrainerParams, funnel_without_moved,
-    moved_message,
+    MAX_COUNT, MOVED_FROM_FUNNEL, RETIRED_TRAINER_FIELDS, TrainerConfig, TrainerParams,
+    funnel_without_moved, moved_message,
 };
 pub use episode::{EpisodeEnd, EpisodeHook, EpisodeRecord, HookError, run_demonstration};
 pub use error::RecoveryError;
