@@ -165,6 +165,9 @@ pub fn fit(
         report.q_fit.sweeps,
         out.display()
     );
+    for w in report.warnings() {
+        eprintln!("warning: {w}");
+    }
     Ok(())
 }
 

@@ -16,7 +16,7 @@ use std::time::Instant;
 
 use funnel_core::{AugmentedState, Skill, SkillEnvironment, StateLayout, Transition};
 use recovery::formats::{StoredParams, results_params_version};
-use recovery::{NoObserver, Step, Trainer, TrainerParams, environment_seed};
+use recovery::{Event, Step, Trainer, TrainerParams, environment_seed};
 use serde::{Deserialize, Serialize};
 use sim_mujoco::{Robot, StepTally};
 
@@ -694,9 +694,24 @@ impl OnRobot for CellRun<'_> {
         };
         let mut env = factory().map_err(ProtocolError::Env)?;
         let total = self.trainer.config().total_steps();
+        let cell = self
+            .cdir
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned());
+        let mut warn = |event: &Event<'_>| {
+            if let Event::ModelUpdated { report, model, .. } = event {
+                for w in report.warnings() {
+                    let seen = model.experiences_seen();
+                    eprintln!(
+                        "warning: {}: model at {seen} experiences: {w}",
+                        cell.as_deref().unwrap_or("")
+                    );
+                }
+            }
+        };
         while self.trainer.next_step() != Step::Done {
             let before = self.trainer.checkpoints().len();
-            let stepped = self.trainer.step(&mut env, &factory, &mut NoObserver);
+            let stepped = self.trainer.step(&mut env, &factory, &mut warn);
             stepped.map_err(|e| self.trainer_error(e))?;
             self.save(before)?;
             (self.tick)(self.trainer.steps_done(), total);

@@ -102,9 +102,31 @@ pub struct FitReport {
     pub q_fit: QFitReport,
     /// How the greedy values' fit ended (`None` with `greedy_prior_count` 0, which fits
     /// none). A fit that did not converge within `max_sweeps` leaves values that are not
-    /// yet the greedy policy's own; the trainer warns of it.
+    /// yet the greedy policy's own ([`FitReport::warnings`]).
     #[serde(default)]
     pub greedy_fit: Option<QFitReport>,
+}
+
+impl FitReport {
+    /// A warning for each value fit that stopped at `max_sweeps` before it converged (its
+    /// values are then not yet the fixed point the policy assumes); empty when both did.
+    pub fn warnings(&self) -> Vec<String> {
+        let fits = [
+            ("mean values", Some(self.q_fit)),
+            ("greedy values", self.greedy_fit),
+        ];
+        let unconverged = fits.into_iter().filter_map(|(what, r)| Some((what, r?)));
+        unconverged
+            .filter(|(_, r)| !r.converged)
+            .map(|(what, r)| {
+                format!(
+                    "the {what} did not converge in {} sweeps (largest change {:.3e}); raise \
+                     `max_sweeps` or `tolerance`",
+                    r.sweeps, r.max_change
+                )
+            })
+            .collect()
+    }
 }
 
 /// Scratch memory for queries, owned by the caller so queries never allocate once warm.
