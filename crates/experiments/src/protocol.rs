@@ -15,7 +15,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 
 use funnel_core::{AugmentedState, Skill, SkillEnvironment, StateLayout, Transition};
-use recovery::formats::{StoredParams, results_params_version};
+use recovery::formats::{StoredParams, results_params_version, upgrade_params};
 use recovery::{Event, Step, Trainer, TrainerParams, environment_seed};
 use serde::{Deserialize, Serialize};
 use sim_mujoco::{Robot, StepTally};
@@ -114,7 +114,7 @@ impl TryFrom<ExperimentFile> for Experiment {
                 f.format_version
             ));
         }
-        let params = f.params.upgrade(results_params_version(f.format_version))?;
+        let params = upgrade_params(f.params, results_params_version(f.format_version))?;
         Ok(Self {
             tasks: f.tasks,
             robot: f.robot,

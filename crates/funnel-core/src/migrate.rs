@@ -9,7 +9,7 @@
 //! | | 2 | every field written; version 2 builds left out `greedy_retry_values` when 0, `q_greedy` when none and `q_retries` when empty | them as 0, none, empty |
 //! | | 3 | (current) | |
 //!
-//! The model steps are [`ModelParams::upgrade`]; the run-state, library and results-folder
+//! The model steps are `upgrade_model_params`; the run-state, library and results-folder
 //! steps are in the `recovery` crate's `formats` module, which uses [`retry_values_step`] for
 //! the funnel parameters those files hold. Works with any self-describing format (RON, JSON).
 
@@ -48,57 +48,77 @@ pub fn retry_values_step(
     Ok(())
 }
 
-/// The fields taken out of a model file's parameters: the two only version 1 held, and
-/// [`RETRY_VALUES_KEY`].
-const MODEL_TAKEN: &[Key] = &[
-    Key::scalar("successor_threshold"),
-    Key::scalar("p_gen"),
-    RETRY_VALUES_KEY,
-];
-
-/// A model file's parameters as read, before [`ModelParams::upgrade`].
-pub(crate) struct ModelParams {
-    params: FunnelParams,
-    taken: Taken,
+/// A struct as a file holds it, before the file's version upgrades it: the value read with
+/// the fields of older versions taken out ([`TakeOut`]), and those fields.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Stored<T> {
+    /// The value as read.
+    pub value: T,
+    /// The fields taken out.
+    pub taken: Taken,
 }
 
-impl ModelParams {
-    /// The parameters as written by this build.
-    pub(crate) fn current(params: FunnelParams) -> Self {
+/// What [`Stored`] takes out of a struct when it reads it ([`take_fields`]).
+pub trait TakeOut {
+    /// The struct's RON name (`""` for none).
+    const NAME: &'static str;
+    /// Where the fields are.
+    const WITHIN: Within;
+    /// The fields.
+    const KEYS: &'static [Key];
+}
+
+impl<T> Stored<T> {
+    /// A value as this build writes it.
+    pub fn current(value: T) -> Self {
         Self {
-            params,
+            value,
             taken: Taken::new(),
         }
     }
-
-    /// The parameters of a model file of format `version`, upgraded to the current one.
-    ///
-    /// # Errors
-    /// A field only version 1 held in a later file, or a bad `greedy_retry_values`.
-    pub(crate) fn upgrade(self, version: u32) -> Result<FunnelParams, String> {
-        let Self { mut params, taken } = self;
-        let version_1_only = taken.iter().find(|(k, _)| *k != RETRY_VALUES);
-        if let (Some((field, _)), 2..) = (version_1_only, version) {
-            return Err(format!(
-                "`{field}` is not a model parameter (only version 1 files held it)"
-            ));
-        }
-        retry_values_step(&mut params, &taken, version >= 3)?;
-        Ok(params)
-    }
 }
 
-impl Serialize for ModelParams {
+impl<T: Serialize> Serialize for Stored<T> {
     fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        self.params.serialize(s)
+        self.value.serialize(s)
     }
 }
 
-impl<'de> Deserialize<'de> for ModelParams {
+impl<'de, T: TakeOut + Deserialize<'de>> Deserialize<'de> for Stored<T> {
     fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        let (params, taken) = take_fields(d, "FunnelParams", Within::Top, MODEL_TAKEN)?;
-        Ok(Self { params, taken })
+        let (value, taken) = take_fields(d, T::NAME, T::WITHIN, T::KEYS)?;
+        Ok(Self { value, taken })
     }
+}
+
+/// A model file's parameters: the two only version 1 held, and [`RETRY_VALUES_KEY`].
+impl TakeOut for FunnelParams {
+    const NAME: &'static str = "FunnelParams";
+    const WITHIN: Within = Within::Top;
+    const KEYS: &'static [Key] = &[
+        Key::scalar("successor_threshold"),
+        Key::scalar("p_gen"),
+        RETRY_VALUES_KEY,
+    ];
+}
+
+/// The parameters of a model file of format `version`, upgraded to the current one.
+///
+/// # Errors
+/// A field only version 1 held in a later file, or a bad `greedy_retry_values`.
+pub(crate) fn upgrade_model_params(
+    stored: Stored<FunnelParams>,
+    version: u32,
+) -> Result<FunnelParams, String> {
+    let Stored { mut value, taken } = stored;
+    let version_1_only = taken.iter().find(|(k, _)| *k != RETRY_VALUES);
+    if let (Some((field, _)), 2..) = (version_1_only, version) {
+        return Err(format!(
+            "`{field}` is not a model parameter (only version 1 files held it)"
+        ));
+    }
+    retry_values_step(&mut value, &taken, version >= 3)?;
+    Ok(value)
 }
 
 /// Fields taken out of a struct: their names and values, in the order they were read.
@@ -208,6 +228,38 @@ pub fn retired_message(field: &str, value: impl std::fmt::Display, section: &str
         "`{field}: {value}` is no longer an option (docs/DECISIONS.md, {section}: measured and \
          not adopted, or fixed); commit {LAST_COMMIT_WITH_RETIRED} is the last that runs it"
     )
+}
+
+/// `Serialize` and `Deserialize` for a params struct derived with `#[serde(remote = "Self")]`:
+/// written as derived; read as derived (any subset of fields, RON struct name `$name` or
+/// `""`) after the fields of its table of retired fields are taken out and checked
+/// ([`check_retired`]): one at the kept value is dropped, any other value refused by name.
+#[doc(hidden)]
+#[macro_export]
+macro_rules! serde_with_retired {
+    ($ty:ident, $name:literal, $table:expr) => {
+        impl ::serde::Serialize for $ty {
+            fn serialize<S: ::serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+                $ty::serialize(self, s)
+            }
+        }
+
+        impl<'de> ::serde::Deserialize<'de> for $ty {
+            fn deserialize<D: ::serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+                use $crate::migrate::{Key, Within, check_retired, retired_keys, take_fields};
+                struct Plain($ty);
+                impl<'de> ::serde::Deserialize<'de> for Plain {
+                    fn deserialize<D: ::serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+                        $ty::deserialize(d).map(Plain)
+                    }
+                }
+                const KEYS: &[Key] = &retired_keys($table);
+                let (Plain(params), taken) = take_fields(d, $name, Within::Top, KEYS)?;
+                check_retired(&$table, &taken).map_err(::serde::de::Error::custom)?;
+                Ok(params)
+            }
+        }
+    };
 }
 
 /// Checks the fields of `table` taken out of a file (others in `taken` are left alone).

@@ -8,7 +8,7 @@ use crate::algorithm1::{ClusterReport, algorithm1};
 use crate::chi2::chi2_quantile;
 use crate::features::regulariser;
 use crate::greedy::{GreedyFitParams, Prior, fit_greedy};
-use crate::migrate::ModelParams;
+use crate::migrate::{Stored, upgrade_model_params};
 use crate::qfit::{QFitParams, QFitReport, fit_q};
 use crate::weights::WeightMatrix;
 use crate::{
@@ -163,7 +163,7 @@ pub struct FunnelModel {
 #[derive(Serialize, Deserialize)]
 struct ModelFile {
     format_version: u32,
-    params: ModelParams,
+    params: Stored<FunnelParams>,
     layout: StateLayout,
     experiences_seen: usize,
     regions: Vec<Region>,
@@ -890,7 +890,7 @@ impl FunnelModel {
     pub fn to_ron(&self) -> Result<String, FunnelError> {
         let file = ModelFile {
             format_version: MODEL_FORMAT_VERSION,
-            params: ModelParams::current(self.config.params().clone()),
+            params: Stored::current(self.config.params().clone()),
             layout: self.layout,
             experiences_seen: self.experiences_seen,
             regions: self.regions.clone(),
@@ -917,7 +917,7 @@ impl FunnelModel {
                 expected: MODEL_FORMAT_VERSION,
             });
         }
-        let params = (file.params.upgrade(file.format_version))
+        let params = upgrade_model_params(file.params, file.format_version)
             .map_err(|reason| FunnelError::InvalidModel { reason })?;
         let config = params.check()?;
         let d = file.layout.feature_dim(config.use_contact_modes);

@@ -1,12 +1,10 @@
 //! Hyperparameters: [`FunnelParams`] (plain data, serde, paper defaults) is checked into a
 //! [`FunnelConfig`] (private fields), the only type the algorithms accept.
 
-use serde::{Deserialize, Deserializer, Serialize};
+use serde::{Deserialize, Serialize};
 
 use crate::FunnelError;
-use crate::migrate::{
-    Key, Retired, Scalar, Within, check_retired, retired_keys, retired_message, take_fields,
-};
+use crate::migrate::{Retired, Scalar, retired_message};
 
 /// Form of the Q update swept over all experiences (docs/DECISIONS.md, section 4).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -78,8 +76,6 @@ pub const RETIRED_FUNNEL_FIELDS: [Retired; 7] = [
 
 /// The rules `greedy_prior` could name; the first is the one the learner now always uses.
 const GREEDY_PRIOR_RULES: &[&str] = &["GreedyReturns", "Chain", "Once", "Returns", "RepeatsFail"];
-
-const RETIRED_KEYS: [Key; 7] = retired_keys(RETIRED_FUNNEL_FIELDS);
 
 /// Hyperparameters of funnel learning and value fitting.
 ///
@@ -159,31 +155,8 @@ pub struct FunnelParams {
     pub greedy_retry_values: usize,
 }
 
-impl Serialize for FunnelParams {
-    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        FunnelParams::serialize(self, s)
-    }
-}
-
-/// The derived reader of [`FunnelParams`], for [`take_fields`].
-struct Plain(FunnelParams);
-
-impl<'de> Deserialize<'de> for Plain {
-    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        FunnelParams::deserialize(d).map(Plain)
-    }
-}
-
-impl<'de> Deserialize<'de> for FunnelParams {
-    /// Reads the fields as written (any subset; the others keep their defaults), after taking
-    /// out those of [`RETIRED_FUNNEL_FIELDS`]: a retired field with the value the learner now
-    /// always uses is dropped, any other value is an error that names it.
-    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        let (Plain(params), taken) = take_fields(d, "FunnelParams", Within::Top, &RETIRED_KEYS)?;
-        check_retired(&RETIRED_FUNNEL_FIELDS, &taken).map_err(serde::de::Error::custom)?;
-        Ok(params)
-    }
-}
+// Read after taking out the fields of RETIRED_FUNNEL_FIELDS (any subset of the others).
+crate::serde_with_retired!(FunnelParams, "FunnelParams", RETIRED_FUNNEL_FIELDS);
 
 /// The largest `FunnelParams::greedy_retry_values`.
 pub(crate) const MAX_RETRY_VALUES: usize = 16;

@@ -1161,11 +1161,20 @@ fn retry_values_are_checked_and_need_greedy_values() {
 fn a_value_fit_that_did_not_converge_is_a_warning() {
     let data = chain();
     let fit = |p: FunnelParams| FunnelModel::fit(&data, &p.check().unwrap()).unwrap().1;
-    assert_eq!(fit(FunnelParams::default()).warnings(), Vec::<String>::new());
+    assert_eq!(
+        fit(FunnelParams::default()).warnings(),
+        Vec::<String>::new()
+    );
     let cut = fit(FunnelParams::default().max_sweeps(1));
     let w = cut.warnings();
     assert_eq!(w.len(), 2, "{w:?}");
-    assert!(w[0].starts_with("the mean values did not converge in 1 sweeps"), "{w:?}");
-    assert!(w[1].starts_with("the greedy values did not converge"), "{w:?}");
+    assert!(
+        w[0].starts_with("the mean values did not converge in 1 sweeps"),
+        "{w:?}"
+    );
+    assert!(
+        w[1].starts_with("the greedy values did not converge"),
+        "{w:?}"
+    );
     assert!(!cut.q_fit.converged && !cut.greedy_fit.unwrap().converged);
 }

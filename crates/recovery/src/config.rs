@@ -1,9 +1,7 @@
 //! The run configuration: [`TrainerParams`] (plain data, serde, defaults) is checked into a
 //! [`TrainerConfig`], the only type the [`crate::Trainer`] accepts.
 
-use funnel_core::migrate::{
-    Key, Retired, Scalar, Within, check_retired, retired_keys, take_fields,
-};
+use funnel_core::migrate::{Key, Retired, Scalar, Within, take_fields};
 use funnel_core::{FunnelConfig, FunnelParams};
 use serde::{Deserialize, Deserializer, Serialize};
 
@@ -107,34 +105,9 @@ pub const RETIRED_TRAINER_FIELDS: [Retired; 5] = [
     Retired::scalar("greedy_repeat_limit", Scalar::Nothing, "sections 18 and 24"),
 ];
 
-const RETIRED_KEYS: [Key; 5] = retired_keys(RETIRED_TRAINER_FIELDS);
-
-impl Serialize for TrainerParams {
-    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        TrainerParams::serialize(self, s)
-    }
-}
-
-/// The derived reader of [`TrainerParams`], for [`take_fields`].
-struct Plain(TrainerParams);
-
-impl<'de> Deserialize<'de> for Plain {
-    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        TrainerParams::deserialize(d).map(Plain)
-    }
-}
-
-impl<'de> Deserialize<'de> for TrainerParams {
-    /// Reads the fields as a person writes them (any subset; the others keep their
-    /// defaults), after taking out those of [`RETIRED_TRAINER_FIELDS`]: a retired field with
-    /// the value the trainer now always uses is dropped, any other value is an error that
-    /// names it.
-    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        let (Plain(params), taken) = take_fields(d, "", Within::Top, &RETIRED_KEYS)?;
-        check_retired(&RETIRED_TRAINER_FIELDS, &taken).map_err(serde::de::Error::custom)?;
-        Ok(params)
-    }
-}
+// Read as a person writes it (any subset of fields) after taking out the fields of
+// RETIRED_TRAINER_FIELDS.
+funnel_core::serde_with_retired!(TrainerParams, "", RETIRED_TRAINER_FIELDS);
 
 /// Reads [`FunnelParams`] as a person writes them ([`TrainerParams::funnel`], or a funnel
 /// configuration file on its own), refusing the fields of [`MOVED_FROM_FUNNEL`] with

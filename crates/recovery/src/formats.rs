@@ -2,7 +2,7 @@
 //! skill libraries ([`crate::SkillLibrary::to_ron`]) and the trainer parameters that run
 //! states and results folders hold. Each carries a format version; a reader takes the fields
 //! of older versions out unparsed ([`funnel_core::migrate::take_fields`]) and upgrades the
-//! file step by step to the current version ([`StoredParams::upgrade`]); the writer writes
+//! file step by step to the current version ([`upgrade_params`]); the writer writes
 //! every field. The model files inside a run state are model files of their own version
 //! (their steps: [`funnel_core::migrate`]).
 //!
@@ -17,8 +17,9 @@
 //! | results folder (`experiment.ron`) | 0 (no `format_version`) | as run state 1 to 4, every step | as a run state of version 1 |
 //! | | 1 | (current; its parameters as run state 5) | |
 
-use funnel_core::migrate::{Key, RETRY_VALUES_KEY, Scalar, Taken, Within, retry_values_step};
-use serde::{Deserialize, Deserializer, Serialize};
+use funnel_core::migrate::{
+    Key, RETRY_VALUES_KEY, Scalar, Stored, TakeOut, Within, retry_values_step,
+};
 
 use crate::{MOVED_FROM_FUNNEL, TrainerParams, moved_message};
 
@@ -36,68 +37,51 @@ const VALIDATION_KEY: [Key; 1] = [Key::scalar(VALIDATION)];
 const TAKEN_FROM_FUNNEL: &[Key] = &[MOVED_FROM_FUNNEL[0], MOVED_FROM_FUNNEL[1], RETRY_VALUES_KEY];
 
 /// Trainer parameters as a run state or a results folder holds them, before
-/// [`StoredParams::upgrade`].
-#[derive(Clone, Debug, PartialEq)]
-pub struct StoredParams {
-    params: TrainerParams,
-    taken: Taken,
+/// [`upgrade_params`].
+pub type StoredParams = Stored<TrainerParams>;
+
+/// Run states and results folders: `validation_episodes`, and inside `funnel` the fields of
+/// [`MOVED_FROM_FUNNEL`] and [`RETRY_VALUES_KEY`].
+impl TakeOut for TrainerParams {
+    const NAME: &'static str = "";
+    const WITHIN: Within = Within::FieldAndTop {
+        field: "funnel",
+        top: &VALIDATION_KEY,
+    };
+    const KEYS: &'static [Key] = TAKEN_FROM_FUNNEL;
 }
 
-impl StoredParams {
-    /// The parameters as this build writes them.
-    pub fn current(params: TrainerParams) -> Self {
-        Self {
-            params,
-            taken: Taken::new(),
-        }
-    }
-
-    /// The parameters of a run state of format `version` (a results folder: see the module
-    /// documentation), upgraded step by step to the current one.
-    ///
-    /// # Errors
-    /// A moved field in its old place in a file of version 3 or later, or a taken value of
-    /// the wrong kind, said with the field's name.
-    pub fn upgrade(self, version: u32) -> Result<TrainerParams, String> {
-        let Self { mut params, taken } = self;
-        let number = |field: &str, v: Scalar| v.number(field);
-        for &(field, value) in &taken {
-            match field {
-                // 2 -> 3: moved out of `funnel`.
-                "p_gen" | "successor_threshold" if version >= 3 => {
-                    return Err(moved_message(field));
-                }
-                "p_gen" => params.p_gen = number(field, value)?,
-                "successor_threshold" => params.successor_threshold = number(field, value)?,
-                VALIDATION => params.validation_episodes = value.whole(field, u32::MAX as usize)?,
-                _ => {}
+/// The parameters of a run state of format `version` (a results folder: see the module
+/// documentation), upgraded step by step to the current one.
+///
+/// # Errors
+/// A moved field in its old place in a file of version 3 or later, or a taken value of the
+/// wrong kind, said with the field's name.
+pub fn upgrade_params(stored: StoredParams, version: u32) -> Result<TrainerParams, String> {
+    let Stored {
+        value: mut params,
+        taken,
+    } = stored;
+    let number = |field: &str, v: Scalar| v.number(field);
+    for &(field, value) in &taken {
+        match field {
+            // 2 -> 3: moved out of `funnel`.
+            "p_gen" | "successor_threshold" if version >= 3 => {
+                return Err(moved_message(field));
             }
+            "p_gen" => params.p_gen = number(field, value)?,
+            "successor_threshold" => params.successor_threshold = number(field, value)?,
+            VALIDATION => params.validation_episodes = value.whole(field, u32::MAX as usize)?,
+            _ => {}
         }
-        // 3 -> 4: validation.
-        if version < 4 && !taken.iter().any(|(k, _)| *k == VALIDATION) {
-            params.validation_episodes = 0;
-        }
-        // 4 -> 5: every field written.
-        retry_values_step(&mut params.funnel, &taken, version >= 5)?;
-        Ok(params)
     }
-}
-
-impl Serialize for StoredParams {
-    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        self.params.serialize(s)
+    // 3 -> 4: validation.
+    if version < 4 && !taken.iter().any(|(k, _)| *k == VALIDATION) {
+        params.validation_episodes = 0;
     }
-}
-
-impl<'de> Deserialize<'de> for StoredParams {
-    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        let within = Within::FieldAndTop {
-            field: "funnel",
-            top: &VALIDATION_KEY,
-        };
-        let (params, taken) = funnel_core::migrate::take_fields(d, "", within, TAKEN_FROM_FUNNEL)?;
-        Ok(Self { params, taken })
-    }
+    // 4 -> 5: every field written.
+    retry_values_step(&mut params.funnel, &taken, version >= 5)?;
+    Ok(params)
 }
 
 /// The run-state version whose steps upgrade the parameters of a results folder of
@@ -113,7 +97,7 @@ mod tests {
 
     fn read(text: &str, version: u32) -> Result<TrainerParams, String> {
         let stored: StoredParams = ron::from_str(text).map_err(|e| e.to_string())?;
-        stored.upgrade(version)
+        upgrade_params(stored, version)
     }
 
     #[test]

@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::episode::{Generation, PolicyEpisode, Selection, run_policy};
 use crate::error::{parse_error, ser_error};
-use crate::formats::{RUN_FORMAT_VERSION, StoredParams};
+use crate::formats::{RUN_FORMAT_VERSION, StoredParams, upgrade_params};
 use crate::heuristic::CandidateReport;
 use crate::seed::episode_streams;
 use crate::{
@@ -784,7 +784,9 @@ impl Trainer {
                  written by a newer build, read it with that build"
             )));
         }
-        let config = file.params.upgrade(v).map_err(|e| internal(&e))?.check()?;
+        let config = upgrade_params(file.params, v)
+            .map_err(|e| internal(&e))?
+            .check()?;
         file.library.validate()?;
         if file.exploration.len() > config.exploration_episodes
             || file.training.len() > config.training_episodes
