@@ -36,6 +36,10 @@ import numpy as np
 from . import funnels as _ext
 
 __all__ = [
+    "Demonstration",
+    "demonstration_dicts",
+    "hand_skills",
+    "metaworld_demonstration",
     "Feature",
     "GymSpec",
     "SkillParams",
@@ -168,8 +172,8 @@ class GymSpec:
             raise ValueError(f"action space: shape {tuple(shape)}, a 1-D Box is needed")
         n = int(shape[0])
         wanted = list(self.action_xyz) + ([self.gripper_action] if self.gripper_action is not None else [])
-        if n != len(wanted) and n < max(wanted) + 1:
-            pass
+        if len(set(wanted)) != len(wanted):
+            raise ValueError(f"GymSpec: action indices {wanted} repeat an entry")
         for name, k in [(f"action_xyz[{i}]", a) for i, a in enumerate(self.action_xyz)] + (
             [("gripper_action", self.gripper_action)] if self.gripper_action is not None else []
         ):
@@ -227,16 +231,22 @@ def _check_non_negative(name: str, v: Any) -> None:
 
 @dataclass(frozen=True)
 class SkillParams:
-    """The skill, the probe and the clock (cm, s). Defaults: docs/GYM.md.
+    """The skill, the probe and the clock (cm, s); docs/GYM.md gives every default's reason.
 
-    Motion: the reference moves along the straight line to the noisy goal at `speed_cm_s`;
-    each step the set point moves by `gain` times the hand's error to the reference, at most
-    `step_cap_cm`, and never leads the measured hand by more than `push_cap_cm`.
-    Stall: the hand slower than `stall_speed_cm_s` while more than `stall_lag_cm` behind its
-    reference for `stall_window_s` ends the line (the reference stays `press_cm` ahead of the
-    hand along the lag). Settle: until the hand (and the gripper opening) moved less than
-    `settle_speed_cm_s` for `settle_window_s`, at most `settle_timeout_s`; after a gripper
-    command, at most `gripper_timeout_s`.
+    Motion: a reference moves along the straight line from the hand to the goal plus
+    Gaussian goal noise (`goal_noise_cm` per axis, drawn from the episode's seed) at
+    `speed_cm_s`. The commanded set point is the reference plus a correction that a
+    proportional law on the measured hand error adjusts every step (`correction += gain *
+    (reference - hand)`, at most `push_cap_cm` long); the set point moves at most
+    `step_cap_cm` per step and never leads the measured hand by more than `push_cap_cm` (the
+    push in contact). Stall: the hand moving slower than `stall_speed_cm_s` while more than
+    `stall_lag_cm` behind the reference for `stall_window_s` ends the line; the reference then
+    stays `press_cm` ahead of the hand along the lag. Settle: until the hand (after a gripper
+    command, also the opening) moved slower than `settle_speed_cm_s` for `settle_window_s`, at
+    most `settle_timeout_s` (`gripper_timeout_s` after a gripper command,
+    `reset_settle_s` after a reset). Probe: +/- `probe_cm` along x, y, z, each held (and
+    released) until settled, at most `probe_settle_timeout_s`. Clock: `time_limit_s` of
+    simulated time per episode.
     """
 
     speed_cm_s: float = 20.0
@@ -946,27 +956,93 @@ def metaworld_adapter(
     return adapter, task
 
 
+@dataclass
+class Demonstration:
+    """A demonstration cut from a recorded policy: the `skills`, the `recording` they were
+    cut from and, when it was checked, the skills' open-loop `success_rate` through the
+    adapter over `episodes` seeded episodes (from `first_seed`)."""
+
+    skills: list[DemoSkill]
+    recording: Recording
+    success_rate: float | None = None
+    episodes: int = 0
+    first_seed: int = 0
+
+    def trainer_demonstration(self) -> list[dict]:
+        """The `demonstration` argument of `funnels.Trainer`."""
+        return demonstration_dicts(self.skills)
+
+    def summary(self) -> str:
+        s = (f"demonstration: {len(self.skills)} skills cut from a {len(self.recording.hand_cm) - 1}-step "
+             f"recording")
+        if self.success_rate is not None:
+            s += (f"; open-loop success {self.success_rate:.3f} over {self.episodes} seeded episodes "
+                  f"(seeds {self.first_seed}..{self.first_seed + self.episodes - 1})")
+        return s
+
+
 def demonstration_from_policy(
     adapter: GymAdapter,
     policy: Callable[[np.ndarray], Any],
     reset: Callable[[], np.ndarray],
     tolerance_cm: float = 2.0,
+    episodes: int = 0,
+    first_seed: int = 1_000_000,
+    report: Callable[[str], Any] | None = print,
     max_steps: int = 500,
     after_success_s: float = 0.1,
+    waypoints: Sequence[Any] | None = None,
     **cut: Any,
-) -> tuple[list[DemoSkill], Recording]:
-    """Records `policy` on the adapter's environment from `reset()` (an observation) and
-    cuts its path (`cut_path`). Raises `ValueError` if the policy did not succeed."""
+) -> Demonstration:
+    """Records `policy` on the adapter's environment from `reset()` (an observation), cuts
+    its path into skills (`cut_path`, Douglas-Peucker at `tolerance_cm`) or, with
+    `waypoints` (goals in cm, or `(goal, gripper)` pairs), takes those skills by hand instead;
+    then, with `episodes` > 0, runs them open loop through the adapter over that many seeded
+    episodes and `report`s the success (default: printed). Raises `ValueError` if the policy
+    did not succeed."""
+    if not isinstance(episodes, int) or episodes < 0:
+        raise ValueError(f"episodes = {episodes!r}: must be an integer >= 0")
     rec = record_policy(adapter.env, policy, adapter.spec, reset(), max_steps, after_success_s)
-    if not rec.success:
-        raise ValueError(f"the scripted policy did not succeed within {max_steps} steps")
-    return cut_path(rec, tolerance_cm, **cut), rec
+    if waypoints is not None:
+        skills = hand_skills(waypoints)
+    else:
+        if not rec.success:
+            raise ValueError(f"the scripted policy did not succeed within {max_steps} steps")
+        skills = cut_path(rec, tolerance_cm, **cut)
+    demo = Demonstration(skills, rec)
+    if episodes:
+        demo.success_rate, _ = evaluate_demonstration(adapter, skills, episodes, first_seed)
+        demo.episodes, demo.first_seed = episodes, first_seed
+    if report is not None:
+        report(demo.summary())
+    return demo
+
+
+def hand_skills(waypoints: Sequence[Any]) -> list[DemoSkill]:
+    """Skills from hand-written waypoints: each a goal (3 entries, cm) or `(goal, gripper)`."""
+    out = []
+    for i, w in enumerate(waypoints):
+        goal, grip = (w, None)
+        if isinstance(w, tuple) and len(w) == 2 and np.ndim(w[0]) == 1:
+            goal, grip = w
+        g = np.asarray(goal, dtype=float)
+        if g.shape != (3,) or not np.all(np.isfinite(g)):
+            raise ValueError(f"waypoints[{i}]: a goal needs 3 finite entries (cm), got {goal!r}")
+        if grip is not None and not math.isfinite(grip):
+            raise ValueError(f"waypoints[{i}]: the gripper command {grip!r} is not finite")
+        out.append(DemoSkill(g, None if grip is None else float(grip)))
+    if not out:
+        raise ValueError("waypoints: none given")
+    return out
 
 
 def metaworld_demonstration(
-    adapter: GymAdapter, task: MetaWorldTask, tolerance_cm: float = 2.0, **kw: Any
-) -> tuple[list[DemoSkill], Recording]:
-    """The task's expert recorded in the nominal scene and cut into skills."""
+    adapter: GymAdapter, task: MetaWorldTask, tolerance_cm: float = 2.0, episodes: int = 0, **kw: Any
+) -> Demonstration:
+    """The task's scripted expert (`metaworld.policies`) recorded in the nominal scene (the
+    centre of the object-position range), cut into skills, and, with `episodes` > 0, checked
+    through the adapter (with its noise) over that many seeded episodes."""
     return demonstration_from_policy(
-        adapter, metaworld_expert(task.name), lambda: task.reset_env(task.env, None), tolerance_cm, **kw
+        adapter, metaworld_expert(task.name), lambda: task.reset_env(task.env, None), tolerance_cm,
+        episodes, **kw,
     )
