@@ -29,11 +29,11 @@ import math
 import pickle
 import time
 from dataclasses import dataclass, field
-from typing import Any, Callable, NamedTuple, Sequence
+from typing import Any, Callable, Literal, NamedTuple, Sequence
 
 import numpy as np
 
-from . import funnels as _ext
+import funnels as _ext  # the package itself (typed by __init__.pyi)
 
 __all__ = [
     "Demonstration",
@@ -265,7 +265,7 @@ class SkillParams:
     gripper_timeout_s: float = 0.6
     probe_cm: float = 0.5
     probe_settle_timeout_s: float = 0.15
-    time_limit_s: float = 20.0
+    time_limit_s: float = 30.0
     reset_settle_s: float = 1.0
 
     def __post_init__(self) -> None:
@@ -292,7 +292,7 @@ class Charge(NamedTuple):
 
     duration_s: float
     reward: float
-    terminal: str | None
+    terminal: Literal["goal", "timeout"] | None
     elapsed_s: float
 
 
@@ -323,7 +323,7 @@ def charge(
     if in_goal:
         charged = min(motion_s, budget)
         reward = -distance_cm / 100.0
-        terminal: str | None = "goal"
+        terminal: Literal["goal", "timeout"] | None = "goal"
     else:
         charged = min(full, budget)
         reward = -distance_cm / 100.0 - full
@@ -408,7 +408,7 @@ class GymAdapter:
         self._xyz = list(spec.action_xyz)
         self._ax = 1.0 / spec.action_scale_cm
         self.rng = np.random.default_rng(0)
-        self.obs: np.ndarray | None = None
+        self.obs: np.ndarray = np.zeros(0)
         self.info: dict = {}
         self.elapsed_s = 0.0
         self.gripper = initial_gripper
@@ -425,7 +425,7 @@ class GymAdapter:
         # Wall-clock accounting: every env.step (`steps`, `step_s`), and per skill (`execute`)
         # the env.step time and the adapter's own time around it; resets (env.reset, the
         # settle and the probe) in `reset_s`.
-        self.stats = {
+        self.stats: dict[str, Any] = {
             "steps": 0, "step_s": 0.0, "skills": 0, "skill_steps": 0, "skill_step_s": 0.0,
             "skill_adapter_s": 0.0, "resets": 0, "reset_s": 0.0,
         }
@@ -587,7 +587,7 @@ class GymAdapter:
             raise _Stop
 
     def _opening(self) -> float:
-        f = self.spec.features[self.spec.gripper_feature]
+        f = self.spec.features[self.spec.gripper_feature or 0]
         v = self.obs[f.index] - (self.obs[f.minus] if f.minus is not None else 0.0)
         return float(f.scale * v)
 
@@ -657,7 +657,8 @@ class GymAdapter:
             dx.append((h[0] - x0[0], h[1] - x0[1], h[2] - x0[2]))
             self._ref = list(hold)
             self._settle(self._steps["probe"], motion=False)
-        return _ext.contact_modes(self._perturbations, np.array(dx)), self.stats["steps"] - steps0
+        mode = _ext.contact_modes(self._perturbations, np.array(dx))
+        return mode, int(self.stats["steps"] - steps0)
 
     def overhead(self) -> float:
         """The adapter's own wall-clock time in `execute` (everything but `env.step`) as a
@@ -766,7 +767,7 @@ def douglas_peucker(points: np.ndarray, tolerance: float) -> list[int]:
 def cut_path(
     rec: Recording,
     tolerance_cm: float = 2.0,
-    still_cm_s: float = 1.0,
+    hold_s: float = 0.25,
     min_segment_cm: float = 1.0,
     gripper_change: float = 0.1,
 ) -> list[DemoSkill]:
@@ -774,10 +775,12 @@ def cut_path(
 
     1. the corners: the Douglas-Peucker vertices of the hand path at `tolerance_cm`;
     2. each gripper change (a command differing from the previous step's by more than
-       `gripper_change`) at step `k` is placed where the motion under way at `k` ends: the
-       first step from `k` on that is a corner or where the hand is still (slower than
-       `still_cm_s`); that point becomes a vertex unless a vertex lies within
-       `min_segment_cm` of it, which takes the change instead;
+       `gripper_change`) at step `k`: if the hand moves on (more than `min_segment_cm` within
+       the `hold_s` after `k`), the change is placed where the motion under way ends: the
+       first vertex after `k` farther than `tolerance_cm` from the hand at `k` (a vertex
+       within the tolerance is the corner the hand is already at, so the motion under way is
+       the next one). If the hand stays, the change is placed at `k`, which becomes a vertex
+       unless one lies within `min_segment_cm` of it (that one takes the change);
     3. vertices within `min_segment_cm` of the previous one are merged into it (keeping a
        gripper change);
     4. skill `i` goes to vertex `i + 1`; it carries the gripper command placed at its start
@@ -785,28 +788,36 @@ def cut_path(
        Rust tasks apply a skill's gripper command.
     """
     _check_positive("cut_path: tolerance_cm", tolerance_cm)
-    _check_positive("cut_path: still_cm_s", still_cm_s)
+    _check_positive("cut_path: hold_s", hold_s)
     _check_non_negative("cut_path: min_segment_cm", min_segment_cm)
     _check_positive("cut_path: gripper_change", gripper_change)
     path = np.asarray(rec.hand_cm, dtype=float)
     if len(path) < 2:
         raise ValueError("cut_path: the recording has no step")
     verts = douglas_peucker(path, tolerance_cm)
-    step = np.linalg.norm(np.diff(path, axis=0), axis=1)  # step k: path[k] -> path[k + 1]
-    still = step < still_cm_s * rec.dt_s
+    hold = max(1, round(hold_s / rec.dt_s))
     placed: dict[int, float] = {}
     g = rec.gripper
     if g is not None and len(g):
         for k in range(1, len(g)):
             if abs(g[k] - g[k - 1]) <= gripper_change:
                 continue
-            nxt = next(v for v in verts if v >= k)
-            stop = next((i for i in range(k, nxt) if still[i]), nxt)
-            near = min(verts, key=lambda v: np.linalg.norm(path[v] - path[stop]))
-            if np.linalg.norm(path[near] - path[stop]) <= min_segment_cm and near != 0:
-                stop = near
-            elif stop not in verts:
-                verts = sorted(set(verts) | {stop})
+            here = path[k]
+            moving = np.max(np.linalg.norm(path[k:k + hold + 1] - here, axis=1)) > min_segment_cm
+            if moving:
+                # The end of the motion under way: the first vertex after k farther than the
+                # tolerance from the hand (one within it is the corner the hand is at).
+                stop = next(
+                    (v for v in verts if v > k and np.linalg.norm(path[v] - here) > tolerance_cm),
+                    verts[-1],
+                )
+            else:
+                stop = k
+                near = min(verts, key=lambda v: np.linalg.norm(path[v] - here))
+                if near != 0 and np.linalg.norm(path[near] - here) <= min_segment_cm:
+                    stop = near
+                else:
+                    verts = sorted(set(verts) | {k})
             placed[stop] = float(g[k])
     # Merge vertices too close to the previous kept one (a change moves to the kept one).
     kept = [verts[0]]
@@ -939,7 +950,8 @@ def metaworld_expert(name: str) -> Callable[[np.ndarray], np.ndarray]:
 
     if name not in ENV_POLICY_MAP:
         raise ValueError(f"metaworld_expert: no scripted policy for {name!r}")
-    return ENV_POLICY_MAP[name]().get_action
+    cls: Any = ENV_POLICY_MAP[name]
+    return cls().get_action
 
 
 def metaworld_adapter(

@@ -95,6 +95,13 @@ def test_a_gripper_change_while_moving_goes_to_where_the_motion_ends():
     skills2 = fg.cut_path(fg.Recording(hold, grip2, True, 49, 0.05), tolerance_cm=0.5)
     assert [s.gripper for s in skills2] == [-1.0, 1.0]
     assert np.allclose(skills2[0].goal, [0, 0, -10])
+    # A change at a corner while moving belongs to the motion that starts there: approach
+    # along x, close 0.5 cm before the corner, descend, lift.
+    path3 = np.vstack([t * [10, 0, 0], [10, 0, 0] + t[1:] * [0, 0, -10], [10, 0, -10] + t[1:] * [0, 0, 10]])
+    grip3 = np.r_[np.full(19, -1.0), np.full(41, 1.0)]
+    skills3 = fg.cut_path(fg.Recording(path3, grip3, True, 60, 0.05), tolerance_cm=1.0)
+    assert [list(np.round(s.goal, 6)) for s in skills3] == [[10, 0, 0], [10, 0, -10], [10, 0, 0]]
+    assert [s.gripper for s in skills3] == [-1.0, None, 1.0]  # closes at the bottom
     with pytest.raises(ValueError, match="tolerance_cm"):
         fg.cut_path(rec, tolerance_cm=0.0)
 
