@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-pytest.importorskip("metaworld", reason="the Meta-World tests run in scripts/metaworld-env's venv")
+pytest.importorskip("metaworld.policies", reason="the Meta-World tests run in scripts/metaworld-env's venv")
 gymnasium = pytest.importorskip("gymnasium")
 
 import funnels  # noqa: E402

@@ -3,7 +3,7 @@
 episodes, and the adapter's own overhead per skill as a fraction of the time in
 Meta-World's `env.step` (docs/GYM.md, "Measured"). Not a test (pytest does not collect it).
 
-    python crates/funnels-py/tests/metaworld/measure.py --tasks drawer-open-v3 \\
+    python crates/funnels-py/tests/metaworld_gym/measure.py --tasks drawer-open-v3 \\
         --object-noise 0.5 --episodes 200
 """
 

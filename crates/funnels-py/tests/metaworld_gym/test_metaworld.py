@@ -7,7 +7,7 @@ import warnings
 import numpy as np
 import pytest
 
-pytest.importorskip("metaworld", reason="the Meta-World tests run in scripts/metaworld-env's venv")
+pytest.importorskip("metaworld.policies", reason="the Meta-World tests run in scripts/metaworld-env's venv")
 
 import funnels  # noqa: E402
 import funnels.gym as fg  # noqa: E402
