@@ -34,9 +34,16 @@ params = funnels.TrainerParams(
     checkpoint_every=max(1, args.training // 2), evaluation_episodes=args.evaluation,
     validation_episodes=0)
 trainer = funnels.Trainer(params, demo.trainer_demonstration())
-trainer.run(adapter, progress=lambda e: e["event"] == "checkpoint_evaluated" and print(
-    f"checkpoint after {e['data']['training_episodes']} training episodes: "
-    f"success {e['data']['success_rate']:.2f}", flush=True))
+
+
+def progress(event):
+    if event["event"] == "checkpoint_evaluated":
+        d = event["data"]
+        print(f"after {d['training_episodes']} training episodes: success {d['success_rate']:.2f}",
+              flush=True)
+
+
+trainer.run(adapter, progress=progress)
 print(f"demonstration (trainer's baseline): {trainer.demonstration_success:.3f}")
 print(f"success curve: {trainer.success_curve()}")
 print(f"{len(trainer.skills) - len(demo.skills)} recovery skills; adapter overhead "

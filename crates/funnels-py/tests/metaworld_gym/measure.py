@@ -29,6 +29,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--tolerance-cm", type=float, default=2.0, help="Douglas-Peucker tolerance")
     ap.add_argument("--episodes", type=int, default=200)
     ap.add_argument("--first-seed", type=int, default=1000)
+    ap.add_argument("--expert", action="store_true",
+                    help="also the scripted expert closed loop on the same scenes (no goal noise)")
+    ap.add_argument("--expert-only", action="store_true", help="only the expert, not the demonstration")
     args = ap.parse_args(argv)
     warnings.simplefilter("ignore")  # the experts' "Constant(s) may be too high"
     noises = args.object_noise * (len(args.tasks) if len(args.object_noise) == 1 else 1)
@@ -46,10 +49,20 @@ def main(argv: list[str] | None = None) -> int:
         sim = []
         t0 = time.perf_counter()
         wins = []
-        for e in range(args.episodes):
+        for e in range(0 if args.expert_only else args.episodes):
             rate, w = fg.evaluate_demonstration(adapter, skills, 1, args.first_seed + e)
             wins += w
             sim.append(adapter.elapsed_s)
+        if args.expert or args.expert_only:
+            expert, hits = fg.metaworld_expert(name), 0
+            for e in range(args.episodes):
+                rng = np.random.default_rng(args.first_seed + e)  # the adapter's first draw
+                obs = task.reset_env(task.env, rng)
+                hits += fg.record_policy(task.env, expert, adapter.spec, obs, 500).success
+            print(f"| {name} | {noise:g} | expert closed loop | {hits / args.episodes:.3f} "
+                  f"over {args.episodes} |", flush=True)
+        if args.expert_only:
+            continue
         wall = (time.perf_counter() - t0) / args.episodes
         p = sum(wins) / len(wins)
         se = math.sqrt(p * (1 - p) / len(wins))
