@@ -161,18 +161,19 @@ fn event_dict<'py>(py: Python<'py>, event: &Event<'_>) -> PyResult<Option<Bound<
         ),
         Event::ModelUpdated { report, .. } => ("model_updated", to_py(py, report)?),
         Event::CheckpointEvaluated { checkpoint } => {
-            let d = PyDict::new(py);
+            // The same dict as `Trainer.checkpoints` gives for it.
+            let d = to_py(py, *checkpoint)?.into_bound(py);
             d.set_item("success_rate", checkpoint.evaluation.success_rate())?;
-            d.set_item("index", checkpoint.index)?;
-            d.set_item("training_episodes", checkpoint.training_episodes)?;
-            d.set_item("skills", checkpoint.skills)?;
-            d.set_item("regions", checkpoint.regions)?;
-            ("checkpoint_evaluated", d.into_any().unbind())
+            let validation = checkpoint.validation.as_ref().map(|v| v.success_rate());
+            d.set_item("validation_success_rate", validation)?;
+            d.set_item("deployed", checkpoint.deployed_checkpoint())?;
+            ("checkpoint_evaluated", d.unbind())
         }
         Event::DemonstrationEvaluated { evaluation } => {
-            let d = PyDict::new(py);
+            // The same dict as `Trainer.demonstration_baseline`.
+            let d = to_py(py, *evaluation)?.into_bound(py);
             d.set_item("success_rate", evaluation.success_rate())?;
-            ("demonstration_evaluated", d.into_any().unbind())
+            ("demonstration_evaluated", d.unbind())
         }
         _ => return Ok(None),
     };

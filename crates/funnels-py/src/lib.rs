@@ -39,5 +39,6 @@ fn funnels(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(probe::probe_fit, m)?)?;
     m.add_function(wrap_pyfunction!(probe::probe_perturbations, m)?)?;
     m.add_function(wrap_pyfunction!(log::load_experiences, m)?)?;
+    m.add_function(wrap_pyfunction!(trainer::environment_seed, m)?)?;
     Ok(())
 }

@@ -253,6 +253,19 @@ impl PyTrainer {
         self.0.demonstration_baseline().map(|e| e.success_rate())
     }
 
+    /// The demonstration baseline: the evaluation of the demonstrated sequence run open loop
+    /// on the evaluation episodes (a dict with its `episodes` and `success_rate`), `None`
+    /// until evaluated.
+    #[getter]
+    fn demonstration_baseline<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyAny>>> {
+        let Some(e) = self.0.demonstration_baseline() else {
+            return Ok(None);
+        };
+        let d = to_py(py, e)?.into_bound(py);
+        d.set_item("success_rate", e.success_rate())?;
+        Ok(Some(d))
+    }
+
     /// (training episodes, success rate) per checkpoint.
     fn success_curve(&self) -> Vec<(usize, f64)> {
         self.0.success_curve()
@@ -282,4 +295,25 @@ impl PyTrainer {
             self.0.experiences().len()
         )
     }
+}
+
+/// The seed the trainer hands to the environment's `reset` for episode `episode` of `phase`
+/// in the run with seed `run` (the Rust `recovery::environment_seed`): `phase` is
+/// `"exploration"`, `"training"`, `"evaluation"` (every checkpoint's evaluation and the
+/// demonstration baseline share these seeds) or `"validation"`. A tool that runs episodes on
+/// its own (a baseline, a replay) sees the very same initial states and noise.
+#[pyfunction]
+pub fn environment_seed(run: u64, phase: &str, episode: usize) -> PyResult<u64> {
+    let phase = match phase {
+        "exploration" => recovery::Phase::Exploration,
+        "training" => recovery::Phase::Training,
+        "evaluation" => recovery::Phase::Evaluation { checkpoint: 0 },
+        "validation" => recovery::Phase::Validation { checkpoint: 0 },
+        other => {
+            return Err(value(format!(
+                "phase = {other:?}: must be \"exploration\", \"training\", \"evaluation\" or \"validation\""
+            )));
+        }
+    };
+    Ok(recovery::environment_seed(run, phase, episode))
 }

@@ -220,3 +220,58 @@ def test_a_callback_that_calls_the_busy_trainer_undoes_the_step():
     with pytest.raises(RuntimeError, match="borrowed"):
         t.step(WallEnv(), lambda event: t.done)
     assert t.exploration == [] and not t.done
+
+
+class SeedLog(WallEnv):
+    """WallEnv that remembers every seed its `reset` was given."""
+
+    def __init__(self):
+        super().__init__()
+        self.seeds = []
+
+    def reset(self, seed):
+        self.seeds.append(seed)
+        return super().reset(seed)
+
+
+def test_events_carry_what_the_trainer_reports():
+    t = funnels.Trainer(tiny_trainer_params(), DEMONSTRATION)
+    events = []
+    t.run(WallEnv(), progress=events.append)
+    checkpoints = [e["data"] for e in events if e["event"] == "checkpoint_evaluated"]
+    assert checkpoints == t.checkpoints  # validation_success_rate and deployed included
+    assert all("validation_success_rate" in c and "deployed" in c for c in checkpoints)
+    (demo,) = [e["data"] for e in events if e["event"] == "demonstration_evaluated"]
+    assert demo == t.demonstration_baseline
+    assert demo["success_rate"] == t.demonstration_success
+    assert len(demo["episodes"]) == t.params.evaluation_episodes
+    assert funnels.Trainer(tiny_trainer_params(), DEMONSTRATION).demonstration_baseline is None
+
+
+def test_environment_seed_is_the_seed_the_trainer_resets_with():
+    params = tiny_trainer_params()
+    env = SeedLog()
+    t = funnels.Trainer(params, DEMONSTRATION)
+    phases = []
+    while not t.done:
+        step = t.next_step
+        before = len(env.seeds)
+        t.step(env)
+        phases.append((step, env.seeds[before:]))
+    p = t.params
+    seed = lambda phase, k: funnels.environment_seed(p.seed, phase, k)  # noqa: E731
+    explore = [s for step, seeds in phases if isinstance(step, dict) and "Explore" in step for s in seeds]
+    assert explore == [seed("exploration", k) for k in range(p.exploration_episodes)]
+    train = [s for step, seeds in phases if isinstance(step, dict) and "Train" in step for s in seeds]
+    assert train == [seed("training", k) for k in range(p.training_episodes)]
+    evaluation = [seed("evaluation", k) for k in range(p.evaluation_episodes)]
+    validation = [seed("validation", k) for k in range(p.validation_episodes)]
+    (demo,) = [seeds for step, seeds in phases if step == "EvaluateDemonstration"]
+    assert demo == evaluation  # the demonstration baseline faces the evaluation episodes
+    for step, seeds in phases:
+        if isinstance(step, dict) and "Evaluate" in step:
+            # Each checkpoint validates its fitted model, then evaluates the deployed one.
+            assert sorted(seeds) == sorted(validation + evaluation), step
+    assert len(set(evaluation) | set(validation)) == len(evaluation) + len(validation)
+    with pytest.raises(ValueError, match='phase = "demo"'):
+        funnels.environment_seed(1, "demo", 0)

@@ -368,6 +368,10 @@ class Trainer:
     @property
     def demonstration_success(self) -> float | None:
         """The demonstration's success rate on the evaluation episodes."""
+    @property
+    def demonstration_baseline(self) -> dict[str, Any] | None:
+        """The demonstration run open loop on the evaluation episodes: `{"episodes": [record,
+        ...], "success_rate": ...}` (`None` until evaluated)."""
     def success_curve(self) -> list[tuple[int, float]]:
         """(training episodes, success rate) per checkpoint."""
     def save(self, path: StrPath) -> None:
@@ -386,6 +390,13 @@ def probe_fit(dx_desired: ArrayLike, dx_actual: ArrayLike, rank_tolerance: float
 
 def probe_perturbations(size_cm: float = 0.5) -> FloatArray:
     """The probe's default perturbations: `+/- size_cm` along x, y and z, `(6, 3)`."""
+
+def environment_seed(run: int, phase: str, episode: int) -> int:
+    """The seed `Trainer` hands to `reset` for episode `episode` of `phase` (`"exploration"`,
+    `"training"`, `"evaluation"`, shared by every checkpoint's evaluation and the
+    demonstration baseline, or `"validation"`) in the run with seed `run`: the Rust
+    `recovery::environment_seed`, so that a baseline run outside the trainer sees the very
+    same episodes."""
 
 def load_experiences(path: StrPath) -> dict[str, Any]:
     """Reads an experience log the command line reads (CSV, or RON if `.ron`) into the

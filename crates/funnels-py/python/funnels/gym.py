@@ -428,7 +428,9 @@ class GymAdapter:
         self.stats: dict[str, Any] = {
             "steps": 0, "step_s": 0.0, "skills": 0, "skill_steps": 0, "skill_step_s": 0.0,
             "skill_adapter_s": 0.0, "resets": 0, "reset_s": 0.0,
+            "motion_steps": 0, "settle_steps": 0, "probe_steps": 0,
         }
+        self._kind = "settle_steps"  # which of the three counts the next env.step
 
     # -- the environment protocol ------------------------------------------------------------
 
@@ -451,6 +453,7 @@ class GymAdapter:
         self._budget, self._phase_start, self._success, self._travelled = None, 0, False, 0.0
         # The reset is free (as in the Rust tasks): let the hand settle, then probe (a probe
         # of a hand still moving after the reset reads motion, not contact).
+        self._kind = "settle_steps"
         self._settle(self._steps["reset"], motion=False)
         self._ref = list(self._h)
         mode, _ = self._probe()
@@ -478,6 +481,7 @@ class GymAdapter:
             g = skill.gripper
             if g is not None and (self.gripper is None or abs(g - self.gripper) > 1e-9):
                 self.gripper = float(g)
+                self._kind = "settle_steps"
                 self._settle(self._steps["gripper"], gripper=True)
             self._line([float(v) for v in noisy])
         except _Stop:
@@ -571,6 +575,7 @@ class GymAdapter:
         obs, _, terminated, truncated, info = self.env.step(a.copy())
         self.stats["step_s"] += time.perf_counter() - t
         self.stats["steps"] += 1
+        self.stats[self._kind] += 1
         self._observe(obs, info)
         h2 = self._h
         self._travelled += math.dist(h, h2)
@@ -624,6 +629,7 @@ class GymAdapter:
         n = max(1, math.ceil(math.hypot(*d) / (p.speed_cm_s * self.spec.dt_s)))
         slow, lag_min, window = p.stall_speed_cm_s * self.spec.dt_s, p.stall_lag_cm, self._steps["stall"]
         stalled = 0
+        self._kind = "motion_steps"
         for i in range(1, n + 1):
             self._tick()
             s = i / n
@@ -641,6 +647,7 @@ class GymAdapter:
                     break
             else:
                 stalled = 0
+        self._kind = "settle_steps"
         self._settle(self._steps["settle"])
 
     def _probe(self) -> tuple[np.ndarray, int]:
@@ -648,6 +655,7 @@ class GymAdapter:
         the hand settles, then back. Returns the mode and the steps it took. A success during
         the probe counts (as in the Rust tasks, the goal test reads the probed state)."""
         steps0 = self.stats["steps"]
+        self._kind = "probe_steps"
         hold, dx = list(self._ref), []
         for dx_d in self._perturbations:
             x0 = self._h
