@@ -17,6 +17,7 @@ import warnings
 
 import numpy as np
 
+import funnels.bench as fb
 import funnels.gym as fg
 
 
@@ -54,13 +55,15 @@ def main(argv: list[str] | None = None) -> int:
             wins += w
             sim.append(adapter.elapsed_s)
         if args.expert or args.expert_only:
-            expert, hits = fg.metaworld_expert(name), 0
-            for e in range(args.episodes):
-                rng = np.random.default_rng(args.first_seed + e)  # the adapter's first draw
-                obs = task.reset_env(task.env, rng)
-                hits += fg.record_policy(task.env, expert, adapter.spec, obs, 500).success
-            print(f"| {name} | {noise:g} | expert closed loop | {hits / args.episodes:.3f} "
-                  f"over {args.episodes} |", flush=True)
+            # The benchmark's expert baseline (funnels.bench.expert_episode): the same scenes
+            # as the adapter's episodes of these seeds, the same time limit.
+            expert = fg.metaworld_expert(name)
+            runs = [fb.expert_episode(adapter, task, expert, args.first_seed + e) for e in range(args.episodes)]
+            hits = sum(r.success for r in runs)
+            p = hits / args.episodes
+            print(f"| {name} | {noise:g} | expert closed loop | {p:.3f} | "
+                  f"{math.sqrt(p * (1 - p) / args.episodes):.3f} | {args.episodes} "
+                  f"| {np.mean([r.duration_s for r in runs]):.2f} s simulated |", flush=True)
         if args.expert_only:
             continue
         wall = (time.perf_counter() - t0) / args.episodes

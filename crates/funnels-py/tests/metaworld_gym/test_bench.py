@@ -87,7 +87,8 @@ def test_a_rerun_resumes_and_an_interrupted_run_finishes_identically(finished, t
     assert (other / name / "state.ron").exists() and not (other / name / "done").exists()
     fb.run_metaworld([TASK], 1, other, protocol=TINY, log=lambda m: None)
     assert (other / "summary.csv").read_text() == before
-    assert (other / name / "episodes.csv").read_text() == (out / name / "episodes.csv").read_text()
+    for f in ("state.ron", "episodes.csv", "model-checkpoint-1.ron"):
+        assert (other / name / f).read_text() == (out / name / f).read_text(), f
     assert (other / name / "baselines.csv").read_text() == (out / name / "baselines.csv").read_text()
 
 
