@@ -266,6 +266,13 @@ impl PyTrainer {
         Ok(Some(d))
     }
 
+    /// The skill library as RON (the Rust `SkillLibrary::to_ron`, the `library.ron` of an
+    /// `experiments` run folder): every skill with its origin, source and target regions,
+    /// rule and episode.
+    fn library_ron(&self) -> PyResult<String> {
+        self.0.library().to_ron().map_err(errors::recovery)
+    }
+
     /// (training episodes, success rate) per checkpoint.
     fn success_curve(&self) -> Vec<(usize, f64)> {
         self.0.success_curve()

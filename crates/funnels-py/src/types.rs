@@ -23,6 +23,16 @@ impl PyStateLayout {
                 "StateLayout: `pose` must be >= 1 (skill goals live there)",
             ));
         }
+        // Refused here, where it is made, not when a model is first fitted.
+        let total = pose.saturating_add(object).saturating_add(mode);
+        if total > funnel_core::MAX_STATE_DIM {
+            return Err(value(format!(
+                "StateLayout(pose={pose}, object={object}, mode={mode}): {total} entries, at most \
+                 {} (funnel_core::MAX_STATE_DIM: every region holds a full covariance of the \
+                 state's size)",
+                funnel_core::MAX_STATE_DIM
+            )));
+        }
         Ok(Self(StateLayout { pose, object, mode }))
     }
 

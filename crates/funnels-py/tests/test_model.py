@@ -117,6 +117,12 @@ def test_bad_layouts_params_and_queries_raise(tmp_path):
         funnels.FunnelModel.fit(data["z"], data["a"], data["r"], data["z_next"], data["done"], "2,0,2")
     with pytest.raises(ValueError, match="pose"):
         funnels.StateLayout(0, 0, 2)
+    # Beyond the state-size cap: refused where it is made, naming the cap.
+    with pytest.raises(ValueError, match=r"StateLayout\(pose=1000000, object=0, mode=3\): 1000003 entries, at most 64"):
+        funnels.StateLayout(pose=10**6, object=0, mode=3)
+    with pytest.raises(ValueError, match="at most 64"):
+        funnels.StateLayout(60, 2, 3)
+    assert funnels.StateLayout(60, 1, 3).dim == 64
     with pytest.raises(ValueError, match="`gamma`"):
         fit(data, {"gamma": 3.0})
     with pytest.raises(ValueError, match="done"):

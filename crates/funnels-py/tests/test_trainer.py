@@ -246,6 +246,9 @@ def test_events_carry_what_the_trainer_reports():
     assert demo["success_rate"] == t.demonstration_success
     assert len(demo["episodes"]) == t.params.evaluation_episodes
     assert funnels.Trainer(tiny_trainer_params(), DEMONSTRATION).demonstration_baseline is None
+    library = t.library_ron()  # the Rust SkillLibrary::to_ron, an experiments run's library.ron
+    assert library.count("Demonstration(") == len(DEMONSTRATION)
+    assert library.count("goal:") == len(t.skills)
 
 
 def test_environment_seed_is_the_seed_the_trainer_resets_with():

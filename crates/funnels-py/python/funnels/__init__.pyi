@@ -372,6 +372,9 @@ class Trainer:
     def demonstration_baseline(self) -> dict[str, Any] | None:
         """The demonstration run open loop on the evaluation episodes: `{"episodes": [record,
         ...], "success_rate": ...}` (`None` until evaluated)."""
+    def library_ron(self) -> str:
+        """The skill library as RON (the Rust `SkillLibrary::to_ron`): every skill with its
+        origin; the `library.ron` of a run folder of `experiments`."""
     def success_curve(self) -> list[tuple[int, float]]:
         """(training episodes, success rate) per checkpoint."""
     def save(self, path: StrPath) -> None:

@@ -25,7 +25,7 @@ figures DIR` read it:
         timing.ron               wall time, time in env.step and env.step calls
         run.lock                 held (flock) by the process writing the run
         baselines.csv            the baselines' evaluation episodes (this command's own)
-        episodes.csv, done       when the run is done
+        library.ron, episodes.csv, done   when the run is done
 
 `summary.csv` has the rows `experiments summarize` writes (`demo`, `mdp`, `mdp_recovery`,
 `validation`) and the baselines' rows, policies `demo_retry` and `expert` at checkpoint 0.
@@ -758,6 +758,7 @@ def run_cell(out: Path, name: str, setting: TaskSetting, cond: str, run: int, se
                 evaluate_baselines(name, setting, demo.skills, seed + run, protocol.evaluation, rule,
                                    pool, done=done, on_episode=keep)
                 log(f"{cell}: baselines ({time.perf_counter() - t0:.1f} s)")
+        _write_atomic(cdir / "library.ron", trainer.library_ron())
         _write_atomic(cdir / "episodes.csv", episodes_csv(trainer))
         _write_atomic(cdir / "done", "")
         return "ran"

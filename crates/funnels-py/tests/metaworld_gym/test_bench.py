@@ -36,7 +36,7 @@ def test_the_results_folder_has_the_experiments_layout(finished):
     assert n == 1
     run = out / "runs" / f"{TASK}-sawyer-contact_modes-run0"
     for f in ("state.ron", "model-checkpoint-0.ron", "model-checkpoint-1.ron", "timing.ron",
-              "episodes.csv", "baselines.csv", "done"):
+              "episodes.csv", "baselines.csv", "library.ron", "done"):
         assert (run / f).exists(), f
     exp = (out / "experiment.ron").read_text()
     assert re.search(r'tasks: \[\s*"drawer-open-v3",\s*\]', exp) and "robot: Sawyer" in exp
@@ -48,6 +48,7 @@ def test_the_results_folder_has_the_experiments_layout(finished):
     assert policies == [("demo", "0"), ("mdp", "0"), ("validation", "0"), ("mdp_recovery", "1"),
                         ("validation", "1"), ("demo_retry", "0"), ("expert", "0")]
     t = funnels.Trainer.load(run / "state.ron")
+    assert (run / "library.ron").read_text() == t.library_ron()
     assert t.done and [c["training_episodes"] for c in t.checkpoints] == [0, 1]
     demo_row = lines[1].split(",")
     assert demo_row[6] == "2" and float(demo_row[8]) == t.demonstration_success
