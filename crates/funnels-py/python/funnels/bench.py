@@ -822,7 +822,9 @@ def report(summary: str) -> str:
         if not d:
             return "-"
         m = sum(d) / len(d)
-        se = math.sqrt(sum((x - m) ** 2 for x in d) / (len(d) - 1) / len(d)) if len(d) > 1 else float("nan")
+        if len(d) < 2:
+            return f"{m:+.1f} (one run)"
+        se = math.sqrt(sum((x - m) ** 2 for x in d) / (len(d) - 1) / len(d))
         return f"{m:+.1f} (se {se:.1f})"
 
     s = ["# Meta-World: the learned policy beside the baselines", "",

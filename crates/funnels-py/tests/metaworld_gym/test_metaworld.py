@@ -102,3 +102,20 @@ def test_a_tiny_training_run_on_the_drawer(drawer):
     assert 0.0 <= trainer.demonstration_success <= 1.0
     assert events.count("episode_finished") >= 4
     assert len(trainer.success_curve()) == 2
+
+
+def test_the_example_runs_on_a_tiny_budget():
+    import pathlib
+    import subprocess
+    import sys
+
+    example = pathlib.Path(__file__).resolve().parents[4] / "examples" / "python" / "metaworld_task.py"
+    out = subprocess.run(
+        [sys.executable, str(example), "--exploration", "2", "--training", "1", "--evaluation", "1"],
+        capture_output=True, text=True, timeout=600, check=True,
+    ).stdout
+    assert "demonstration: 4 skills cut from" in out and "open-loop success" in out
+    assert "success curve: [(0, " in out and "recovery skills; adapter overhead" in out
+    code = [line for line in example.read_text().splitlines()
+            if line.strip() and not line.strip().startswith("#")]
+    assert len(code) <= 40  # the bound on the user code a Meta-World task takes
