@@ -1,17 +1,105 @@
-//! Reading files written before a field moved out of a struct or was retired: [`take_fields`]
-//! deserialises a struct with some fields taken out, and returns their values; [`Retired`]
-//! checks a retired field's value.
+//! Reading the files of older builds, in one place: every file a program of this workspace
+//! writes and reads back carries a `format_version`; the reader takes the fields of older
+//! versions out unparsed ([`take_fields`]) and upgrades the file step by step to the current
+//! version; the writer writes every field. [`Retired`] checks a retired field's value.
 //!
-//! Used for this crate's model files of version 1 (which held the recovery heuristic's
-//! `successor_threshold` and `p_gen` in [`crate::FunnelParams`]), for the retired fields of
-//! [`crate::FunnelParams`], and by the `recovery` crate for its parameters. Works with any
-//! self-describing format (RON, JSON).
+//! | file | version | what the next version changed | an older file reads |
+//! |---|---|---|---|
+//! | model ([`crate::FunnelModel::to_ron`]) | 1 | the parameters lost `successor_threshold` and `p_gen` (the recovery heuristic's) | without them |
+//! | | 2 | every field written; version 2 builds left out `greedy_retry_values` when 0, `q_greedy` when none and `q_retries` when empty | them as 0, none, empty |
+//! | | 3 | (current) | |
+//!
+//! The model steps are [`ModelParams::upgrade`]; the run-state, library and results-folder
+//! steps are in the `recovery` crate's `formats` module, which uses [`retry_values_step`] for
+//! the funnel parameters those files hold. Works with any self-describing format (RON, JSON).
 
-use serde::Deserialize;
 use serde::de::value::MapAccessDeserializer;
 use serde::de::{
     DeserializeSeed, Deserializer, EnumAccess, IntoDeserializer, MapAccess, VariantAccess, Visitor,
 };
+use serde::{Deserialize, Serialize};
+
+use crate::FunnelParams;
+use crate::params::MAX_RETRY_VALUES;
+
+/// The name of `FunnelParams::greedy_retry_values` in files.
+const RETRY_VALUES: &str = "greedy_retry_values";
+
+/// `greedy_retry_values`, which older builds left out of their files when 0.
+pub const RETRY_VALUES_KEY: Key = Key::scalar(RETRY_VALUES);
+
+/// The step from files whose writers left `greedy_retry_values` out when 0 (model files up to
+/// version 2, run states up to 4, results folders up to 0): the value taken out of the file
+/// ([`RETRY_VALUES_KEY`]) where it has one, else 0 for such a file and the default for a file
+/// that writes every field.
+///
+/// # Errors
+/// A value that is not a whole number from 0 to 16, said with the field's name.
+pub fn retry_values_step(
+    params: &mut FunnelParams,
+    taken: &Taken,
+    every_field_written: bool,
+) -> Result<(), String> {
+    match taken.iter().find(|(k, _)| *k == RETRY_VALUES) {
+        Some((_, v)) => params.greedy_retry_values = v.whole(RETRY_VALUES, MAX_RETRY_VALUES)?,
+        None if !every_field_written => params.greedy_retry_values = 0,
+        None => {}
+    }
+    Ok(())
+}
+
+/// The fields taken out of a model file's parameters: the two only version 1 held, and
+/// [`RETRY_VALUES_KEY`].
+const MODEL_TAKEN: &[Key] = &[
+    Key::scalar("successor_threshold"),
+    Key::scalar("p_gen"),
+    RETRY_VALUES_KEY,
+];
+
+/// A model file's parameters as read, before [`ModelParams::upgrade`].
+pub(crate) struct ModelParams {
+    params: FunnelParams,
+    taken: Taken,
+}
+
+impl ModelParams {
+    /// The parameters as written by this build.
+    pub(crate) fn current(params: FunnelParams) -> Self {
+        Self {
+            params,
+            taken: Taken::new(),
+        }
+    }
+
+    /// The parameters of a model file of format `version`, upgraded to the current one.
+    ///
+    /// # Errors
+    /// A field only version 1 held in a later file, or a bad `greedy_retry_values`.
+    pub(crate) fn upgrade(self, version: u32) -> Result<FunnelParams, String> {
+        let Self { mut params, taken } = self;
+        let version_1_only = taken.iter().find(|(k, _)| *k != RETRY_VALUES);
+        if let (Some((field, _)), 2..) = (version_1_only, version) {
+            return Err(format!(
+                "`{field}` is not a model parameter (only version 1 files held it)"
+            ));
+        }
+        retry_values_step(&mut params, &taken, version >= 3)?;
+        Ok(params)
+    }
+}
+
+impl Serialize for ModelParams {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        self.params.serialize(s)
+    }
+}
+
+impl<'de> Deserialize<'de> for ModelParams {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let (params, taken) = take_fields(d, "FunnelParams", Within::Top, MODEL_TAKEN)?;
+        Ok(Self { params, taken })
+    }
+}
 
 /// Fields taken out of a struct: their names and values, in the order they were read.
 pub type Taken = Vec<(&'static str, Scalar)>;
@@ -62,22 +150,44 @@ impl Key {
     }
 }
 
-/// A field that was measured, not adopted and removed (docs/DECISIONS.md): a file may still
-/// hold it with the value the code now always uses, and is refused with any other value.
+/// A field that was retired (docs/DECISIONS.md says why): a file may still hold it with the
+/// value the code now always uses, and is refused with any other value.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Retired {
     /// The field, with the variants it could hold.
     pub key: Key,
     /// The value that is now fixed.
     pub kept: Scalar,
-    /// Where the measurement is recorded, e.g. `docs/DECISIONS.md, section 20`.
-    pub decision: &'static str,
+    /// The entry of docs/DECISIONS.md that says why, e.g. `section 20`.
+    pub section: &'static str,
 }
 
 /// The last commit whose code had the retired fields and variants.
 pub const LAST_COMMIT_WITH_RETIRED: &str = "689973c";
 
 impl Retired {
+    /// An enum field whose kept variant is `words[0]`.
+    pub const fn word(
+        name: &'static str,
+        words: &'static [&'static str],
+        section: &'static str,
+    ) -> Self {
+        Self {
+            key: Key::word(name, words),
+            kept: Scalar::Word(words[0]),
+            section,
+        }
+    }
+
+    /// A number, bool or optional field kept at `kept`.
+    pub const fn scalar(name: &'static str, kept: Scalar, section: &'static str) -> Self {
+        Self {
+            key: Key::scalar(name),
+            kept,
+            section,
+        }
+    }
+
     /// `Ok` where `value` is the kept one.
     ///
     /// # Errors
@@ -87,15 +197,16 @@ impl Retired {
         if value == self.kept {
             return Ok(());
         }
-        Err(retired_message(self.key.name, value, self.decision))
+        Err(retired_message(self.key.name, value, self.section))
     }
 }
 
-/// The message for a retired field or variant set to `value`.
-pub fn retired_message(field: &str, value: impl std::fmt::Display, decision: &str) -> String {
+/// The message for a retired field or variant set to `value`, with the DECISIONS `section`
+/// that says why.
+pub fn retired_message(field: &str, value: impl std::fmt::Display, section: &str) -> String {
     format!(
-        "`{field}: {value}` was measured and not adopted ({decision}) and is no longer an \
-         option; commit {LAST_COMMIT_WITH_RETIRED} is the last that runs it"
+        "`{field}: {value}` is no longer an option (docs/DECISIONS.md, {section}: measured and \
+         not adopted, or fixed); commit {LAST_COMMIT_WITH_RETIRED} is the last that runs it"
     )
 }
 
@@ -148,17 +259,6 @@ impl Scalar {
             Err(format!(
                 "`{field}`: {v} is not a whole number from 0 to {max}"
             ))
-        }
-    }
-
-    /// The bool.
-    ///
-    /// # Errors
-    /// A number, said with the field's name.
-    pub fn boolean(self, field: &str) -> Result<bool, String> {
-        match self {
-            Scalar::Bool(b) => Ok(b),
-            other => Err(format!("`{field}`: {other} is not true or false")),
         }
     }
 }
@@ -284,34 +384,35 @@ where
     T: Deserialize<'de>,
 {
     let mut taken = Taken::new();
-    let take = Take {
+    let (field, top) = match within {
+        Within::Top => (None, keys),
+        Within::FieldAndTop { field, top } => (Some(field), top),
+    };
+    let route = Route {
+        field,
+        top,
         keys,
         taken: &mut taken,
     };
     let seed = std::marker::PhantomData::<T>;
-    let (field, top) = match within {
-        Within::Top => {
-            let value = StructSeed { name, seed, take }.deserialize(d)?;
-            return Ok((value, taken));
-        }
-        Within::FieldAndTop { field, top } => (field, top),
-    };
-    let route = Route { field, take, top };
-    let value = d.deserialize_struct(name, &[], RouteVisitor { seed, route })?;
+    let value = StructSeed { name, seed, route }.deserialize(d)?;
     Ok((value, taken))
 }
 
-/// The names to take out and where their values go.
-struct Take<'a> {
+/// What to take out of a struct: the fields named in `top`, and, inside the struct held by
+/// `field`, those named in `keys`; their values go to `taken`.
+struct Route<'a> {
+    field: Option<&'static str>,
+    top: &'static [Key],
     keys: &'static [Key],
     taken: &'a mut Taken,
 }
 
-/// Deserialises a struct with `seed`, taking `take`'s keys out of it first.
+/// Deserialises a struct with `seed`, taking out what `route` names first.
 struct StructSeed<'a, S> {
     name: &'static str,
     seed: S,
-    take: Take<'a>,
+    route: Route<'a>,
 }
 
 impl<'de, S: DeserializeSeed<'de>> DeserializeSeed<'de> for StructSeed<'_, S> {
@@ -328,61 +429,6 @@ impl<'de, S: DeserializeSeed<'de>> Visitor<'de> for StructSeed<'_, S> {
         f.write_str("a struct")
     }
     fn visit_map<A: MapAccess<'de>>(self, map: A) -> Result<S::Value, A::Error> {
-        let without = Without {
-            map,
-            take: self.take,
-        };
-        self.seed.deserialize(MapAccessDeserializer::new(without))
-    }
-}
-
-/// A struct's fields without the ones `take` names, whose values it records.
-struct Without<'a, A> {
-    map: A,
-    take: Take<'a>,
-}
-
-impl<'de, A: MapAccess<'de>> MapAccess<'de> for Without<'_, A> {
-    type Error = A::Error;
-    fn next_key_seed<K: DeserializeSeed<'de>>(
-        &mut self,
-        seed: K,
-    ) -> Result<Option<K::Value>, A::Error> {
-        while let Some(key) = self.map.next_key::<String>()? {
-            match self.take.keys.iter().find(|k| k.name == key) {
-                Some(k) => {
-                    let v = self.map.next_value_seed(KeySeed(*k))?;
-                    self.take.taken.push((k.name, v));
-                }
-                None => return seed.deserialize(key.into_deserializer()).map(Some),
-            }
-        }
-        Ok(None)
-    }
-    fn next_value_seed<V: DeserializeSeed<'de>>(&mut self, seed: V) -> Result<V::Value, A::Error> {
-        self.map.next_value_seed(seed)
-    }
-}
-
-/// Reads the field `field` of a struct through [`StructSeed`], takes out the fields named in
-/// `top`, and reads the others as they are.
-struct Route<'a> {
-    field: &'static str,
-    take: Take<'a>,
-    top: &'static [Key],
-}
-
-struct RouteVisitor<'a, S> {
-    seed: S,
-    route: Route<'a>,
-}
-
-impl<'de, S: DeserializeSeed<'de>> Visitor<'de> for RouteVisitor<'_, S> {
-    type Value = S::Value;
-    fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str("a struct")
-    }
-    fn visit_map<A: MapAccess<'de>>(self, map: A) -> Result<S::Value, A::Error> {
         let routed = Routed {
             map,
             route: self.route,
@@ -392,6 +438,7 @@ impl<'de, S: DeserializeSeed<'de>> Visitor<'de> for RouteVisitor<'_, S> {
     }
 }
 
+/// A struct's fields without the ones its route takes out, whose values it records.
 struct Routed<'a, A> {
     map: A,
     route: Route<'a>,
@@ -404,31 +451,32 @@ impl<'de, A: MapAccess<'de>> MapAccess<'de> for Routed<'_, A> {
         &mut self,
         seed: K,
     ) -> Result<Option<K::Value>, A::Error> {
-        loop {
-            let Some(key) = self.map.next_key::<String>()? else {
-                return Ok(None);
-            };
+        while let Some(key) = self.map.next_key::<String>()? {
             if let Some(k) = self.route.top.iter().find(|k| k.name == key) {
                 let v = self.map.next_value_seed(KeySeed(*k))?;
-                self.route.take.taken.push((k.name, v));
+                self.route.taken.push((k.name, v));
                 continue;
             }
-            self.in_field = key == self.route.field;
+            self.in_field = self.route.field == Some(key.as_str());
             return seed.deserialize(key.into_deserializer()).map(Some);
         }
+        Ok(None)
     }
     fn next_value_seed<V: DeserializeSeed<'de>>(&mut self, seed: V) -> Result<V::Value, A::Error> {
         if !self.in_field {
             return self.map.next_value_seed(seed);
         }
-        let take = Take {
-            keys: self.route.take.keys,
-            taken: self.route.take.taken,
+        let keys = self.route.keys;
+        let route = Route {
+            field: None,
+            top: keys,
+            keys,
+            taken: self.route.taken,
         };
         self.map.next_value_seed(StructSeed {
             name: "",
             seed,
-            take,
+            route,
         })
     }
 }

@@ -5,7 +5,7 @@ use serde::{Deserialize, Deserializer, Serialize};
 
 use crate::FunnelError;
 use crate::migrate::{
-    Key, Retired, Scalar, Taken, Within, check_retired, retired_keys, retired_message, take_fields,
+    Key, Retired, Scalar, Within, check_retired, retired_keys, retired_message, take_fields,
 };
 
 /// Form of the Q update swept over all experiences (docs/DECISIONS.md, section 4).
@@ -36,7 +36,7 @@ enum QUpdateName {
 impl TryFrom<QUpdateName> for QUpdate {
     type Error = String;
     fn try_from(name: QUpdateName) -> Result<Self, String> {
-        const WHERE: &str = "docs/DECISIONS.md, section 4";
+        const WHERE: &str = "section 4";
         match name {
             QUpdateName::PerSample => Ok(Self::PerSample),
             QUpdateName::TargetAverage => Ok(Self::TargetAverage),
@@ -67,45 +67,17 @@ pub const WEIGHT_FLOOR: f64 = 1e-9;
 /// hold them with the value the learner now always uses; any other value is refused
 /// ([`crate::migrate::Retired::check`]).
 pub const RETIRED_FUNNEL_FIELDS: [Retired; 7] = [
-    Retired {
-        key: Key::word(
-            "greedy_prior",
-            &["Chain", "Once", "Returns", "GreedyReturns", "RepeatsFail"],
-        ),
-        kept: Scalar::Word("GreedyReturns"),
-        decision: "docs/DECISIONS.md, sections 19-23",
-    },
-    Retired {
-        key: Key::word("greedy_cap", &["None", "RealisedReturns"]),
-        kept: Scalar::Word("None"),
-        decision: "docs/DECISIONS.md, section 20",
-    },
-    Retired {
-        key: Key::scalar("greedy_spread_penalty"),
-        kept: Scalar::Number(0.0),
-        decision: "docs/DECISIONS.md, section 25",
-    },
-    Retired {
-        key: Key::word("greedy_timeouts", &["Bootstrap", "Fail"]),
-        kept: Scalar::Word("Bootstrap"),
-        decision: "docs/DECISIONS.md, section 25",
-    },
-    Retired {
-        key: Key::scalar("fail_timeouts"),
-        kept: Scalar::Bool(false),
-        decision: "docs/DECISIONS.md, section 27",
-    },
-    Retired {
-        key: Key::scalar("bootstrap_timeouts"),
-        kept: Scalar::Bool(true),
-        decision: "docs/DECISIONS.md, section 5",
-    },
-    Retired {
-        key: Key::scalar("weight_floor"),
-        kept: Scalar::Number(WEIGHT_FLOOR),
-        decision: "a fixed sparsity threshold, `funnel_core::WEIGHT_FLOOR`",
-    },
+    Retired::word("greedy_prior", GREEDY_PRIOR_RULES, "sections 19-23"),
+    Retired::word("greedy_cap", &["None", "RealisedReturns"], "section 20"),
+    Retired::scalar("greedy_spread_penalty", Scalar::Number(0.0), "section 25"),
+    Retired::word("greedy_timeouts", &["Bootstrap", "Fail"], "section 25"),
+    Retired::scalar("fail_timeouts", Scalar::Bool(false), "section 27"),
+    Retired::scalar("bootstrap_timeouts", Scalar::Bool(true), "section 5"),
+    Retired::scalar("weight_floor", Scalar::Number(WEIGHT_FLOOR), "section 1"),
 ];
+
+/// The rules `greedy_prior` could name; the first is the one the learner now always uses.
+const GREEDY_PRIOR_RULES: &[&str] = &["GreedyReturns", "Chain", "Once", "Returns", "RepeatsFail"];
 
 const RETIRED_KEYS: [Key; 7] = retired_keys(RETIRED_FUNNEL_FIELDS);
 
@@ -182,8 +154,8 @@ pub struct FunnelParams {
     /// again, and one whose retries worked still is. At most 16; 0 turns it off. Retry
     /// values are greedy values: with `greedy_prior_count` 0 there are none
     /// ([`FunnelParams::retry_levels`]). Our choice: 1 (docs/DECISIONS.md, section 26).
-    /// Always written: a file a program wrote without it comes from a build that left it out
-    /// when 0, and reads as 0 ([`set_written_fields`]).
+    /// Builds before every field was written left it out when 0: such a file reads it as 0
+    /// ([`crate::migrate`]).
     pub greedy_retry_values: usize,
 }
 
@@ -214,32 +186,7 @@ impl<'de> Deserialize<'de> for FunnelParams {
 }
 
 /// The largest `FunnelParams::greedy_retry_values`.
-const MAX_RETRY_VALUES: usize = 16;
-
-/// The name of `FunnelParams::greedy_retry_values` in files.
-pub const RETRY_VALUES_FIELD: &str = "greedy_retry_values";
-
-/// The fields of [`FunnelParams`] whose absence from a file a program wrote means the value
-/// of the builds before them, not today's default: [`RETRY_VALUES_FIELD`]. Readers of such
-/// files take them out unparsed ([`crate::migrate::take_fields`]) and give them to
-/// [`set_written_fields`].
-pub const WRITTEN_FIELDS: [Key; 1] = [Key::scalar(RETRY_VALUES_FIELD)];
-
-/// Sets the fields of [`WRITTEN_FIELDS`] in `params` from those taken out of a file a program
-/// wrote (other names in `taken` are left alone): `greedy_retry_values` 0 where the file
-/// leaves it out (the builds before this one left it out when 0). This build always writes
-/// it.
-///
-/// # Errors
-/// A value that is not a whole number from 0 to 16, said with the field's name.
-pub fn set_written_fields(params: &mut FunnelParams, taken: &Taken) -> Result<(), String> {
-    let found = taken.iter().find(|(k, _)| *k == RETRY_VALUES_FIELD);
-    params.greedy_retry_values = match found {
-        Some((_, v)) => v.whole(RETRY_VALUES_FIELD, MAX_RETRY_VALUES)?,
-        None => 0,
-    };
-    Ok(())
-}
+pub(crate) const MAX_RETRY_VALUES: usize = 16;
 
 impl Default for FunnelParams {
     fn default() -> Self {
@@ -269,14 +216,14 @@ impl Default for FunnelParams {
 }
 
 /// Chained setters `fn field(self, value) -> Self` for a plain params struct (used by this
-/// crate's and `recovery`'s params types).
+/// crate's and `recovery`'s params types), each documented "Sets `field`.".
 #[doc(hidden)]
 #[macro_export]
 macro_rules! builder_setters {
-    ($target:ty { $($(#[$doc:meta])* $name:ident : $ty:ty),* $(,)? }) => {
+    ($target:ty { $($name:ident : $ty:ty),* $(,)? }) => {
         impl $target {
             $(
-                $(#[$doc])*
+                #[doc = concat!("Sets `", stringify!($name), "`.")]
                 #[must_use]
                 pub fn $name(mut self, value: $ty) -> Self {
                     self.$name = value;
@@ -288,46 +235,11 @@ macro_rules! builder_setters {
 }
 
 builder_setters! { FunnelParams {
-    /// Sets `eps_s`.
-    eps_s: f64,
-    /// Sets `eps_phi`.
-    eps_phi: f64,
-    /// Sets `min_samples`.
-    min_samples: usize,
-    /// Sets `use_contact_modes`.
-    use_contact_modes: bool,
-    /// Sets `mode_distance_weight`.
-    mode_distance_weight: f64,
-    /// Sets `cov_floor_pose`.
-    cov_floor_pose: f64,
-    /// Sets `cov_floor_mode`.
-    cov_floor_mode: f64,
-    /// Sets `gamma`.
-    gamma: f64,
-    /// Sets `alpha`.
-    alpha: f64,
-    /// Sets `tolerance`.
-    tolerance: f64,
-    /// Sets `max_sweeps`.
-    max_sweeps: usize,
-    /// Sets `q_update`.
-    q_update: QUpdate,
-    /// Sets `gate`.
-    gate: SkillGate,
-    /// Sets `novelty`.
-    novelty: bool,
-    /// Sets `novelty_quantile`.
-    novelty_quantile: f64,
-    /// Sets `novelty_var_pose`.
-    novelty_var_pose: f64,
-    /// Sets `novelty_var_mode`.
-    novelty_var_mode: f64,
-    /// Sets `temperature`.
-    temperature: f64,
-    /// Sets `greedy_prior_count`.
-    greedy_prior_count: f64,
-    /// Sets `greedy_retry_values`.
-    greedy_retry_values: usize,
+    eps_s: f64, eps_phi: f64, min_samples: usize, use_contact_modes: bool,
+    mode_distance_weight: f64, cov_floor_pose: f64, cov_floor_mode: f64, gamma: f64,
+    alpha: f64, tolerance: f64, max_sweeps: usize, q_update: QUpdate, gate: SkillGate,
+    novelty: bool, novelty_quantile: f64, novelty_var_pose: f64, novelty_var_mode: f64,
+    temperature: f64, greedy_prior_count: f64, greedy_retry_values: usize,
 }}
 
 fn invalid(

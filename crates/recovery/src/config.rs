@@ -4,7 +4,7 @@
 use funnel_core::migrate::{
     Key, Retired, Scalar, Within, check_retired, retired_keys, take_fields,
 };
-use funnel_core::{FunnelConfig, FunnelParams, WRITTEN_FIELDS, set_written_fields};
+use funnel_core::{FunnelConfig, FunnelParams};
 use serde::{Deserialize, Deserializer, Serialize};
 
 use crate::RecoveryError;
@@ -79,77 +79,32 @@ impl Default for TrainerParams {
 }
 
 funnel_core::builder_setters! { TrainerParams {
-    /// Sets `funnel`.
-    funnel: FunnelParams,
-    /// Sets `seed`.
-    seed: u64,
-    /// Sets `exploration_episodes`.
-    exploration_episodes: usize,
-    /// Sets `training_episodes`.
-    training_episodes: usize,
-    /// Sets `checkpoint_every`.
-    checkpoint_every: usize,
-    /// Sets `evaluation_episodes`.
-    evaluation_episodes: usize,
-    /// Sets `evaluate_demonstration`.
-    evaluate_demonstration: bool,
-    /// Sets `max_steps`.
-    max_steps: usize,
-    /// Sets `successor_threshold`.
-    successor_threshold: f64,
-    /// Sets `p_gen`.
-    p_gen: f64,
-    /// Sets `reuse_radius`.
-    reuse_radius: Option<f64>,
-    /// Sets `validation_episodes`.
+    funnel: FunnelParams, seed: u64, exploration_episodes: usize, training_episodes: usize,
+    checkpoint_every: usize, evaluation_episodes: usize, evaluate_demonstration: bool,
+    max_steps: usize, successor_threshold: f64, p_gen: f64, reuse_radius: Option<f64>,
     validation_episodes: usize,
 }}
 
 /// The fields older builds kept in [`TrainerParams::funnel`] (as `FunnelParams` fields).
 pub const MOVED_FROM_FUNNEL: &[Key] = &[Key::scalar("successor_threshold"), Key::scalar("p_gen")];
 
-/// The fields taken out of `funnel` in a file a program wrote: those of [`MOVED_FROM_FUNNEL`],
-/// and those of [`funnel_core::WRITTEN_FIELDS`] ([`funnel_core::set_written_fields`]).
-const WRITTEN_FUNNEL_FIELDS: &[Key] = &[
-    MOVED_FROM_FUNNEL[0],
-    MOVED_FROM_FUNNEL[1],
-    WRITTEN_FIELDS[0],
-];
-
-/// The trainer field that files of builds before it leave out: they deployed every
-/// checkpoint's newest model, which `validation_episodes: 0` keeps.
-const VALIDATION_FIELD: &str = "validation_episodes";
-const VALIDATION_KEY: [Key; 1] = [Key::scalar(VALIDATION_FIELD)];
-
 /// The fields of [`TrainerParams`] that were measured, not adopted and removed. A file may
 /// hold them with the value the trainer now always uses; any other value is refused
 /// ([`funnel_core::migrate::Retired::check`]).
 pub const RETIRED_TRAINER_FIELDS: [Retired; 5] = [
-    Retired {
-        key: Key::word("evaluation_policy", &["Greedy", "Softmax"]),
-        kept: Scalar::Word("Greedy"),
-        decision: "docs/DECISIONS.md, section 9",
-    },
-    Retired {
-        key: Key::word("training_selection", &["Gated", "AllSkills"]),
-        kept: Scalar::Word("Gated"),
-        decision: "docs/DECISIONS.md, section 12",
-    },
-    Retired {
-        key: Key::word("candidate_filter", &["Discounted", "Improving"]),
-        kept: Scalar::Word("Discounted"),
-        decision: "docs/DECISIONS.md, section 6",
-    },
-    Retired {
-        key: Key::word("successor_weighting", &["Responsibility", "Literal"]),
-        kept: Scalar::Word("Responsibility"),
-        decision: "docs/DECISIONS.md, section 8",
-    },
-    Retired {
-        key: Key::scalar("greedy_repeat_limit"),
-        kept: Scalar::Nothing,
-        decision: "docs/DECISIONS.md, sections 18 and 24",
-    },
+    Retired::word("evaluation_policy", &["Greedy", "Softmax"], "section 9"),
+    Retired::word("training_selection", &["Gated", "AllSkills"], "section 12"),
+    Retired::word(
+        "candidate_filter",
+        &["Discounted", "Improving"],
+        "section 6",
+    ),
+    Retired::word(
+        "successor_weighting",
+        &["Responsibility", "Literal"],
+        "section 8",
+    ),
+    Retired::scalar("greedy_repeat_limit", Scalar::Nothing, "sections 18 and 24"),
 ];
 
 const RETIRED_KEYS: [Key; 5] = retired_keys(RETIRED_TRAINER_FIELDS);
@@ -203,40 +158,6 @@ pub fn moved_message(field: &str) -> String {
     )
 }
 
-impl TrainerParams {
-    /// Reads trainer parameters from a file this or an older build wrote: older builds kept
-    /// `successor_threshold` and `p_gen` inside `funnel`; their values are moved to the top
-    /// level (where a file also gives one at the top level, the value in `funnel` wins), and
-    /// where the file leaves them out `validation_episodes` is 0 and
-    /// `funnel.greedy_retry_values` 0, the values of the builds before them
-    /// ([`funnel_core::set_written_fields`]). For files a program wrote (run states, results folders), as
-    /// `#[serde(deserialize_with = "TrainerParams::deserialize_any_version")]`; a
-    /// configuration a person writes is read with `Deserialize`, which refuses the old place.
-    pub fn deserialize_any_version<'de, D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        let within = Within::FieldAndTop {
-            field: "funnel",
-            top: &VALIDATION_KEY,
-        };
-        let (mut params, taken): (Self, _) = take_fields(d, "", within, WRITTEN_FUNNEL_FIELDS)?;
-        let number = |field: &str, v: Scalar| v.number(field).map_err(serde::de::Error::custom);
-        let whole = |field: &str, v: Scalar| {
-            v.whole(field, u32::MAX as usize)
-                .map_err(serde::de::Error::custom)
-        };
-        params.validation_episodes = 0;
-        for &(field, value) in &taken {
-            match field {
-                "p_gen" => params.p_gen = number(field, value)?,
-                "successor_threshold" => params.successor_threshold = number(field, value)?,
-                VALIDATION_FIELD => params.validation_episodes = whole(field, value)?,
-                _ => {}
-            }
-        }
-        set_written_fields(&mut params.funnel, &taken).map_err(serde::de::Error::custom)?;
-        Ok(params)
-    }
-}
-
 fn invalid(field: &'static str, value: impl ToString, reason: &'static str) -> RecoveryError {
     RecoveryError::InvalidParam {
         field,
@@ -245,11 +166,15 @@ fn invalid(field: &'static str, value: impl ToString, reason: &'static str) -> R
     }
 }
 
-fn at_least_one(field: &'static str, v: usize) -> Result<(), RecoveryError> {
-    if v == 0 {
-        Err(invalid(field, 0, "must be >= 1"))
-    } else {
-        Ok(())
+/// The largest episode count and `max_steps`: a million episodes is weeks of a simulator and
+/// years of a robot, so a larger count is a mistake (and would run for ever).
+pub const MAX_COUNT: usize = 1_000_000;
+
+fn count_in_range(field: &'static str, v: usize, least: usize) -> Result<(), RecoveryError> {
+    match (v < least, v > MAX_COUNT) {
+        (true, _) => Err(invalid(field, v, "must be >= 1")),
+        (_, true) => Err(invalid(field, v, "must be at most 1000000")),
+        _ => Ok(()),
     }
 }
 
@@ -258,10 +183,17 @@ impl TrainerParams {
     /// returns the checked configuration.
     pub fn check(self) -> Result<TrainerConfig, RecoveryError> {
         let funnel = self.funnel.clone().check()?;
-        at_least_one("exploration_episodes", self.exploration_episodes)?;
-        at_least_one("checkpoint_every", self.checkpoint_every)?;
-        at_least_one("evaluation_episodes", self.evaluation_episodes)?;
-        at_least_one("max_steps", self.max_steps)?;
+        let counts = [
+            ("exploration_episodes", self.exploration_episodes, 1),
+            ("training_episodes", self.training_episodes, 0),
+            ("checkpoint_every", self.checkpoint_every, 1),
+            ("evaluation_episodes", self.evaluation_episodes, 1),
+            ("validation_episodes", self.validation_episodes, 0),
+            ("max_steps", self.max_steps, 1),
+        ];
+        for (field, n, least) in counts {
+            count_in_range(field, n, least)?;
+        }
         let h = self.successor_threshold;
         if !(h > 0.0 && h < 1.0) {
             return Err(invalid("successor_threshold", h, "must lie in (0, 1)"));
@@ -383,6 +315,25 @@ mod tests {
         assert_eq!(field_of(d().checkpoint_every(0)), "checkpoint_every");
         assert_eq!(field_of(d().evaluation_episodes(0)), "evaluation_episodes");
         assert_eq!(field_of(d().max_steps(0)), "max_steps");
+        for (p, field) in [
+            (
+                d().exploration_episodes(MAX_COUNT + 1),
+                "exploration_episodes",
+            ),
+            (d().training_episodes(usize::MAX), "training_episodes"),
+            (
+                d().evaluation_episodes(MAX_COUNT + 1),
+                "evaluation_episodes",
+            ),
+            (
+                d().validation_episodes(1_000_000_000_000),
+                "validation_episodes",
+            ),
+            (d().max_steps(MAX_COUNT + 1), "max_steps"),
+        ] {
+            assert_eq!(field_of(p), field);
+        }
+        assert!(d().validation_episodes(MAX_COUNT).check().is_ok());
         assert_eq!(field_of(d().reuse_radius(Some(-1.0))), "reuse_radius");
         assert_eq!(field_of(d().reuse_radius(Some(f64::NAN))), "reuse_radius");
         assert_eq!(field_of(d().p_gen(1.5)), "p_gen");
@@ -431,59 +382,12 @@ mod tests {
     }
 
     #[test]
-    fn files_of_older_builds_move_the_fields() {
-        let read = |text: &str| {
-            let mut de = ron::Deserializer::from_str(text).unwrap();
-            TrainerParams::deserialize_any_version(&mut de).unwrap()
-        };
-        let old = read("(seed: 3, funnel: (p_gen: 0.0, gamma: 0.9, successor_threshold: 0.2))");
-        let want = TrainerParams::default()
-            .seed(3)
-            .funnel(FunnelParams::default().gamma(0.9))
-            .p_gen(0.0)
-            .successor_threshold(0.2);
-        // Builds before retry values were on by default left them out when 0, and had no
-        // validation.
-        let off = want
-            .clone()
-            .funnel(want.funnel.clone().greedy_retry_values(0))
-            .validation_episodes(0);
-        assert_eq!(old, off);
-        let text = ron::ser::to_string(&want).unwrap();
-        assert!(text.contains("greedy_retry_values:1"), "{text}");
-        assert_eq!(read(&text), want);
-        assert_eq!(ron::from_str::<TrainerParams>(&text).unwrap(), want);
-    }
-
-    #[test]
-    fn retry_values_left_out_of_a_written_file_were_off_and_of_a_configuration_are_the_default() {
-        let read = |text: &str| {
-            let mut de = ron::Deserializer::from_str(text).unwrap();
-            TrainerParams::deserialize_any_version(&mut de).map(|p| p.funnel.greedy_retry_values)
-        };
-        assert_eq!(read("(funnel: (gamma: 0.9))").unwrap(), 0);
-        assert_eq!(read("(funnel: (greedy_retry_values: 2))").unwrap(), 2);
-        let err = read("(funnel: (greedy_retry_values: 1.5))")
-            .unwrap_err()
-            .to_string();
-        assert!(err.contains("`greedy_retry_values`: 1.5"), "{err}");
-        let person: TrainerParams = ron::from_str("(funnel: (gamma: 0.9))").unwrap();
-        assert_eq!(person.funnel.greedy_retry_values, 1);
-    }
-
-    /// A file may hold a retired trainer field at the value the trainer now always uses (a
-    /// run state of an earlier build does); any other value is refused with a message that
-    /// names it, and so is a retired funnel field, also in a written file.
-    #[test]
     fn retired_fields_are_refused_unless_at_the_kept_value() {
         let kept = "(evaluation_policy: Greedy, training_selection: Gated, \
                     candidate_filter: Discounted, successor_weighting: Responsibility, \
                     greedy_repeat_limit: None, seed: 4, funnel: (fail_timeouts: false))";
         let want = TrainerParams::default().seed(4);
         assert_eq!(ron::from_str::<TrainerParams>(kept).unwrap(), want);
-        let mut de = ron::Deserializer::from_str(kept).unwrap();
-        let written = TrainerParams::deserialize_any_version(&mut de).unwrap();
-        assert_eq!(written.seed, 4);
         for (text, field) in [
             (
                 "(evaluation_policy: Softmax)",
@@ -509,8 +413,7 @@ mod tests {
                 .to_string();
             assert!(err.contains(field), "{text}: {err}");
             assert!(err.contains("commit 689973c"), "{text}: {err}");
-            let mut de = ron::Deserializer::from_str(text).unwrap();
-            let err = TrainerParams::deserialize_any_version(&mut de)
+            let err = ron::from_str::<crate::formats::StoredParams>(text)
                 .unwrap_err()
                 .to_string();
             assert!(err.contains(field), "written {text}: {err}");
@@ -524,25 +427,12 @@ mod tests {
         }
     }
 
+    /// A configuration a person writes leaves fields out for their defaults.
     #[test]
-    fn validation_left_out_of_a_written_file_was_off_and_of_a_configuration_is_the_default() {
-        let read = |text: &str| {
-            let mut de = ron::Deserializer::from_str(text).unwrap();
-            TrainerParams::deserialize_any_version(&mut de).map(|p| p.validation_episodes)
-        };
-        assert_eq!(read("(seed: 2, funnel: (gamma: 0.9))").unwrap(), 0);
-        assert_eq!(read("(validation_episodes: 7, seed: 2)").unwrap(), 7);
-        for bad in ["-1", "2.5", "true"] {
-            let err = read(&format!("(validation_episodes: {bad})"))
-                .unwrap_err()
-                .to_string();
-            assert!(err.contains("`validation_episodes`"), "{bad}: {err}");
-        }
-        let person: TrainerParams = ron::from_str("(seed: 2)").unwrap();
+    fn fields_left_out_of_a_configuration_are_the_defaults() {
+        let person: TrainerParams = ron::from_str("(seed: 2, funnel: (gamma: 0.9))").unwrap();
         assert_eq!(person.validation_episodes, 50);
-        let written = ron::to_string(&TrainerParams::default()).unwrap();
-        assert!(written.contains("validation_episodes:50"), "{written}");
-        assert_eq!(read(&written).unwrap(), 50);
+        assert_eq!(person.funnel.greedy_retry_values, 1);
     }
 
     #[test]

@@ -4,6 +4,7 @@
 mod config;
 mod episode;
 mod error;
+pub mod formats;
 mod graph;
 pub mod heuristic;
 mod library;
@@ -12,15 +13,14 @@ pub mod toy;
 mod trainer;
 
 pub use config::{
-    MOVED_FROM_FUNNEL, RETIRED_TRAINER_FIELDS, TrainerConfig, TrainerParams, funnel_without_moved,
-    moved_message,
+    MAX_COUNT, MOVED_FROM_FUNNEL, RETIRED_TRAINER_FIELDS, TrainerConfig, TrainerParams,
+    funnel_without_moved, moved_message,
 };
 pub use episode::{EpisodeEnd, EpisodeHook, EpisodeRecord, HookError, run_demonstration};
 pub use error::RecoveryError;
+pub use formats::RUN_FORMAT_VERSION;
 pub use graph::{Node, SuccessorGraph};
 pub use heuristic::{Candidate, CandidateReport, Proposal, Rejection};
 pub use library::{LIBRARY_FORMAT_VERSION, RecoveryRule, SkillLibrary, SkillOrigin};
 pub use seed::{Phase, environment_seed};
-pub use trainer::{
-    Checkpoint, Evaluation, Event, NoObserver, Observer, RUN_FORMAT_VERSION, Step, Trainer,
-};
+pub use trainer::{Checkpoint, Evaluation, Event, NoObserver, Observer, Step, Trainer};
