@@ -29,6 +29,11 @@ figures DIR` read it:
 
 `summary.csv` has the rows `experiments summarize` writes (`demo`, `mdp`, `mdp_recovery`,
 `validation`) and the baselines' rows, policies `demo_retry` and `expert` at checkpoint 0.
+
+With `--workers N`, the episodes of a step that do not depend on each other (exploration, the
+demonstration baseline, validations, evaluations) and the baselines' run on N worker
+processes; the trainer is served what they ran (`AheadEnv`), so the results are identical to
+one process.
 """
 
 from __future__ import annotations
@@ -61,6 +66,8 @@ __all__ = [
     "retry_demonstration",
     "expert_episode",
     "BaselineEpisode",
+    "WorkerPool",
+    "AheadEnv",
     "evaluate_baselines",
     "run_metaworld",
     "main",
@@ -192,7 +199,7 @@ def expert_episode(adapter: fg.GymAdapter, task: fg.MetaWorldTask, expert: Calla
     obs = task.reset_env(task.env, rng)
     steps = max(1, math.floor(adapter.params.time_limit_s / adapter.spec.dt_s + 1e-9))
     rec = fg.record_policy(task.env, expert, adapter.spec, obs, steps, 0.0)
-    n = rec.success_step if rec.success else len(rec.hand_cm) - 1
+    n = rec.success_step if rec.success_step is not None else len(rec.hand_cm) - 1
     return BaselineEpisode(bool(rec.success), float(n * adapter.spec.dt_s), 0)
 
 
@@ -661,9 +668,11 @@ class _Timing:
         if not path.exists():
             return _Timing()
         text = path.read_text().strip().strip("()")
-        vals = dict(kv.split(":") for kv in text.split(",") if kv.strip())
-        return _Timing(**{k.strip(): (int if k.strip().endswith(("steps", "threads")) else float)(v)
-                          for k, v in vals.items()})
+        vals = {k.strip(): v for k, v in (kv.split(":") for kv in text.split(",") if kv.strip())}
+        t = _Timing()
+        for k, v in vals.items():
+            setattr(t, k, int(v) if k.endswith(("steps", "threads")) else float(v))
+        return t
 
     def ron(self) -> str:
         return (f"(wall_s:{self.wall_s!r},physics_s:{self.physics_s!r},threads:{self.threads},"
