@@ -323,7 +323,6 @@ fn replay<R: Robot>(
             env,
             &run.model,
             &mut library,
-            trainer.config(),
             run.checkpoint,
             episode,
             &mut recorder,
