@@ -115,7 +115,12 @@ fn with_fields<T: Serialize + DeserializeOwned>(
         let mut one = defaults.clone();
         one.insert(k.clone(), v.clone());
         if let Err(e) = serde_json::from_value::<T>(Json::Object(one)) {
-            return Err(value(format!("invalid parameter `{k}` = {v}: {e}")));
+            // A retired field's message names the field and its value already.
+            return Err(value(if retired(owner, &k) {
+                format!("{owner}: {e}")
+            } else {
+                format!("invalid parameter `{k}` = {v}: {e}")
+            }));
         }
         merged.insert(k, v);
     }

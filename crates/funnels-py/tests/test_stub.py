@@ -48,15 +48,15 @@ def test_retired_fields_are_refused_unless_at_the_kept_value():
     # accepted and dropped, any other is refused by name with the last commit that ran it.
     assert funnels.FunnelParams(greedy_cap="None") == funnels.FunnelParams()
     assert funnels.TrainerParams(evaluation_policy="Greedy") == funnels.TrainerParams()
-    for field, value in [
-        ("greedy_cap", "RealisedReturns"),
-        ("greedy_spread_penalty", 1.0),
-        ("greedy_timeouts", "Fail"),
-        ("fail_timeouts", True),
-        ("greedy_prior", "Chain"),
-        ("q_update", "BatchAverage"),
+    for field, value, shown in [
+        ("greedy_cap", "RealisedReturns", "RealisedReturns"),
+        ("greedy_spread_penalty", 1.0, "1"),
+        ("greedy_timeouts", "Fail", "Fail"),
+        ("fail_timeouts", True, "true"),
+        ("greedy_prior", "Chain", "Chain"),
+        ("q_update", "BatchAverage", "BatchAverage"),
     ]:
-        with pytest.raises(ValueError, match=f"`{field}: {value}`.*689973c"):
+        with pytest.raises(ValueError, match=f"`{field}: {shown}`.*689973c"):
             funnels.FunnelParams(**{field: value})
     assert "greedy_cap" not in funnels.FunnelParams().to_dict()
     assert "evaluation_policy" not in funnels.TrainerParams().to_dict()
