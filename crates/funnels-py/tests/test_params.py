@@ -46,7 +46,8 @@ def test_keywords_and_dicts_agree():
     ],
 )
 def test_a_bad_funnel_value_names_its_field(field, value):
-    with pytest.raises(ValueError, match=f"`{field}`"):
+    # `field` alone, or `field: value` for a retired field.
+    with pytest.raises(ValueError, match=f"`{field}[`:]"):
         funnels.FunnelParams(**{field: value})
 
 
@@ -66,7 +67,7 @@ def test_a_bad_funnel_value_names_its_field(field, value):
     ],
 )
 def test_a_bad_trainer_value_names_its_field(field, value):
-    with pytest.raises(ValueError, match=f"`{field}`"):
+    with pytest.raises(ValueError, match=f"`{field}[`:]"):
         funnels.TrainerParams(**{field: value})
 
 
