@@ -139,6 +139,14 @@ pub struct QueryScratch {
     values: Vec<(SkillId, f64)>,
 }
 
+impl QueryScratch {
+    /// The current region of the state the last query was at (what
+    /// [`FunnelModel::current_region`] returned for it), without computing it again.
+    pub(crate) fn last_region(&self) -> usize {
+        argmax(&self.log_r)
+    }
+}
+
 /// Version of the model file format written by [`FunnelModel::to_ron`];
 /// [`FunnelModel::from_ron`] reads every version from 1 ([`crate::migrate`]).
 pub const MODEL_FORMAT_VERSION: u32 = 3;

@@ -84,9 +84,8 @@ impl<M: Borrow<FunnelModel>> GreedyPolicy<M> {
     /// # Errors
     /// A state of another layout or with a non-finite entry.
     pub fn select(&mut self, z: &AugmentedState) -> Result<Option<SkillId>, FunnelError> {
-        let model: &FunnelModel = self.model.borrow();
-        let region = model.current_region(z, &mut self.scratch)?;
         let pick = best_skill(self.values(z)?);
+        let region = self.scratch.last_region();
         if let Some(skill) = pick {
             match self
                 .tries
