@@ -17,9 +17,7 @@
 //! | results folder (`experiment.ron`) | 0 (no `format_version`) | as run state 1 to 4, every step | as a run state of version 1 |
 //! | | 1 | (current; its parameters as run state 5) | |
 
-use funnel_core::migrate::{
-    Key, RETRY_VALUES_KEY, Scalar, Stored, TakeOut, Within, retry_values_step,
-};
+use funnel_core::migrate::{Key, RETRY_VALUES_KEY, Stored, TakeOut, Within, retry_values_step};
 
 use crate::{MOVED_FROM_FUNNEL, TrainerParams, moved_message};
 
@@ -62,15 +60,14 @@ pub fn upgrade_params(stored: StoredParams, version: u32) -> Result<TrainerParam
         value: mut params,
         taken,
     } = stored;
-    let number = |field: &str, v: Scalar| v.number(field);
     for &(field, value) in &taken {
         match field {
             // 2 -> 3: moved out of `funnel`.
             "p_gen" | "successor_threshold" if version >= 3 => {
                 return Err(moved_message(field));
             }
-            "p_gen" => params.p_gen = number(field, value)?,
-            "successor_threshold" => params.successor_threshold = number(field, value)?,
+            "p_gen" => params.p_gen = value.number(field)?,
+            "successor_threshold" => params.successor_threshold = value.number(field)?,
             VALIDATION => params.validation_episodes = value.whole(field, u32::MAX as usize)?,
             _ => {}
         }
