@@ -1,6 +1,7 @@
 #![doc = include_str!("../README.md")]
 #![warn(missing_docs)]
 
+pub mod baselines;
 pub mod calibrate;
 pub mod command;
 pub mod figures;

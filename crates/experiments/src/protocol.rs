@@ -732,7 +732,10 @@ pub fn run_cell(
 ) -> Result<CellOutcome, ProtocolError> {
     let name = exp.cell_name(cell);
     let cdir = crate::layout::run(dir, &name);
-    if cdir.join(crate::layout::DONE).exists() {
+    let finished = || {
+        cdir.join(crate::layout::DONE).exists() && cdir.join(crate::baselines::BASELINES).exists()
+    };
+    if finished() {
         return Ok(CellOutcome::AlreadyDone);
     }
     std::fs::create_dir_all(&cdir).map_err(io)?;
@@ -740,7 +743,7 @@ pub fn run_cell(
         return Ok(CellOutcome::Locked);
     };
     // Finished by another process between the first look and the lock.
-    if cdir.join(crate::layout::DONE).exists() {
+    if finished() {
         return Ok(CellOutcome::AlreadyDone);
     }
     let trainer_err = |source| ProtocolError::Trainer {
@@ -780,6 +783,10 @@ pub fn run_cell(
     )
     .map_err(io)?;
     write_atomic(&cdir.join(crate::layout::EPISODES), &episodes_csv(&trainer)).map_err(io)?;
+    // The baselines, also for a run finished before they existed (its `done` is there).
+    if !cdir.join(crate::baselines::BASELINES).exists() {
+        crate::baselines::write_baselines(&trainer, task, exp.robot, &cdir)?;
+    }
     write_atomic(&cdir.join(crate::layout::DONE), "").map_err(io)?;
     Ok(CellOutcome::Ran)
 }
@@ -886,6 +893,16 @@ pub fn write_summary(exp: &Experiment, dir: &Path) -> Result<usize, ProtocolErro
             if let Some(v) = &c.validation {
                 push("validation", c.training_episodes, v);
             }
+        }
+        for (policy, episodes) in crate::baselines::read_baselines(&cdir)? {
+            let n = episodes.len();
+            let successes = episodes.values().filter(|e| e.0).count();
+            let time: f64 = episodes.values().map(|e| e.1).sum::<f64>() / n.max(1) as f64;
+            rows.push(format!(
+                "{prefix},{policy},0,{},{n},{successes},{:.4},{time:.3}{values}",
+                cell.run,
+                successes as f64 / n.max(1) as f64,
+            ));
         }
     }
     let mut text = rows.join("\n");

@@ -18,7 +18,7 @@ pub struct Row {
     pub robot: String,
     /// Condition.
     pub condition: String,
-    /// `demo`, `mdp` or `mdp_recovery`.
+    /// `demo`, `demo_retry`, `expert`, `mdp`, `mdp_recovery` or `validation`.
     pub policy: String,
     /// Training episodes done.
     pub checkpoint: usize,
@@ -137,12 +137,19 @@ type Key = (String, String, String);
 pub fn report(rows: &[Row], time: Option<CommandTime>) -> String {
     let mut s = String::from("# Results: ours beside the paper's\n\n");
     s.push_str("Success rates in %, mean ± sd over runs; each evaluation has the number of episodes shown.\n\n");
-    s.push_str("| task | robot | condition | runs | eval episodes | demo | initial MDP | MDP + recovery (final) | paper demo | paper MDP + recovery |\n|---|---|---|---|---|---|---|---|---|---|\n");
+    let expert = rows.iter().any(|r| r.policy == "expert");
+    s.push_str(&format!(
+        "| task | robot | condition | runs | eval episodes | demo | demo + retries |{} initial MDP | MDP + recovery (final) | paper demo | paper MDP + recovery |\n|---|---|---|---|---|---|---|{}---|---|---|---|\n",
+        if expert { " expert |" } else { "" },
+        if expert { "---|" } else { "" },
+    ));
     let mut finals: BTreeMap<Key, BTreeMap<usize, f64>> = BTreeMap::new();
     let mut fail = (Vec::new(), Vec::new());
+    let mut against = String::new();
     for (key, rs) in &group_rows(rows) {
         let g = GroupRates::of(rs);
-        s.push_str(&g.table_row(key, rs));
+        s.push_str(&g.table_row(key, rs, expert));
+        against.push_str(&g.against_baselines(key, rs));
         if key.2 == "contact_modes" && !g.demo.is_empty() && !g.final_rates.is_empty() {
             fail.0.push(1.0 - mean_sd(&g.demo).0);
             fail.1.push(1.0 - mean_sd(&g.final_rates).0);
@@ -155,6 +162,10 @@ pub fn report(rows: &[Row], time: Option<CommandTime>) -> String {
             100.0 * mean_sd(&fail.0).0,
             100.0 * mean_sd(&fail.1).0
         ));
+    }
+    if !against.is_empty() {
+        s.push_str(BASELINES_SECTION);
+        s.push_str(&against);
     }
     s.push_str(&paired_section(&finals));
     let count = |validation: bool| -> usize {
@@ -187,6 +198,9 @@ pub fn report(rows: &[Row], time: Option<CommandTime>) -> String {
     s
 }
 
+/// The heading of the section on the paired differences from the baselines.
+const BASELINES_SECTION: &str = "\n## Against the baselines: paired difference, final checkpoint\n\nThe final model with recovery skills minus each baseline, per run, on the same evaluation episodes (environment seeds), in points; s.e. = sd / sqrt(runs). demo + retries: the demonstration, each skill run again (at most 2 more times) while the end-effector ends farther than 3 times the task's action noise from its goal.\n\n| task | robot | condition | baseline | runs | mean difference (points) | sd | standard error |\n|---|---|---|---|---|---|---|---|\n";
+
 /// The rows by (task, robot, condition), in key order.
 fn group_rows(rows: &[Row]) -> BTreeMap<Key, Vec<&Row>> {
     let mut groups: BTreeMap<Key, Vec<&Row>> = BTreeMap::new();
@@ -203,6 +217,10 @@ fn group_rows(rows: &[Row]) -> BTreeMap<Key, Vec<&Row>> {
 struct GroupRates {
     /// The demonstration's, one per row.
     demo: Vec<f64>,
+    /// The demonstration with retries' (policy `demo_retry`), one per row.
+    demo_retry: Vec<f64>,
+    /// The scripted expert's (policy `expert`, Meta-World), one per row.
+    expert: Vec<f64>,
     /// The initial model's (policy `mdp`), one per row.
     mdp: Vec<f64>,
     /// The model with recovery skills at the group's last checkpoint, by run.
@@ -231,14 +249,48 @@ impl GroupRates {
             .collect();
         Self {
             demo: pick("demo"),
+            demo_retry: pick(crate::baselines::DEMO_RETRY),
+            expert: pick("expert"),
             mdp: pick("mdp"),
             final_rates: finals.values().copied().collect(),
             finals,
         }
     }
 
+    /// The lines of the baselines' section: the final model minus each baseline, paired by
+    /// run.
+    fn against_baselines(&self, (task, robot, cond): &Key, rs: &[&Row]) -> String {
+        let mut s = String::new();
+        for (policy, name) in [
+            ("demo", "demo"),
+            (crate::baselines::DEMO_RETRY, "demo + retries"),
+            ("expert", "expert"),
+            ("mdp", "initial MDP"),
+        ] {
+            let diffs: Vec<f64> = rs
+                .iter()
+                .filter(|r| r.policy == policy)
+                .filter_map(|r| {
+                    self.finals
+                        .get(&r.run)
+                        .map(|f| 100.0 * (f - r.success_rate))
+                })
+                .collect();
+            if diffs.is_empty() {
+                continue;
+            }
+            let (m, sd) = mean_sd(&diffs);
+            s.push_str(&format!(
+                "| {task} | {robot} | {cond} | {name} | {} | {m:+.1} | {sd:.1} | {:.1} |\n",
+                diffs.len(),
+                sd / (diffs.len() as f64).sqrt()
+            ));
+        }
+        s
+    }
+
     /// The group's line of the results table, the paper's figures beside ours.
-    fn table_row(&self, (task, robot, cond): &Key, rs: &[&Row]) -> String {
+    fn table_row(&self, (task, robot, cond): &Key, rs: &[&Row], expert: bool) -> String {
         let fmt = |v: &[f64]| {
             if v.is_empty() {
                 "-".to_string()
@@ -249,10 +301,16 @@ impl GroupRates {
         };
         let paper = PAPER.iter().find(|p| p.0 == task);
         let eval = rs.first().map_or(0, |r| r.episodes);
+        let expert = if expert {
+            format!(" {} |", fmt(&self.expert))
+        } else {
+            String::new()
+        };
         format!(
-            "| {task} | {robot} | {cond} | {} | {eval} | {} | {} | {} | {} | {} |\n",
+            "| {task} | {robot} | {cond} | {} | {eval} | {} | {} |{expert} {} | {} | {} | {} |\n",
             self.demo.len(),
             fmt(&self.demo),
+            fmt(&self.demo_retry),
             fmt(&self.mdp),
             fmt(&self.final_rates),
             paper.map_or("-".into(), |p| format!("{:.1}", p.1)),

@@ -370,9 +370,38 @@ fn run_writes_a_summary_and_refuses_another_experiment_in_the_same_folder() {
     assert!(summary.starts_with(
         "task,robot,condition,policy,checkpoint,run,episodes,successes,success_rate,mean_time_s\n"
     ));
-    // demo, mdp and mdp_recovery, and the validations of the two checkpoints.
-    assert_eq!(summary.lines().count(), 1 + 3 + 2, "{summary}");
+    // demo, mdp and mdp_recovery, the validations of the two checkpoints, and the
+    // demonstration with retries (runs/NAME/baselines.csv) on the same evaluation episodes.
+    assert_eq!(summary.lines().count(), 1 + 3 + 2 + 1, "{summary}");
     assert_eq!(summary.matches(",validation,").count(), 2, "{summary}");
+    assert_eq!(summary.matches(",demo_retry,0,0,").count(), 1, "{summary}");
+    let cell = std::fs::read_dir(d.join("out/runs"))
+        .unwrap()
+        .next()
+        .unwrap()
+        .unwrap()
+        .path();
+    let baselines = std::fs::read_to_string(cell.join("baselines.csv")).unwrap();
+    assert!(
+        baselines.starts_with("policy,episode,env_seed,success,duration_s,skills\ndemo_retry,0,")
+    );
+    // A run finished before the baselines existed gets them from the next `run`, unchanged
+    // otherwise.
+    let state = std::fs::read_to_string(cell.join("state.ron")).unwrap();
+    std::fs::remove_file(cell.join("baselines.csv")).unwrap();
+    succeeded(run("1"));
+    assert_eq!(
+        std::fs::read_to_string(cell.join("baselines.csv")).unwrap(),
+        baselines
+    );
+    assert_eq!(
+        std::fs::read_to_string(cell.join("state.ron")).unwrap(),
+        state
+    );
+    assert_eq!(
+        std::fs::read_to_string(d.join("out/summary.csv")).unwrap(),
+        summary
+    );
     let out = run("2");
     failed(out, &["different experiment"]);
     // A bad parameter names the file and the field before anything runs; a configuration
@@ -550,7 +579,7 @@ fn concurrent_shards_then_summarize_match_one_process() {
         "{said}"
     );
     assert!(!cell.join("done").exists());
-    assert_eq!(read(sharded.join("summary.csv")).lines().count(), 1 + 3 * 5);
+    assert_eq!(read(sharded.join("summary.csv")).lines().count(), 1 + 3 * 6);
     // A grid with no finished run, and a folder that is not a results folder.
     for run in std::fs::read_dir(sharded.join("runs")).unwrap() {
         let _ = std::fs::remove_file(run.unwrap().path().join("done"));

@@ -124,26 +124,29 @@ fn summary_rerun_mismatch_resume_and_shards() {
     let lines: Vec<&str> = summary.lines().collect();
     assert_eq!(lines[0], SUMMARY_HEADER);
     timing_is_written_and_checked(&exp, &a);
-    // Per run: demo, mdp at 0, mdp_recovery at 1 and 2 training episodes, and the three
-    // checkpoints' validations.
-    assert_eq!(lines.len(), 1 + 4 * 7, "{summary}");
+    // Per run: demo, mdp at 0, mdp_recovery at 1 and 2 training episodes, the three
+    // checkpoints' validations, and the demonstration with retries.
+    assert_eq!(lines.len(), 1 + 4 * 8, "{summary}");
     assert!(
         lines
             .iter()
             .any(|l| l.starts_with("maze,floating,no_contact_modes,mdp_recovery,2,1,3,"))
     );
-    // Same seeds in both conditions: the demonstration rows are identical.
-    let demo = |cond: &str, run: usize| {
+    // Same seeds in both conditions: the baselines' rows are identical.
+    let row = |policy: &str, cond: &str, run: usize| {
         lines
             .iter()
-            .find(|l| l.starts_with(&format!("maze,floating,{cond},demo,0,{run},")))
+            .find(|l| l.starts_with(&format!("maze,floating,{cond},{policy},0,{run},")))
             .unwrap()
             .split(',')
             .skip(5)
             .collect::<Vec<_>>()
             .join(",")
     };
+    let demo = |cond: &str, run: usize| row("demo", cond, run);
     assert_eq!(demo("contact_modes", 0), demo("no_contact_modes", 0));
+    let retry = |cond: &str, run: usize| row("demo_retry", cond, run);
+    assert_eq!(retry("contact_modes", 1), retry("no_contact_modes", 1));
 
     // Figures from the results: Fig. 5 and Fig. 6 as PNG and SVG, not blank.
     let figs = a.join("figures");

@@ -9,6 +9,7 @@ use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+use crate::baseline::{EpisodeSlot, RetryRule, run_demonstration_with_retries};
 use crate::heuristic::{CandidateReport, propose};
 use crate::{Phase, RecoveryError, SkillLibrary, SuccessorGraph};
 
@@ -57,7 +58,7 @@ impl EpisodeRecord {
         self.end == EpisodeEnd::Goal
     }
 
-    fn new(phase: Phase, episode: usize) -> Self {
+    pub(crate) fn new(phase: Phase, episode: usize) -> Self {
         Self {
             phase,
             episode,
@@ -114,7 +115,7 @@ fn bad_state(z: &AugmentedState, layout: StateLayout) -> Option<String> {
 }
 
 /// Outcome of one skill execution inside an episode.
-enum StepOutcome {
+pub(crate) enum StepOutcome {
     Continue(AugmentedState),
     Ended,
 }
@@ -135,7 +136,7 @@ fn bad_transition(tr: &Transition, layout: StateLayout) -> Option<String> {
 
 /// Executes `skill` from `z`, shows the transition to `hook`, records the experience and
 /// updates the record; ends the record on a terminal transition or an environment error.
-fn execute<E: SkillEnvironment, H: EpisodeHook<E> + ?Sized>(
+pub(crate) fn execute<E: SkillEnvironment, H: EpisodeHook<E> + ?Sized>(
     env: &mut E,
     layout: StateLayout,
     z: AugmentedState,
@@ -187,7 +188,7 @@ fn execute<E: SkillEnvironment, H: EpisodeHook<E> + ?Sized>(
 
 /// Resets the environment and shows the initial state to `hook`; `None` (with the record
 /// ended) when the reset failed or its state is unusable.
-fn reset<E: SkillEnvironment, H: EpisodeHook<E> + ?Sized>(
+pub(crate) fn reset<E: SkillEnvironment, H: EpisodeHook<E> + ?Sized>(
     env: &mut E,
     layout: StateLayout,
     seed: u64,
@@ -228,19 +229,12 @@ where
     E: SkillEnvironment,
     H: EpisodeHook<E> + ?Sized,
 {
-    let layout = env.layout();
-    let mut record = EpisodeRecord::new(phase, episode);
-    let Some(mut z) = reset(env, layout, env_seed, &mut record, hook)? else {
-        return Ok(record);
+    let slot = EpisodeSlot {
+        phase,
+        episode,
+        env_seed,
     };
-    for skill in demonstration {
-        match execute(env, layout, z, skill, &mut record, experiences, hook)? {
-            StepOutcome::Continue(next) => z = next,
-            StepOutcome::Ended => return Ok(record),
-        }
-    }
-    record.end = EpisodeEnd::SequenceEnd;
-    Ok(record)
+    run_demonstration_with_retries(env, demonstration, RetryRule::NONE, slot, experiences, hook)
 }
 
 /// Skill generation inside a training episode.

@@ -1,6 +1,7 @@
 #![doc = include_str!("../README.md")]
 #![warn(missing_docs)]
 
+mod baseline;
 mod config;
 mod episode;
 mod error;
@@ -12,6 +13,7 @@ mod seed;
 pub mod toy;
 mod trainer;
 
+pub use baseline::{EpisodeSlot, RetryRule, run_demonstration_with_retries};
 pub use config::{
     MAX_COUNT, MOVED_FROM_FUNNEL, RETIRED_TRAINER_FIELDS, TrainerConfig, TrainerParams,
     funnel_without_moved, moved_message,

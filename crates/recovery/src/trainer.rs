@@ -14,8 +14,8 @@ use crate::formats::{RUN_FORMAT_VERSION, StoredParams, upgrade_params};
 use crate::heuristic::CandidateReport;
 use crate::seed::episode_streams;
 use crate::{
-    EpisodeHook, EpisodeRecord, Phase, RecoveryError, SkillLibrary, SkillOrigin, SuccessorGraph,
-    TrainerConfig, run_demonstration,
+    EpisodeHook, EpisodeRecord, EpisodeSlot, Phase, RecoveryError, RetryRule, SkillLibrary,
+    SkillOrigin, SuccessorGraph, TrainerConfig, run_demonstration, run_demonstration_with_retries,
 };
 
 /// The next unit of work of a run, in the order they happen.
@@ -450,12 +450,10 @@ impl Trainer {
                 let evaluation = self.evaluate(
                     factory,
                     Phase::DemoBaseline,
-                    None,
+                    Frozen::Demonstration(RetryRule::NONE),
                     self.config.evaluation_episodes,
+                    observer,
                 )?;
-                for record in &evaluation.episodes {
-                    observer.observe(&Event::EpisodeFinished { record });
-                }
                 observer.observe(&Event::DemonstrationEvaluated {
                     evaluation: &evaluation,
                 });
@@ -488,7 +486,7 @@ impl Trainer {
             None
         } else {
             let phase = Phase::Validation { checkpoint };
-            Some(self.evaluate(factory, phase, Some(fitted), count)?)
+            Some(self.evaluate(factory, phase, Frozen::Model(fitted), count, observer)?)
         };
         let kept = validation.as_ref().and_then(|v| self.keeps(v));
         let (deployed, model) = match (kept, &self.deployed) {
@@ -497,13 +495,9 @@ impl Trainer {
             (None, _) => (checkpoint, fitted),
         };
         let phase = Phase::Evaluation { checkpoint };
-        let evaluation =
-            self.evaluate(factory, phase, Some(model), self.config.evaluation_episodes)?;
+        let count = self.config.evaluation_episodes;
+        let evaluation = self.evaluate(factory, phase, Frozen::Model(model), count, observer)?;
         let newly_deployed = (validation.is_some() && kept.is_none()).then(|| fitted.clone());
-        let records = validation.iter().chain([&evaluation]);
-        for record in records.flat_map(|e| &e.episodes) {
-            observer.observe(&Event::EpisodeFinished { record });
-        }
         let c = Checkpoint {
             index: checkpoint,
             training_episodes: self.config.checkpoint_episodes(checkpoint),
@@ -671,17 +665,41 @@ impl Trainer {
         self.graph = Some(graph);
     }
 
-    fn evaluate<E, F>(
+    /// The frozen evaluation of `policy` on episodes `0..count` of `phase`, each shown to
+    /// `observer` as [`Event::EpisodeFinished`]: as it ends when the rayon pool has one
+    /// thread (the episodes then run one after another here, as the Python package runs
+    /// them), else in episode order once all have run in parallel.
+    fn evaluate<E, F, O>(
         &self,
         factory: &F,
         phase: Phase,
-        model: Option<&FunnelModel>,
+        policy: Frozen<'_>,
         count: usize,
+        observer: &mut O,
     ) -> Result<Evaluation, RecoveryError>
     where
         E: SkillEnvironment,
         F: Fn() -> Result<E, E::Error> + Sync,
+        O: Observer + ?Sized,
     {
+        let run = EvaluationRun {
+            policy,
+            seed: self.config.seed,
+            config: &self.config,
+            phase,
+        };
+        if rayon::current_num_threads() == 1 {
+            let mut env = factory().map_err(factory_error)?;
+            let (mut library, mut scratch) = (self.library.clone(), QueryScratch::default());
+            let mut episodes = Vec::with_capacity(count);
+            for e in 0..count {
+                let record =
+                    evaluation_episode(&mut env, &run, &mut library, e, &mut scratch, &mut ())?;
+                observer.observe(&Event::EpisodeFinished { record: &record });
+                episodes.push(record);
+            }
+            return Ok(Evaluation { episodes });
+        }
         let episodes = (0..count)
             .into_par_iter()
             .map_init(
@@ -693,17 +711,35 @@ impl Trainer {
                 },
                 |(env, library, scratch), e| {
                     let env = env.as_mut().map_err(|err| factory_error(Arc::clone(err)))?;
-                    let run = EvaluationRun {
-                        model,
-                        seed: self.config.seed,
-                        config: &self.config,
-                        phase,
-                    };
                     evaluation_episode(env, &run, library, e, scratch, &mut ())
                 },
             )
             .collect::<Result<Vec<_>, _>>()?;
+        for record in &episodes {
+            observer.observe(&Event::EpisodeFinished { record });
+        }
         Ok(Evaluation { episodes })
+    }
+
+    /// The demonstration with `rule`'s retries ([`RetryRule`]) on this run's evaluation
+    /// episodes: the same environment seeds as the demonstration baseline and every
+    /// checkpoint's evaluation, in parallel as they run. Nothing in the trainer changes.
+    ///
+    /// # Errors
+    /// An invalid rule ([`RecoveryError::InvalidParam`]) or a factory that cannot build a
+    /// worker's environment ([`RecoveryError::Factory`]).
+    pub fn evaluate_retry_baseline<E, F>(
+        &self,
+        factory: &F,
+        rule: RetryRule,
+    ) -> Result<Evaluation, RecoveryError>
+    where
+        E: SkillEnvironment,
+        F: Fn() -> Result<E, E::Error> + Sync,
+    {
+        let rule = Frozen::Demonstration(rule.check()?);
+        let count = self.config.evaluation_episodes;
+        self.evaluate(factory, Phase::DemoBaseline, rule, count, &mut NoObserver)
     }
 
     /// Runs evaluation episode `episode` of checkpoint `checkpoint` again, exactly as the
@@ -729,7 +765,7 @@ impl Trainer {
         H: EpisodeHook<E> + ?Sized,
     {
         let run = EvaluationRun {
-            model: Some(model),
+            policy: Frozen::Model(model),
             seed: self.config.seed,
             config: &self.config,
             phase: Phase::Evaluation { checkpoint },
@@ -881,10 +917,18 @@ fn check_deployed(
     Ok(())
 }
 
-/// What a frozen evaluation runs: the demonstration (no model) or `config`'s evaluation
-/// policy on `model`, with the random streams of run `seed` in `phase`.
+/// The policy of a frozen evaluation.
+#[derive(Clone, Copy)]
+enum Frozen<'a> {
+    /// The demonstrated sequence with a retry rule ([`RetryRule::NONE`]: open loop).
+    Demonstration(RetryRule),
+    /// The deployed policy ([`funnel_core::GreedyPolicy`]) on a model.
+    Model(&'a FunnelModel),
+}
+
+/// What a frozen evaluation runs: `policy`, with the random streams of run `seed` in `phase`.
 struct EvaluationRun<'a> {
-    model: Option<&'a FunnelModel>,
+    policy: Frozen<'a>,
     seed: u64,
     config: &'a TrainerConfig,
     phase: Phase,
@@ -906,16 +950,17 @@ where
     let mut experiences = Vec::new();
     let (env_seed, mut rng) = episode_streams(run.seed, run.phase, episode);
     let phase = run.phase;
-    let Some(model) = run.model else {
-        return run_demonstration(
-            env,
-            library.demonstration(),
-            phase,
-            episode,
-            env_seed,
-            &mut experiences,
-            hook,
-        );
+    let model = match run.policy {
+        Frozen::Demonstration(rule) => {
+            let slot = EpisodeSlot {
+                phase,
+                episode,
+                env_seed,
+            };
+            let demo = library.demonstration();
+            return run_demonstration_with_retries(env, demo, rule, slot, &mut experiences, hook);
+        }
+        Frozen::Model(model) => model,
     };
     let ep = PolicyEpisode {
         model,

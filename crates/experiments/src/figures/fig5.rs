@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use super::{BLUE, DrawError, FigureError, GREEN, RED, Series, panel};
+use super::{BLUE, DrawError, FigureError, GREEN, GREY, ORANGE, RED, Series, panel};
 use crate::report::{Row, mean_sd, parse_summary};
 
 /// The rows of `summary.csv` by `TASK_ROBOT`.
@@ -41,29 +41,45 @@ fn fig5_series(rows: &[&Row]) -> (Vec<Series>, f64) {
         let (m, sd) = mean_sd(v);
         (c as f64, m, sd)
     }));
-    (
-        vec![
-            Series {
-                label: "demonstration",
-                color: RED,
-                points: flat(demo.get(&0)),
+    let mut series = vec![Series {
+        label: "demonstration",
+        color: RED,
+        points: flat(demo.get(&0)),
+        markers: false,
+    }];
+    // The baselines, where the summary has them.
+    for (policy, label, color) in [
+        (
+            crate::baselines::DEMO_RETRY,
+            "demonstration + retries",
+            ORANGE,
+        ),
+        ("expert", "scripted expert", GREY),
+    ] {
+        if let Some(v) = at(policy).get(&0) {
+            series.push(Series {
+                label,
+                color,
+                points: flat(Some(v)),
                 markers: false,
-            },
-            Series {
-                label: "initial MDP",
-                color: GREEN,
-                points: flat(mdp.get(&0)),
-                markers: false,
-            },
-            Series {
-                label: "MDP + recovery skills",
-                color: BLUE,
-                points: recovery,
-                markers: true,
-            },
-        ],
-        x_max,
-    )
+            });
+        }
+    }
+    series.extend([
+        Series {
+            label: "initial MDP",
+            color: GREEN,
+            points: flat(mdp.get(&0)),
+            markers: false,
+        },
+        Series {
+            label: "MDP + recovery skills",
+            color: BLUE,
+            points: recovery,
+            markers: true,
+        },
+    ]);
+    (series, x_max)
 }
 
 fn draw_fig5<DB: DrawingBackend>(
@@ -95,7 +111,8 @@ where
 }
 
 /// Fig. 5: one PNG and one SVG per (task, robot), two panels (with / without contact modes):
-/// the demonstration, the initial model and the model with recovery skills at every
+/// the demonstration, the baselines in the summary (the demonstration with retries, the
+/// scripted expert), the initial model and the model with recovery skills at every
 /// checkpoint; mean over runs with a ±1 sd band.
 pub fn fig5(dir: &Path, out: &Path) -> Result<Vec<PathBuf>, FigureError> {
     let path = dir.join(crate::layout::SUMMARY);
