@@ -278,3 +278,19 @@ def test_environment_seed_is_the_seed_the_trainer_resets_with():
     assert len(set(evaluation) | set(validation)) == len(evaluation) + len(validation)
     with pytest.raises(ValueError, match='phase = "demo"'):
         funnels.environment_seed(1, "demo", 0)
+
+
+def test_progress_gets_every_episode_as_it_ends_also_inside_evaluations():
+    env = SeedLog()
+    t = funnels.Trainer(tiny_trainer_params(), DEMONSTRATION)
+    resets_when_reported = []
+
+    def progress(event):
+        if event["event"] == "episode_finished":
+            resets_when_reported.append((event["data"]["phase"], len(env.seeds)))
+
+    t.run(env, progress=progress)
+    # Each episode is reported right after its own reset, before the next one starts.
+    assert [n for _, n in resets_when_reported] == list(range(1, len(env.seeds) + 1))
+    phases = {str(p) for p, _ in resets_when_reported}
+    assert any("Evaluation" in p for p in phases) and any("Validation" in p for p in phases)

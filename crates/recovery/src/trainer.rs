@@ -134,9 +134,10 @@ pub enum Event<'a> {
         /// The step.
         step: Step,
     },
-    /// An episode finished. Exploration and training episodes are reported as they end;
-    /// evaluation episodes run in parallel and are reported in episode order once their
-    /// checkpoint (or the demonstration baseline) is complete, just before
+    /// An episode finished. Exploration and training episodes are reported as they end, and
+    /// so are validation and evaluation episodes on a rayon pool of one thread (the Python
+    /// package's); on a larger pool they run in parallel and are reported in episode order
+    /// once their validation or evaluation is complete. All come before their
     /// [`Event::CheckpointEvaluated`] / [`Event::DemonstrationEvaluated`].
     EpisodeFinished {
         /// Its record.

@@ -324,7 +324,8 @@ class Trainer:
         """Runs the next unit of work (see `next_step`) and returns what it was.
 
         `progress`, if given, receives every event as `{"event": kind, "data": ...}` with
-        kind one of `step_started`, `episode_finished`, `skill_generated`, `model_updated`,
+        kind one of `step_started`, `episode_finished` (as each episode ends, also inside
+        evaluations and validations), `skill_generated`, `model_updated`,
         `checkpoint_evaluated`, `demonstration_evaluated`. An exception raised by `env` (other
         than `SkillFailure`) or by `progress` propagates with its traceback and leaves the
         trainer exactly as it was before the call."""
