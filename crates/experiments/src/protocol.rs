@@ -834,9 +834,27 @@ pub fn episodes_csv(t: &Trainer) -> String {
     s
 }
 
-/// The header of `summary.csv`.
-pub const SUMMARY_HEADER: &str =
+/// The header of `summary.csv`: the evaluation, then what the robot executed to get there
+/// ([`recovery::RobotCost`]: exploration, training and validation episodes, probes, robot
+/// hours; zero for the baselines, which learn nothing).
+pub const SUMMARY_HEADER: &str = "task,robot,condition,policy,checkpoint,run,episodes,successes,success_rate,mean_time_s,exploration,training,validation,probes,robot_time_h";
+
+/// The header of the summaries written before the robot's executions were counted (read,
+/// without them).
+pub const SUMMARY_HEADER_V0: &str =
     "task,robot,condition,policy,checkpoint,run,episodes,successes,success_rate,mean_time_s";
+
+/// The robot-cost fields of a summary row.
+fn cost_fields(c: &recovery::RobotCost) -> String {
+    format!(
+        "{},{},{},{},{:.3}",
+        c.exploration,
+        c.training,
+        c.validation,
+        c.probes,
+        c.robot_time_s / 3600.0
+    )
+}
 
 /// Rebuilds `DIR/summary.csv` from every finished run in `DIR/runs` (all shards): the
 /// demonstration (`demo`, checkpoint 0), the initial model (`mdp`, checkpoint 0) and the model
@@ -874,9 +892,10 @@ pub fn write_summary(exp: &Experiment, dir: &Path) -> Result<usize, ProtocolErro
             .iter()
             .map(|(_, v)| format!(",{v}"))
             .collect();
-        let mut push = |policy: &str, checkpoint: usize, e: &recovery::Evaluation| {
+        let none = cost_fields(&recovery::RobotCost::default());
+        let mut push = |policy: &str, checkpoint: usize, e: &recovery::Evaluation, cost: &str| {
             rows.push(format!(
-                "{prefix},{policy},{checkpoint},{},{},{},{:.4},{:.3}{values}",
+                "{prefix},{policy},{checkpoint},{},{},{},{:.4},{:.3},{cost}{values}",
                 cell.run,
                 e.episodes.len(),
                 e.successes(),
@@ -885,13 +904,16 @@ pub fn write_summary(exp: &Experiment, dir: &Path) -> Result<usize, ProtocolErro
             ));
         };
         if let Some(e) = t.demonstration_baseline() {
-            push("demo", 0, e);
+            push("demo", 0, e, &none);
         }
         for c in t.checkpoints() {
             let policy = if c.index == 0 { "mdp" } else { "mdp_recovery" };
-            push(policy, c.training_episodes, &c.evaluation);
+            let cost = t
+                .robot_cost(c.index)
+                .map_or(none.clone(), |c| cost_fields(&c));
+            push(policy, c.training_episodes, &c.evaluation, &cost);
             if let Some(v) = &c.validation {
-                push("validation", c.training_episodes, v);
+                push("validation", c.training_episodes, v, &cost);
             }
         }
         for (policy, episodes) in crate::baselines::read_baselines(&cdir)? {
@@ -899,7 +921,7 @@ pub fn write_summary(exp: &Experiment, dir: &Path) -> Result<usize, ProtocolErro
             let successes = episodes.values().filter(|e| e.0).count();
             let time: f64 = episodes.values().map(|e| e.1).sum::<f64>() / n.max(1) as f64;
             rows.push(format!(
-                "{prefix},{policy},0,{},{n},{successes},{:.4},{time:.3}{values}",
+                "{prefix},{policy},0,{},{n},{successes},{:.4},{time:.3},{none}{values}",
                 cell.run,
                 successes as f64 / n.max(1) as f64,
             ));

@@ -31,6 +31,27 @@ pub struct Row {
     /// The swept parameters' values, in the order of the header's extra columns (empty for a
     /// plain run).
     pub setting: Vec<String>,
+    /// What the robot executed to get there; `None` in a summary written before it was
+    /// counted.
+    pub cost: Option<RowCost>,
+}
+
+/// The robot-cost columns of a row ([`recovery::RobotCost`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RowCost {
+    /// Exploration, training and validation episodes.
+    pub episodes: [usize; 3],
+    /// Probes.
+    pub probes: usize,
+    /// Robot time, hours.
+    pub robot_time_h: f64,
+}
+
+impl RowCost {
+    /// Episodes in all.
+    pub fn total(&self) -> usize {
+        self.episodes.iter().sum()
+    }
 }
 
 /// Parses `summary.csv` text (the header of [`crate::protocol::SUMMARY_HEADER`], plus a
@@ -41,20 +62,19 @@ pub fn parse_summary(text: &str) -> Result<Vec<Row>, String> {
 
 /// [`parse_summary`], also returning the names of the swept parameters' columns.
 pub fn parse_summary_with_params(text: &str) -> Result<(Vec<Row>, Vec<String>), String> {
+    use crate::protocol::{SUMMARY_HEADER, SUMMARY_HEADER_V0};
     let mut lines = text.lines();
-    let params: Vec<String> = match lines.next() {
-        Some(h) if h.starts_with(crate::protocol::SUMMARY_HEADER) => h
-            [crate::protocol::SUMMARY_HEADER.len()..]
-            .split(',')
-            .skip(1)
-            .map(String::from)
-            .collect(),
+    let (params, fixed): (Vec<String>, usize) = match lines.next() {
+        Some(h) if h.starts_with(SUMMARY_HEADER) => (extra_columns(&h[SUMMARY_HEADER.len()..]), 15),
+        Some(h) if h.starts_with(SUMMARY_HEADER_V0) => {
+            (extra_columns(&h[SUMMARY_HEADER_V0.len()..]), 10)
+        }
         other => return Err(format!("summary.csv: unexpected header {other:?}")),
     };
     if params.iter().any(String::is_empty) {
         return Err("summary.csv: an empty parameter column in the header".into());
     }
-    let n = 10 + params.len();
+    let n = fixed + params.len();
     let rows = lines
         .enumerate()
         .filter(|(_, l)| !l.trim().is_empty())
@@ -73,11 +93,38 @@ pub fn parse_summary_with_params(text: &str) -> Result<(Vec<Row>, Vec<String>), 
                 run: f[5].parse().map_err(|_| bad("run"))?,
                 episodes: f[6].parse().map_err(|_| bad("episodes"))?,
                 success_rate: f[8].parse().map_err(|_| bad("success_rate"))?,
-                setting: f[10..].iter().map(|v| v.to_string()).collect(),
+                setting: f[fixed..].iter().map(|v| v.to_string()).collect(),
+                cost: (fixed == 15)
+                    .then(|| parse_cost(&f[10..15], &bad))
+                    .transpose()?,
             })
         })
         .collect::<Result<Vec<_>, _>>()?;
     Ok((rows, params))
+}
+
+/// The sweep's parameter columns after the fixed header (`,a,b` gives `a`, `b`).
+fn extra_columns(rest: &str) -> Vec<String> {
+    rest.split(',').skip(1).map(String::from).collect()
+}
+
+/// The robot-cost columns of a row.
+fn parse_cost(f: &[&str], bad: &dyn Fn(&str) -> String) -> Result<RowCost, String> {
+    let count = |i: usize, name: &str| f[i].parse::<usize>().map_err(|_| bad(name));
+    let robot_time_h = f[4]
+        .parse::<f64>()
+        .ok()
+        .filter(|h| h.is_finite() && *h >= 0.0)
+        .ok_or_else(|| bad("robot_time_h"))?;
+    Ok(RowCost {
+        episodes: [
+            count(0, "exploration")?,
+            count(1, "training")?,
+            count(2, "validation")?,
+        ],
+        probes: count(3, "probes")?,
+        robot_time_h,
+    })
 }
 
 /// Mean and sample standard deviation (0 for fewer than two values).
@@ -168,6 +215,7 @@ pub fn report(rows: &[Row], time: Option<CommandTime>) -> String {
         s.push_str(&against);
     }
     s.push_str(&paired_section(&finals));
+    s.push_str(&executions_section(rows));
     let count = |validation: bool| -> usize {
         rows.iter()
             .filter(|r| (r.policy == "validation") == validation)
@@ -322,6 +370,64 @@ impl GroupRates {
         )
     }
 }
+
+/// The section on what the robot executed while it learned: per group, the mean over runs of
+/// the final checkpoint's robot cost, and the first checkpoint whose mean success reached
+/// 95 % with the executions it had cost. Empty for summaries without the cost columns.
+fn executions_section(rows: &[Row]) -> String {
+    let mut body = String::new();
+    for ((task, robot, cond), rs) in &group_rows(rows) {
+        let learned: Vec<&&Row> = rs
+            .iter()
+            .filter(|r| matches!(r.policy.as_str(), "mdp" | "mdp_recovery") && r.cost.is_some())
+            .collect();
+        let mut by_checkpoint: BTreeMap<usize, Vec<(f64, RowCost)>> = BTreeMap::new();
+        for r in &learned {
+            by_checkpoint
+                .entry(r.checkpoint)
+                .or_default()
+                .push((r.success_rate, r.cost.unwrap_or(ZERO_COST)));
+        }
+        let Some((_, last)) = by_checkpoint.last_key_value() else {
+            continue;
+        };
+        let mean = |v: &[(f64, RowCost)], f: &dyn Fn(&(f64, RowCost)) -> f64| {
+            v.iter().map(f).sum::<f64>() / v.len() as f64
+        };
+        let reached = by_checkpoint
+            .iter()
+            .find(|(_, v)| mean(v, &|x| x.0) >= 0.95)
+            .map_or("-".to_string(), |(c, v)| {
+                format!("{c} ({:.0})", mean(v, &|x| x.1.total() as f64))
+            });
+        let part = |i: usize| mean(last, &|x| x.1.episodes[i] as f64);
+        body.push_str(&format!(
+            "| {task} | {robot} | {cond} | {} | {:.0} | {:.0} | {:.0} | {:.0} | {:.0} | {:.2} | {:.1} | {reached} |\n",
+            last.len(),
+            part(0),
+            part(1),
+            part(2),
+            mean(last, &|x| x.1.total() as f64),
+            mean(last, &|x| x.1.probes as f64),
+            mean(last, &|x| x.1.robot_time_h),
+            100.0 * mean(last, &|x| x.0),
+        ));
+    }
+    if body.is_empty() {
+        return body;
+    }
+    format!("{EXECUTIONS_SECTION}{body}")
+}
+
+/// A cost of nothing, for rows without one.
+const ZERO_COST: RowCost = RowCost {
+    episodes: [0; 3],
+    probes: 0,
+    robot_time_h: 0.0,
+};
+
+/// The heading of the section on the robot's executions.
+const EXECUTIONS_SECTION: &str = "\n## What the robot executed while it learned\n\nMeans over runs at the final checkpoint: the episodes the robot ran to learn and deploy the model (exploration, training, validation; the evaluation episodes are the protocol's measurement and are not counted), the probes of the contact constraints in them, and their simulated robot time (skills and probes, resets not). Last column: the first checkpoint (training episodes) whose mean success reached 95 %, with the episodes it had cost.\n\n| task | robot | condition | runs | exploration | training | validation | episodes | probes | robot time (h) | final success (%) | 95 % reached at (episodes) |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n";
 
 /// The section on the paired effect of contact modes: per (task, robot) with both
 /// conditions, the final success rates' differences over the runs in both.

@@ -363,6 +363,7 @@ fn figures(dir: &Path) -> Result<Vec<PathBuf>, BoxError> {
     }
     let mut written = crate::figures::fig5(dir, &out)?;
     written.extend(crate::figures::fig6(dir, &out)?);
+    written.extend(crate::figures::fig_executions(dir, &out)?);
     written.extend(crate::figures::fig3_results(dir, &out)?);
     Ok(written)
 }

@@ -4,7 +4,8 @@
 use std::path::{Path, PathBuf};
 
 use experiments::protocol::{
-    Cell, Condition, Experiment, ProtocolError, SUMMARY_HEADER, run_cell, write_summary,
+    Cell, Condition, Experiment, ProtocolError, SUMMARY_HEADER, SUMMARY_HEADER_V0, run_cell,
+    write_summary,
 };
 use experiments::task::{RobotKind, Task};
 use recovery::{NoObserver, Step, Trainer, TrainerParams};
@@ -148,12 +149,44 @@ fn summary_rerun_mismatch_resume_and_shards() {
     let retry = |cond: &str, run: usize| row("demo_retry", cond, run);
     assert_eq!(retry("contact_modes", 1), retry("no_contact_modes", 1));
 
+    // The robot's executions: 3 exploration, then per checkpoint the training episodes so
+    // far and 2 validation episodes per validated checkpoint; nothing for the baselines.
+    let rows = experiments::report::parse_summary(&summary).unwrap();
+    for r in &rows {
+        let c = r.cost.expect("the cost columns");
+        match r.policy.as_str() {
+            "demo" | "demo_retry" => assert_eq!(c.total(), 0, "{r:?}"),
+            _ => {
+                assert_eq!(c.episodes[0], 3, "{r:?}");
+                assert_eq!(c.episodes[1], r.checkpoint, "{r:?}");
+                assert!(c.probes > 0 && c.robot_time_h > 0.0, "{r:?}");
+            }
+        }
+    }
+    let at = |policy: &str, checkpoint: usize| {
+        rows.iter()
+            .find(|r| r.policy == policy && r.checkpoint == checkpoint && r.run == 0)
+            .and_then(|r| r.cost)
+            .unwrap()
+    };
+    // Validations add up checkpoint by checkpoint, and a validation row carries the cost of
+    // its checkpoint.
+    assert!(at("mdp_recovery", 2).episodes[2] >= at("mdp_recovery", 1).episodes[2]);
+    assert_eq!(at("validation", 2), at("mdp_recovery", 2));
+    assert!(at("mdp_recovery", 2).probes > at("mdp", 0).probes);
+
     // Figures from the results: Fig. 5 and Fig. 6 as PNG and SVG, not blank.
     let figs = a.join("figures");
     std::fs::create_dir_all(&figs).unwrap();
     let mut files = experiments::figures::fig5(&a, &figs).unwrap();
     files.extend(experiments::figures::fig6(&a, &figs).unwrap());
-    assert_eq!(files.len(), 4, "{files:?}");
+    files.extend(experiments::figures::fig_executions(&a, &figs).unwrap());
+    assert_eq!(files.len(), 6, "{files:?}");
+    assert!(
+        files
+            .iter()
+            .any(|f| f.ends_with("fig_executions_floating.png"))
+    );
     for f in &files {
         let len = std::fs::metadata(f).unwrap().len();
         assert!(len > 5_000, "{}: {len} bytes", f.display());
@@ -215,8 +248,9 @@ fn summary_rerun_mismatch_resume_and_shards() {
 #[test]
 fn report_reads_the_summary_and_pairs_conditions() {
     use experiments::report::{parse_summary, report};
+    // A summary written before the robot's executions were counted still reads.
     let text = format!(
-        "{SUMMARY_HEADER}\n\
+        "{SUMMARY_HEADER_V0}\n\
          maze,floating,contact_modes,demo,0,0,10,7,0.7000,20.0\n\
          maze,floating,contact_modes,mdp,0,0,10,8,0.8000,20.0\n\
          maze,floating,contact_modes,mdp_recovery,40,0,10,10,1.0000,20.0\n\
@@ -241,6 +275,20 @@ fn report_reads_the_summary_and_pairs_conditions() {
         r.contains("| maze | floating | 2 | +10.0 | 14.1 | 10.0 |"),
         "{r}"
     );
+    assert!(!r.contains("What the robot executed"), "{r}");
+    let text = format!(
+        "{SUMMARY_HEADER}\n\
+         maze,floating,contact_modes,mdp,0,0,10,8,0.8000,20.0,50,0,10,200,0.500\n\
+         maze,floating,contact_modes,mdp_recovery,20,0,10,10,1.0000,20.0,50,20,30,300,0.700\n\
+         maze,floating,contact_modes,mdp_recovery,40,0,10,9,0.9000,20.0,50,40,50,400,0.900\n"
+    );
+    let r = report(&parse_summary(&text).unwrap(), None);
+    assert!(
+        r.contains("| maze | floating | contact_modes | 1 | 50 | 40 | 50 | 140 | 400 | 0.90 | 90.0 | 20 (100) |"),
+        "{r}"
+    );
+    let bad = text.replace("0.700", "-1");
+    assert!(parse_summary(&bad).unwrap_err().contains("robot_time_h"));
     assert!(parse_summary("task,run\n").is_err());
     assert!(
         parse_summary(&format!("{SUMMARY_HEADER}\nmaze,floating\n"))

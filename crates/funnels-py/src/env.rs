@@ -160,15 +160,10 @@ fn event_dict<'py>(py: Python<'py>, event: &Event<'_>) -> PyResult<Option<Bound<
             .unbind(),
         ),
         Event::ModelUpdated { report, .. } => ("model_updated", to_py(py, report)?),
-        Event::CheckpointEvaluated { checkpoint } => {
-            // The same dict as `Trainer.checkpoints` gives for it.
-            let d = to_py(py, *checkpoint)?.into_bound(py);
-            d.set_item("success_rate", checkpoint.evaluation.success_rate())?;
-            let validation = checkpoint.validation.as_ref().map(|v| v.success_rate());
-            d.set_item("validation_success_rate", validation)?;
-            d.set_item("deployed", checkpoint.deployed_checkpoint())?;
-            ("checkpoint_evaluated", d.unbind())
-        }
+        Event::CheckpointEvaluated { checkpoint, cost } => (
+            "checkpoint_evaluated",
+            crate::trainer::checkpoint_dict(py, checkpoint, cost)?.unbind(),
+        ),
         Event::DemonstrationEvaluated { evaluation } => {
             // The same dict as `Trainer.demonstration_baseline`.
             let d = to_py(py, *evaluation)?.into_bound(py);

@@ -231,18 +231,15 @@ impl PyTrainer {
     /// The checkpoints so far: dicts with `index`, `training_episodes`, `skills`,
     /// `regions`, `success_rate` and the `evaluation`'s episodes (of the model the checkpoint
     /// deployed), `validation` (the fitted model's validation episodes, or `None`),
-    /// `validation_success_rate` (or `None`) and `deployed` (the checkpoint whose model it
-    /// deployed).
+    /// `validation_success_rate` (or `None`), `deployed` (the checkpoint whose model it
+    /// deployed) and `robot_cost` (what the robot executed up to it: `exploration`,
+    /// `training` and `validation` episodes, `probes`, `robot_time_s`).
     #[getter]
     fn checkpoints<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyList>> {
         let out = PyList::empty(py);
         for c in self.0.checkpoints() {
-            let d = to_py(py, c)?.into_bound(py);
-            d.set_item("success_rate", c.evaluation.success_rate())?;
-            let validation = c.validation.as_ref().map(|v| v.success_rate());
-            d.set_item("validation_success_rate", validation)?;
-            d.set_item("deployed", c.deployed_checkpoint())?;
-            out.append(d)?;
+            let cost = self.0.robot_cost(c.index).unwrap_or_default();
+            out.append(checkpoint_dict(py, c, &cost)?)?;
         }
         Ok(out)
     }
@@ -323,4 +320,19 @@ pub fn environment_seed(run: u64, phase: &str, episode: usize) -> PyResult<u64> 
         }
     };
     Ok(recovery::environment_seed(run, phase, episode))
+}
+
+/// A checkpoint as `Trainer.checkpoints` and the `checkpoint_evaluated` event give it.
+pub(crate) fn checkpoint_dict<'py>(
+    py: Python<'py>,
+    c: &recovery::Checkpoint,
+    cost: &recovery::RobotCost,
+) -> PyResult<Bound<'py, PyAny>> {
+    let d = to_py(py, c)?.into_bound(py);
+    d.set_item("success_rate", c.evaluation.success_rate())?;
+    let validation = c.validation.as_ref().map(|v| v.success_rate());
+    d.set_item("validation_success_rate", validation)?;
+    d.set_item("deployed", c.deployed_checkpoint())?;
+    d.set_item("robot_cost", to_py(py, cost)?)?;
+    Ok(d)
 }

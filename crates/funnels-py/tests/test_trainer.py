@@ -57,6 +57,16 @@ def test_checkpoints_report_their_validation_and_the_model_they_deployed(finishe
             before = cs[k - 1]["deployed"]
             keeps = cs[before]["validation_success_rate"] > c["validation_success_rate"]
             assert c["deployed"] == (before if keeps else k)
+    # What the robot executed up to each checkpoint: 12 exploration episodes, the training
+    # episodes so far and 4 validation episodes per checkpoint, evaluations not counted.
+    for k, c in enumerate(cs):
+        cost = c["robot_cost"]
+        assert (cost["exploration"], cost["training"], cost["validation"]) == (
+            12, c["training_episodes"], 4 * (k + 1))
+        runs = t.exploration + t.training[:c["training_episodes"]] + [
+            e for d in cs[:k + 1] for e in d["validation"]["episodes"]]
+        assert cost["robot_time_s"] == pytest.approx(sum(e["duration"] for e in runs))
+        assert 0 < cost["probes"] <= sum(len(e["skills"]) for e in runs)
     last = cs[-1]["deployed"]
     assert (t.deployed_model.to_ron() == t.model.to_ron()) == (last == len(cs) - 1)
     off = funnels.Trainer(tiny_trainer_params(validation_episodes=0), DEMONSTRATION)

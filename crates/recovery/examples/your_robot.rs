@@ -201,7 +201,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             Event::SkillGenerated { skill, origin, .. } => {
                 println!("  new skill {}: {origin:?}", skill.id)
             }
-            Event::CheckpointEvaluated { checkpoint } => println!(
+            Event::CheckpointEvaluated { checkpoint, .. } => println!(
                 "checkpoint {} after {} training episodes: success {:.2}",
                 checkpoint.index,
                 checkpoint.training_episodes,

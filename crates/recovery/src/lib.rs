@@ -3,6 +3,7 @@
 
 mod baseline;
 mod config;
+mod cost;
 mod episode;
 mod error;
 pub mod formats;
@@ -18,6 +19,7 @@ pub use config::{
     MAX_COUNT, MOVED_FROM_FUNNEL, RETIRED_TRAINER_FIELDS, TrainerConfig, TrainerParams,
     funnel_without_moved, moved_message,
 };
+pub use cost::RobotCost;
 pub use episode::{EpisodeEnd, EpisodeHook, EpisodeRecord, HookError, run_demonstration};
 pub use error::RecoveryError;
 pub use formats::RUN_FORMAT_VERSION;

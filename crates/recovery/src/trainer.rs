@@ -14,8 +14,9 @@ use crate::formats::{RUN_FORMAT_VERSION, StoredParams, upgrade_params};
 use crate::heuristic::CandidateReport;
 use crate::seed::episode_streams;
 use crate::{
-    EpisodeHook, EpisodeRecord, EpisodeSlot, Phase, RecoveryError, RetryRule, SkillLibrary,
-    SkillOrigin, SuccessorGraph, TrainerConfig, run_demonstration, run_demonstration_with_retries,
+    EpisodeHook, EpisodeRecord, EpisodeSlot, Phase, RecoveryError, RetryRule, RobotCost,
+    SkillLibrary, SkillOrigin, SuccessorGraph, TrainerConfig, run_demonstration,
+    run_demonstration_with_retries,
 };
 
 /// The next unit of work of a run, in the order they happen.
@@ -170,6 +171,8 @@ pub enum Event<'a> {
     CheckpointEvaluated {
         /// The checkpoint.
         checkpoint: &'a Checkpoint,
+        /// What the robot executed up to it ([`Trainer::robot_cost`]).
+        cost: RobotCost,
     },
     /// The demonstrated sequence was evaluated.
     DemonstrationEvaluated {
@@ -508,8 +511,14 @@ impl Trainer {
             deployed: validation.is_some().then_some(deployed),
             validation,
         };
-        observer.observe(&Event::CheckpointEvaluated { checkpoint: &c });
         self.checkpoints.push(c);
+        let cost = self.robot_cost(checkpoint).unwrap_or_default();
+        if let Some(c) = self.checkpoints.last() {
+            observer.observe(&Event::CheckpointEvaluated {
+                checkpoint: c,
+                cost,
+            });
+        }
         if newly_deployed.is_some() {
             self.deployed = newly_deployed;
         }

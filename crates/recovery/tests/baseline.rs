@@ -1,4 +1,4 @@
-//! The demonstration-with-retries baseline on the toy environment (see `recovery::toy`).
+//! The demonstration-with-retries baseline and the robot cost of a run, on the toy environment (see `recovery::toy`).
 
 use funnel_core::SkillId;
 use recovery::toy::{ToyEnv, demonstration};
@@ -173,4 +173,48 @@ fn with_one_thread_each_evaluation_episode_is_reported_as_it_ends() {
     }
     assert!(seen.iter().any(|s| matches!(s.0, Phase::Evaluation { .. })));
     assert!(seen.iter().any(|s| s.0 == Phase::DemoBaseline));
+}
+
+#[test]
+fn the_robot_cost_counts_exploration_training_and_validation_up_to_a_checkpoint() {
+    let p = TrainerParams::default()
+        .seed(7)
+        .exploration_episodes(6)
+        .training_episodes(4)
+        .checkpoint_every(2)
+        .evaluation_episodes(3)
+        .validation_episodes(5);
+    let mut t = Trainer::new(p.check().unwrap(), demonstration()).unwrap();
+    t.run(&ToyEnv::factory, &mut NoObserver).unwrap();
+    assert_eq!(t.checkpoints().len(), 3);
+    let costs: Vec<_> = (0..3).map(|c| t.robot_cost(c).unwrap()).collect();
+    assert_eq!(t.robot_cost(3), None);
+    for (c, cost) in costs.iter().enumerate() {
+        assert_eq!(
+            (cost.exploration, cost.training, cost.validation),
+            (6, 2 * c, 5 * (c + 1))
+        );
+        assert_eq!(cost.episodes(), 6 + 2 * c + 5 * (c + 1));
+    }
+    // By hand for checkpoint 1: every record counted, the evaluations not.
+    let records: Vec<&recovery::EpisodeRecord> = t
+        .exploration()
+        .iter()
+        .chain(&t.training()[..2])
+        .chain(
+            t.checkpoints()[..2]
+                .iter()
+                .flat_map(|c| &c.validation.as_ref().unwrap().episodes),
+        )
+        .collect();
+    let time: f64 = records.iter().map(|r| r.duration).sum();
+    let probes: usize = records
+        .iter()
+        .map(|r| {
+            r.skills.len() - usize::from(matches!(r.end, EpisodeEnd::Goal | EpisodeEnd::Timeout))
+        })
+        .sum();
+    assert!((costs[1].robot_time_s - time).abs() < 1e-9);
+    assert_eq!(costs[1].probes, probes);
+    assert!(costs[2].robot_time_s > costs[1].robot_time_s && costs[1].probes > costs[0].probes);
 }

@@ -42,7 +42,7 @@ fn fig5_series(rows: &[&Row]) -> (Vec<Series>, f64) {
         (c as f64, m, sd)
     }));
     let mut series = vec![Series {
-        label: "demonstration",
+        label: "demonstration".into(),
         color: RED,
         points: flat(demo.get(&0)),
         markers: false,
@@ -58,7 +58,7 @@ fn fig5_series(rows: &[&Row]) -> (Vec<Series>, f64) {
     ] {
         if let Some(v) = at(policy).get(&0) {
             series.push(Series {
-                label,
+                label: label.into(),
                 color,
                 points: flat(Some(v)),
                 markers: false,
@@ -67,13 +67,13 @@ fn fig5_series(rows: &[&Row]) -> (Vec<Series>, f64) {
     }
     series.extend([
         Series {
-            label: "initial MDP",
+            label: "initial MDP".into(),
             color: GREEN,
             points: flat(mdp.get(&0)),
             markers: false,
         },
         Series {
-            label: "MDP + recovery skills",
+            label: "MDP + recovery skills".into(),
             color: BLUE,
             points: recovery,
             markers: true,

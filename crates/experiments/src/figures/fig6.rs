@@ -86,7 +86,7 @@ where
             })
             .collect();
         Series {
-            label,
+            label: label.into(),
             color,
             points,
             markers: false,

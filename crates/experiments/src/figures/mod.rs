@@ -1,7 +1,7 @@
 //! The paper's figures from a results folder (`experiments figures DIR`): Fig. 3 (the Maze's
 //! experience poses coloured by contact mode, and the learned regions), Fig. 5 (success rate
-//! per checkpoint, with and without contact modes) and Fig. 6 (cumulative success over time),
-//! as PNG and SVG.
+//! per checkpoint, with and without contact modes), Fig. 6 (cumulative success over time) and
+//! success against the robot's executions, as PNG and SVG.
 //!
 //! One submodule per figure; this module holds what they share: the error type, the colours,
 //! the line panel of Fig. 5 and Fig. 6, and the macro that draws a figure as PNG and SVG.
@@ -58,7 +58,7 @@ type Chart<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoor
 
 /// One line of a panel: points (x, mean, sd).
 struct Series {
-    label: &'static str,
+    label: String,
     color: RGBColor,
     points: Vec<(f64, f64, f64)>,
     markers: bool,
@@ -139,7 +139,7 @@ where
             color.stroke_width(2),
         ))
         .map_err(DrawError::from)?
-        .label(s.label)
+        .label(s.label.as_str())
         .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], color.stroke_width(2)));
     if s.markers {
         chart
@@ -190,6 +190,7 @@ pub struct Wall {
     pub y_cm: (f64, f64),
 }
 
+mod executions;
 mod fig3;
 mod fig3_plot;
 mod fig5;
@@ -197,6 +198,7 @@ mod fig6;
 mod sweep;
 
 pub use crate::layout::last_checkpoint;
+pub use executions::fig_executions;
 pub use fig3::{
     BLOCKED_BELOW, FIG3_SIZE, contact_class, contact_class_label, fig3, fig3_draw, fig3_results,
 };

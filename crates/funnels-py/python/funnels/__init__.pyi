@@ -365,7 +365,10 @@ class Trainer:
         """Records of the training episodes."""
     @property
     def checkpoints(self) -> list[dict[str, Any]]:
-        """The checkpoints so far, each with `success_rate`."""
+        """The checkpoints so far, each with `success_rate`, `validation_success_rate`,
+        `deployed` and `robot_cost` (what the robot executed up to it: `exploration`,
+        `training` and `validation` episodes, `probes`, `robot_time_s`; evaluations not
+        counted)."""
     @property
     def demonstration_success(self) -> float | None:
         """The demonstration's success rate on the evaluation episodes."""

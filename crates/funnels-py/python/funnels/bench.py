@@ -597,14 +597,21 @@ def episodes_csv(t: funnels.Trainer) -> str:
     return "\n".join(rows) + "\n"
 
 
-SUMMARY_HEADER = "task,robot,condition,policy,checkpoint,run,episodes,successes,success_rate,mean_time_s"
+SUMMARY_HEADER = ("task,robot,condition,policy,checkpoint,run,episodes,successes,success_rate,mean_time_s,"
+                  "exploration,training,validation,probes,robot_time_h")
+
+_NO_COST = {"exploration": 0, "training": 0, "validation": 0, "probes": 0, "robot_time_s": 0.0}
 
 
 def _summary_row(task: str, cond: str, policy: str, checkpoint: int, run: int,
-                 successes: Sequence[bool], durations: Sequence[float]) -> str:
+                 successes: Sequence[bool], durations: Sequence[float], cost: dict = _NO_COST) -> str:
+    """One row; `cost` is a checkpoint's `robot_cost` (zero for the baselines, which learn
+    nothing)."""
     n, k = len(successes), sum(bool(s) for s in successes)
     rate = k / n if n else 0.0
-    return f"{task},{ROBOT},{cond},{policy},{checkpoint},{run},{n},{k},{rate:.4f},{_mean(durations):.3f}"
+    return (f"{task},{ROBOT},{cond},{policy},{checkpoint},{run},{n},{k},{rate:.4f},{_mean(durations):.3f},"
+            f"{cost['exploration']},{cost['training']},{cost['validation']},{cost['probes']},"
+            f"{cost['robot_time_s'] / 3600:.3f}")
 
 
 def summary_rows(task: str, cond: str, run: int, t: funnels.Trainer,
@@ -618,9 +625,11 @@ def summary_rows(task: str, cond: str, run: int, t: funnels.Trainer,
         out.append(_summary_row(task, cond, "demo", 0, run, *ev(demo)))
     for c in t.checkpoints:
         policy = "mdp" if c["index"] == 0 else "mdp_recovery"
-        out.append(_summary_row(task, cond, policy, c["training_episodes"], run, *ev(c["evaluation"])))
+        cost = c["robot_cost"]
+        out.append(_summary_row(task, cond, policy, c["training_episodes"], run, *ev(c["evaluation"]), cost))
         if c["validation"] is not None:
-            out.append(_summary_row(task, cond, "validation", c["training_episodes"], run, *ev(c["validation"])))
+            out.append(_summary_row(task, cond, "validation", c["training_episodes"], run, *ev(c["validation"]),
+                                    cost))
     for policy in ("demo_retry", "expert"):
         eps = sorted((e, b) for (p, e), b in baselines.items() if p == policy)
         if eps:
@@ -801,7 +810,7 @@ def report(summary: str) -> str:
     last: dict[tuple[str, str], int] = {}
     episodes: dict[tuple[str, str], int] = {}
     for line in lines[1:]:
-        task, _robot, cond, policy, ckpt, run, n, _k, rate, _t = line.split(",")
+        task, _robot, cond, policy, ckpt, run, n, _k, rate = line.split(",")[:9]
         key = (task, cond)
         if policy == "mdp_recovery":
             if int(ckpt) > last.get(key, -1):

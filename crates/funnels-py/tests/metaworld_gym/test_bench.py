@@ -43,7 +43,8 @@ def test_the_results_folder_has_the_experiments_layout(finished):
     assert "conditions: [\n        ContactModes," in exp and "reuse_radius: Some(0.5)" in exp
     assert "use_contact_modes: true" in exp  # FunnelParams.to_ron, the Rust serialisation
     lines = (out / "summary.csv").read_text().splitlines()
-    assert lines[0] == "task,robot,condition,policy,checkpoint,run,episodes,successes,success_rate,mean_time_s"
+    assert lines[0] == ("task,robot,condition,policy,checkpoint,run,episodes,successes,success_rate,mean_time_s,"
+                        "exploration,training,validation,probes,robot_time_h")
     policies = [(r.split(",")[3], r.split(",")[4]) for r in lines[1:]]
     assert policies == [("demo", "0"), ("mdp", "0"), ("validation", "0"), ("mdp_recovery", "1"),
                         ("validation", "1"), ("demo_retry", "0"), ("expert", "0")]
@@ -52,6 +53,13 @@ def test_the_results_folder_has_the_experiments_layout(finished):
     assert t.done and [c["training_episodes"] for c in t.checkpoints] == [0, 1]
     demo_row = lines[1].split(",")
     assert demo_row[6] == "2" and float(demo_row[8]) == t.demonstration_success
+    assert demo_row[10:] == ["0", "0", "0", "0", "0.000"]
+    # The robot's executions at checkpoint 1: the exploration, one training episode and the
+    # validations of checkpoints 0 and 1.
+    cost = t.checkpoints[1]["robot_cost"]
+    assert lines[4].split(",")[10:14] == [str(cost[k]) for k in ("exploration", "training", "validation", "probes")]
+    assert cost["exploration"] == 2 and cost["training"] == 1
+    assert cost["validation"] == sum(len(c["validation"]["episodes"]) for c in t.checkpoints)
     episodes = (run / "episodes.csv").read_text().splitlines()
     assert episodes[0] == "phase,checkpoint,episode,env_seed,end,success,duration_s,return,skills,generated"
     phases = [e.split(",")[0] for e in episodes[1:]]

@@ -1,0 +1,163 @@
+//! Success against the robot's executions: what a run cost the robot to reach its success.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+use super::{BLUE, DrawError, FigureError, GREEN, GREY, ORANGE, RED, Series, draw_series};
+use crate::report::{Row, mean_sd, parse_summary};
+
+/// The paper's exploration episodes (Sec. V-A), the same on every task.
+const PAPER_EXPLORATION: usize = 50;
+
+/// A task's curve: its name and the points (x, mean, sd).
+type Curve = (String, Vec<(f64, f64, f64)>);
+
+/// A task's colour: the three tasks of this project fixed, others in turn.
+fn task_color(task: &str, k: usize) -> RGBColor {
+    match task {
+        "maze" => BLUE,
+        "keyhole" => GREEN,
+        "drawer" => ORANGE,
+        _ => [RED, GREY, BLUE, GREEN, ORANGE][k % 5],
+    }
+}
+
+/// One task's curve: per checkpoint, the mean robot episodes so far (x), the mean success
+/// and its sd over runs. Rows without the cost columns are left out.
+fn task_curve(rows: &[&Row]) -> Vec<(f64, f64, f64)> {
+    let mut at: BTreeMap<usize, (Vec<f64>, Vec<f64>)> = BTreeMap::new();
+    for r in rows {
+        if let (Some(c), "mdp" | "mdp_recovery") = (r.cost, r.policy.as_str()) {
+            let e = at.entry(r.checkpoint).or_default();
+            e.0.push(c.total() as f64);
+            e.1.push(r.success_rate);
+        }
+    }
+    at.values()
+        .map(|(x, y)| {
+            let (m, sd) = mean_sd(y);
+            (mean_sd(x).0, m, sd)
+        })
+        .collect()
+}
+
+/// One panel: every task's curve and, for the paper's tasks, a dashed line at the paper's
+/// budget (exploration plus training episodes).
+fn draw_panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    title: &str,
+    curves: &[Curve],
+) -> Result<(), DrawError>
+where
+    DB::ErrorType: 'static,
+{
+    let x_max = curves
+        .iter()
+        .flat_map(|(_, c)| c.iter().map(|p| p.0))
+        .fold(200.0, f64::max)
+        * 1.05;
+    let mut chart = ChartBuilder::on(area)
+        .caption(title, ("sans-serif", 18))
+        .margin(12)
+        .x_label_area_size(36)
+        .y_label_area_size(48)
+        .build_cartesian_2d(0.0..x_max, 0.0..1.02)
+        .map_err(DrawError::from)?;
+    chart
+        .configure_mesh()
+        .x_desc("robot episodes (exploration + training + validation)")
+        .y_desc("success rate")
+        .light_line_style(WHITE.mix(0.0))
+        .draw()
+        .map_err(DrawError::from)?;
+    for (k, (task, points)) in curves.iter().enumerate() {
+        let color = task_color(task, k);
+        let series = Series {
+            label: task.clone(),
+            color,
+            points: points.clone(),
+            markers: true,
+        };
+        draw_series(&mut chart, &series)?;
+        if crate::report::PAPER.iter().any(|p| p.0 == task) {
+            let budget =
+                (PAPER_EXPLORATION + crate::protocol::paper_training_episodes(task)) as f64;
+            chart
+                .draw_series(DashedLineSeries::new(
+                    [(budget, 0.0), (budget, 1.02)],
+                    6,
+                    4,
+                    color.stroke_width(1),
+                ))
+                .map_err(DrawError::from)?;
+        }
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::LowerRight)
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(DrawError::from)?;
+    Ok(())
+}
+
+/// The figure of one robot: a panel per condition present.
+fn draw_robot<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    robot: &str,
+    rows: &[Row],
+    present: &[&str],
+) -> Result<(), DrawError>
+where
+    DB::ErrorType: 'static,
+{
+    let areas = root.split_evenly((1, present.len().max(1)));
+    for (area, cond) in areas.iter().zip(present) {
+        let mut tasks: BTreeMap<&str, Vec<&Row>> = BTreeMap::new();
+        for r in rows.iter().filter(|r| r.condition == *cond) {
+            tasks.entry(r.task.as_str()).or_default().push(r);
+        }
+        let curves: Vec<Curve> = tasks
+            .iter()
+            .map(|(t, rs)| (t.to_string(), task_curve(rs)))
+            .filter(|(_, c)| !c.is_empty())
+            .collect();
+        let title = format!("{robot}: {}", cond.replace('_', " "));
+        draw_panel(area, &title, &curves)?;
+    }
+    Ok(())
+}
+
+/// Success against the robot's executions: one PNG and one SVG per robot
+/// (`fig_executions_ROBOT`), a panel per condition, per task the mean success at every
+/// checkpoint (±1 sd over runs) against the mean episodes the robot had run to get there
+/// (exploration, training, validation; evaluations not counted), and the paper's budget
+/// dashed. Nothing for a summary without the cost columns.
+pub fn fig_executions(dir: &Path, out: &Path) -> Result<Vec<PathBuf>, FigureError> {
+    let path = dir.join(crate::layout::SUMMARY);
+    let text = std::fs::read_to_string(&path)
+        .map_err(|e| FigureError::Input(format!("{}: {e}", path.display())))?;
+    let rows = parse_summary(&text).map_err(FigureError::Input)?;
+    let mut robots: BTreeMap<String, Vec<Row>> = BTreeMap::new();
+    for r in rows.into_iter().filter(|r| r.cost.is_some()) {
+        robots.entry(r.robot.clone()).or_default().push(r);
+    }
+    let mut written = Vec::new();
+    for (robot, rows) in &robots {
+        let present: Vec<&str> = ["contact_modes", "no_contact_modes"]
+            .into_iter()
+            .filter(|c| rows.iter().any(|r| r.condition == *c))
+            .collect();
+        let width = 560 * present.len().max(1) as u32;
+        written.extend(png_and_svg!(
+            &out.join(format!("fig_executions_{robot}")),
+            (width, 400),
+            draw_robot(robot, rows, &present)
+        ));
+    }
+    Ok(written)
+}
