@@ -44,8 +44,20 @@ fn task_curve(rows: &[&Row]) -> Vec<(f64, f64, f64)> {
         .collect()
 }
 
-/// One panel: every task's curve and, for the paper's tasks, a dashed line at the paper's
-/// budget (exploration plus training episodes).
+/// The paper's budgets (exploration plus training episodes) of the paper's tasks among
+/// `curves`, each once.
+fn paper_budgets(curves: &[Curve]) -> Vec<f64> {
+    let mut budgets: Vec<usize> = curves
+        .iter()
+        .filter(|(task, _)| crate::report::PAPER.iter().any(|p| p.0 == task))
+        .map(|(task, _)| PAPER_EXPLORATION + crate::protocol::paper_training_episodes(task))
+        .collect();
+    budgets.sort_unstable();
+    budgets.dedup();
+    budgets.into_iter().map(|b| b as f64).collect()
+}
+
+/// One panel: every task's curve and a dashed line at each of the paper's budgets.
 fn draw_panel<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     title: &str,
@@ -68,32 +80,30 @@ where
         .map_err(DrawError::from)?;
     chart
         .configure_mesh()
-        .x_desc("robot episodes (exploration + training + validation)")
+        .x_desc("robot episodes (exploration + training + validation); dashed: the paper's")
         .y_desc("success rate")
+        .x_label_formatter(&|x| format!("{x:.0}"))
         .light_line_style(WHITE.mix(0.0))
         .draw()
         .map_err(DrawError::from)?;
     for (k, (task, points)) in curves.iter().enumerate() {
-        let color = task_color(task, k);
         let series = Series {
             label: task.clone(),
-            color,
+            color: task_color(task, k),
             points: points.clone(),
             markers: true,
         };
         draw_series(&mut chart, &series)?;
-        if crate::report::PAPER.iter().any(|p| p.0 == task) {
-            let budget =
-                (PAPER_EXPLORATION + crate::protocol::paper_training_episodes(task)) as f64;
-            chart
-                .draw_series(DashedLineSeries::new(
-                    [(budget, 0.0), (budget, 1.02)],
-                    6,
-                    4,
-                    color.stroke_width(1),
-                ))
-                .map_err(DrawError::from)?;
-        }
+    }
+    for budget in paper_budgets(curves) {
+        chart
+            .draw_series(DashedLineSeries::new(
+                [(budget, 0.0), (budget, 1.02)],
+                6,
+                4,
+                BLACK.mix(0.6).stroke_width(1),
+            ))
+            .map_err(DrawError::from)?;
     }
     chart
         .configure_series_labels()
