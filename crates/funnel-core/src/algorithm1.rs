@@ -51,10 +51,7 @@ fn cluster_rows(
     eps: f64,
     min_samples: usize,
 ) -> Result<Clustering, FunnelError> {
-    let mut points = Vec::with_capacity(idx.len() * rows.dim());
-    for &t in idx {
-        points.extend_from_slice(rows.row(t));
-    }
+    let points: Vec<f64> = idx.iter().flat_map(|&t| rows.row(t)).copied().collect();
     let axes = dist.grid_axes(rows.dim());
     dbscan_points(&points, rows.dim(), &axes, eps, min_samples, |a, b| {
         dist.eval(a, b)
@@ -64,13 +61,8 @@ fn cluster_rows(
 /// Single-linkage groups of Gaussians under `D_phi < eps_phi` (DBSCAN with
 /// `min_samples = 1` over the Bhattacharyya distance).
 fn merge_groups(gaussians: &[&Gaussian], eps_phi: f64) -> Vec<Vec<usize>> {
-    let c = dbscan(
-        &BruteForce::new(gaussians.len(), eps_phi, |i, j| {
-            gaussians[i].bhattacharyya(gaussians[j])
-        }),
-        1,
-    );
-    c.members()
+    let dist = |i: usize, j: usize| gaussians[i].bhattacharyya(gaussians[j]);
+    dbscan(&BruteForce::new(gaussians.len(), eps_phi, dist), 1).members()
 }
 
 fn fit_members(

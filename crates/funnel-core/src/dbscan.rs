@@ -35,16 +35,10 @@ impl<F: Fn(usize, usize) -> f64> BruteForce<F> {
     /// Whether point `i` has at least `k` neighbours (itself included); stops counting at
     /// `k`.
     fn has_at_least(&self, i: usize, k: usize) -> bool {
-        let mut count = 0;
-        for j in 0..self.n {
-            if j == i || (self.dist)(i, j) < self.eps {
-                count += 1;
-                if count >= k {
-                    return true;
-                }
-            }
-        }
-        false
+        (0..self.n)
+            .filter(|&j| j == i || (self.dist)(i, j) < self.eps)
+            .nth(k - 1)
+            .is_some()
     }
 }
 
@@ -109,29 +103,27 @@ pub fn dbscan<F: Fn(usize, usize) -> f64>(
         }
         let c = n_clusters;
         n_clusters += 1;
-        core[start] = true;
         labels[start] = Some(c);
         queue.clear();
-        points.neighbours_where(start, &|k| labels[k].is_none(), &mut buf);
-        for &k in &buf {
-            labels[k] = Some(c);
-            queue.push(k);
-        }
+        queue.push(start);
         let mut head = 0;
         while head < queue.len() {
             let j = queue[head];
             head += 1;
-            if visited[j] {
-                continue;
-            }
-            visited[j] = true;
-            if points.has_at_least(j, min_samples) {
-                core[j] = true;
-                points.neighbours_where(j, &|k| labels[k].is_none(), &mut buf);
-                for &k in &buf {
-                    labels[k] = Some(c);
-                    queue.push(k);
+            if j != start {
+                if visited[j] {
+                    continue;
                 }
+                visited[j] = true;
+                if !points.has_at_least(j, min_samples) {
+                    continue;
+                }
+            }
+            core[j] = true;
+            points.neighbours_where(j, &|k| labels[k].is_none(), &mut buf);
+            for &k in &buf {
+                labels[k] = Some(c);
+                queue.push(k);
             }
         }
     }
@@ -283,18 +275,12 @@ impl Grid {
         dist: &impl Fn(&[f64], &[f64]) -> f64,
     ) -> bool {
         let x = self.row(p);
-        let mut count = 0;
-        for &c in self.neighbour_cells(p) {
-            for q in self.cell_start[c]..self.cell_start[c + 1] {
-                if q == p || dist(x, self.row(q)) < eps {
-                    count += 1;
-                    if count >= k {
-                        return true;
-                    }
-                }
-            }
-        }
-        false
+        self.neighbour_cells(p)
+            .iter()
+            .flat_map(|&c| self.cell_start[c]..self.cell_start[c + 1])
+            .filter(|&q| q == p || dist(x, self.row(q)) < eps)
+            .nth(k - 1)
+            .is_some()
     }
 }
 

@@ -54,13 +54,9 @@ impl From<Gaussian> for GaussianData {
 /// matrix is not positive definite.
 fn cholesky(cov: &[f64], d: usize) -> Option<Mat<f64>> {
     let m = Mat::from_fn(d, d, |i, j| cov[i * d + j]);
-    let llt = m.llt(Side::Lower).ok()?;
-    let l = llt.L().to_owned();
-    if (0..d).all(|i| l[(i, i)].is_finite() && l[(i, i)] > 0.0) {
-        Some(l)
-    } else {
-        None
-    }
+    let l = m.llt(Side::Lower).ok()?.L().to_owned();
+    let positive = (0..d).all(|i| l[(i, i)].is_finite() && l[(i, i)] > 0.0);
+    positive.then_some(l)
 }
 
 fn log_det_of(l: &Mat<f64>) -> f64 {
@@ -72,28 +68,22 @@ impl Gaussian {
     /// positive definite and finite.
     pub fn new(mean: Vec<f64>, cov: Vec<f64>) -> Result<Self, FunnelError> {
         let d = mean.len();
+        let invalid = |reason: String| Err(FunnelError::InvalidGaussian { reason });
         if d == 0 {
-            return Err(FunnelError::InvalidGaussian {
-                reason: "dimension 0".into(),
-            });
+            return invalid("dimension 0".into());
         }
         if cov.len() != d * d {
-            return Err(FunnelError::InvalidGaussian {
-                reason: format!("covariance has {} entries, expected {}", cov.len(), d * d),
-            });
+            let n = cov.len();
+            return invalid(format!("covariance has {n} entries, expected {}", d * d));
         }
         if mean.iter().chain(&cov).any(|v| !v.is_finite()) {
-            return Err(FunnelError::InvalidGaussian {
-                reason: "non-finite mean or covariance".into(),
-            });
+            return invalid("non-finite mean or covariance".into());
         }
         for i in 0..d {
             for j in 0..i {
                 let (a, b) = (cov[i * d + j], cov[j * d + i]);
                 if (a - b).abs() > 1e-9 * (1.0 + a.abs().max(b.abs())) {
-                    return Err(FunnelError::InvalidGaussian {
-                        reason: format!("covariance not symmetric at ({i}, {j})"),
-                    });
+                    return invalid(format!("covariance not symmetric at ({i}, {j})"));
                 }
             }
         }

@@ -107,9 +107,7 @@ impl Retries {
             k => v_re[(k - 1) * self.funnels + f],
         }
     }
-}
 
-impl Retries {
     /// Experience `t`'s target `r + gamma max_{a'} Q(z', a')`.
     fn target(&self, w: &WeightMatrix, t: usize, vals: (&[f64], &[f64]), gamma: f64) -> f64 {
         w.class_target_by(w.class[t] as usize, |i| self.value(t, i, vals), gamma)

@@ -164,7 +164,8 @@ pub struct FunnelModel {
     experiences_seen: usize,
     /// Derived: skills with funnels, ascending, and their funnel indices.
     by_skill: Vec<(SkillId, Vec<u32>)>,
-    /// Derived: per region, indices into `by_skill` of the skills with a funnel there.
+    /// Derived: per region, indices into `by_skill` of the skills with a funnel there,
+    /// ascending (`rebuild_index` pushes them in the order of `by_skill`).
     region_skills: Vec<Vec<usize>>,
 }
 
@@ -434,16 +435,10 @@ impl FunnelModel {
                 .ok_or_else(|| FunnelError::InvalidModel {
                     reason: format!("experience {t}: skill {} has no funnel", e.skill),
                 })?;
-            let idx = &self.by_skill[s].1;
-            for &i in idx {
+            for &i in &self.by_skill[s].1 {
                 rewards.add(i as usize, log_r[self.funnels[i as usize].region], e.reward);
             }
-            normalise(
-                idx.iter()
-                    .map(|&i| (i, log_r[self.funnels[i as usize].region])),
-                WEIGHT_FLOOR,
-                &mut buf,
-            );
+            self.skill_weights(s, &log_r, WEIGHT_FLOOR, &mut buf);
             w.push_input(&buf);
             // A timeout is not a state of the MDP: it bootstraps (docs/DECISIONS.md, 5).
             let bootstrap = e.terminal != Some(Terminal::Goal);
@@ -458,14 +453,7 @@ impl FunnelModel {
                     _ => &all_skills,
                 };
                 for &s in allowed {
-                    normalise(
-                        self.by_skill[s]
-                            .1
-                            .iter()
-                            .map(|&i| (i, log_r[self.funnels[i as usize].region])),
-                        WEIGHT_FLOOR,
-                        &mut buf,
-                    );
+                    self.skill_weights(s, &log_r, WEIGHT_FLOOR, &mut buf);
                     w.push_next_group(&buf);
                 }
             }
@@ -601,9 +589,6 @@ impl FunnelModel {
                 }
             }
         }
-        for v in &mut self.region_skills {
-            v.sort_unstable();
-        }
     }
 
     fn skill_index(&self, skill: SkillId) -> Option<usize> {
@@ -650,16 +635,10 @@ impl FunnelModel {
         self.experiences_seen
     }
 
-    /// Indices of the funnels whose input region is `region`.
-    pub fn funnels_in(&self, region: usize) -> impl Iterator<Item = usize> + '_ {
-        (0..self.funnels.len()).filter(move |&i| self.funnels[i].region == region)
-    }
-
     /// Value of a region: the largest `q_i` of its funnels, `None` if it has none.
     pub fn region_value(&self, region: usize) -> Option<f64> {
-        self.funnels_in(region)
-            .map(|i| self.funnels[i].q)
-            .reduce(f64::max)
+        let funnels = self.funnels.iter().filter(|f| f.region == region);
+        funnels.map(|f| f.q).reduce(f64::max)
     }
 
     /// The model's feature vector of `z` (`[pose, object, mode]`, or without the mode).
@@ -699,13 +678,14 @@ impl FunnelModel {
         z: &AugmentedState,
         scratch: &mut QueryScratch,
     ) -> Result<usize, FunnelError> {
-        self.features_into(z, &mut scratch.feat)?;
-        self.region_log_densities_into(&scratch.feat, &mut scratch.log_r);
-        Ok(argmax(&scratch.log_r))
+        Ok(argmax(self.region_log_densities(z, scratch)?))
     }
 
-    fn skill_value(&self, s: usize, log_r: &[f64], buf: &mut Vec<(u32, f64)>) -> f64 {
-        self.skill_value_of(s, log_r, buf, |f| f.q)
+    /// [`normalise`] over the funnels of skill `by_skill[s]`, each at the log-density in
+    /// `log_r` of its region.
+    fn skill_weights(&self, s: usize, log_r: &[f64], floor: f64, out: &mut Vec<(u32, f64)>) {
+        let log_w = |&i: &u32| (i, log_r[self.funnels[i as usize].region]);
+        normalise(self.by_skill[s].1.iter().map(log_w), floor, out);
     }
 
     fn skill_value_of(
@@ -715,14 +695,7 @@ impl FunnelModel {
         buf: &mut Vec<(u32, f64)>,
         value: impl Fn(&Funnel) -> f64,
     ) -> f64 {
-        normalise(
-            self.by_skill[s]
-                .1
-                .iter()
-                .map(|&i| (i, log_r[self.funnels[i as usize].region])),
-            0.0,
-            buf,
-        );
+        self.skill_weights(s, log_r, 0.0, buf);
         buf.iter()
             .map(|&(i, w)| w * value(&self.funnels[i as usize]))
             .sum()
@@ -736,7 +709,7 @@ impl FunnelModel {
         z: &AugmentedState,
         scratch: &'s mut QueryScratch,
     ) -> Result<&'s [(SkillId, f64)], FunnelError> {
-        self.values_into(z, self.config.gate, scratch, |f| f.q)
+        self.values_into(z, scratch, |f| f.q)
     }
 
     /// The values the greedy policy ranks, for every selectable skill at `z`: the
@@ -747,20 +720,19 @@ impl FunnelModel {
         z: &AugmentedState,
         scratch: &'s mut QueryScratch,
     ) -> Result<&'s [(SkillId, f64)], FunnelError> {
-        self.values_into(z, self.config.gate, scratch, |f| f.q_greedy.unwrap_or(f.q))
+        self.values_into(z, scratch, |f| f.q_greedy.unwrap_or(f.q))
     }
 
     #[track_caller]
     fn values_into<'s>(
         &self,
         z: &AugmentedState,
-        gate: SkillGate,
         scratch: &'s mut QueryScratch,
         value: impl Fn(&Funnel) -> f64 + Copy,
     ) -> Result<&'s [(SkillId, f64)], FunnelError> {
         let region = self.current_region(z, scratch)?;
         scratch.skills.clear();
-        match gate {
+        match self.config.gate {
             SkillGate::Region if !self.region_skills[region].is_empty() => {
                 scratch
                     .skills
@@ -790,11 +762,8 @@ impl FunnelModel {
             return Ok(None);
         };
         self.current_region(z, scratch)?;
-        Ok(Some(self.skill_value(
-            s,
-            &scratch.log_r,
-            &mut scratch.weights,
-        )))
+        let value = self.skill_value_of(s, &scratch.log_r, &mut scratch.weights, |f| f.q);
+        Ok(Some(value))
     }
 
     /// The locally weighted mixture weights of `P(z'|z, a)`: for each funnel `i` of skill `a`,
@@ -812,14 +781,7 @@ impl FunnelModel {
             return Ok(());
         };
         self.current_region(z, scratch)?;
-        normalise(
-            self.by_skill[s]
-                .1
-                .iter()
-                .map(|&i| (i, scratch.log_r[self.funnels[i as usize].region])),
-            0.0,
-            &mut scratch.weights,
-        );
+        self.skill_weights(s, &scratch.log_r, 0.0, &mut scratch.weights);
         out.extend(scratch.weights.iter().map(|&(i, w)| (i as usize, w)));
         Ok(())
     }
@@ -867,7 +829,7 @@ impl FunnelModel {
         scratch: &'s mut QueryScratch,
     ) -> Result<&'s [(SkillId, f64)], FunnelError> {
         let executed = &executed;
-        self.values_into(z, self.config.gate, scratch, move |f| {
+        self.values_into(z, scratch, move |f| {
             let tries = if f.q_retries.is_empty() {
                 0
             } else {

@@ -215,32 +215,35 @@ builder_setters! { FunnelParams {
     temperature: f64, greedy_prior_count: f64, greedy_retry_values: usize,
 }}
 
-fn invalid(
+/// `Ok` where `ok`, else [`FunnelError::InvalidParam`] for `field` at `value`.
+fn ensure(
+    ok: bool,
     field: &'static str,
     value: impl std::fmt::Display,
     reason: &'static str,
-) -> FunnelError {
-    FunnelError::InvalidParam {
-        field,
-        value: value.to_string(),
-        reason,
+) -> Result<(), FunnelError> {
+    if ok {
+        return Ok(());
     }
+    let value = value.to_string();
+    Err(FunnelError::InvalidParam {
+        field,
+        value,
+        reason,
+    })
 }
 
 fn positive(field: &'static str, v: f64) -> Result<(), FunnelError> {
-    if v.is_finite() && v > 0.0 {
-        Ok(())
-    } else {
-        Err(invalid(field, v, "must be finite and > 0"))
-    }
+    ensure(v.is_finite() && v > 0.0, field, v, "must be finite and > 0")
+}
+
+fn non_negative(field: &'static str, v: f64) -> Result<(), FunnelError> {
+    let ok = v.is_finite() && v >= 0.0;
+    ensure(ok, field, v, "must be finite and >= 0")
 }
 
 fn open_unit(field: &'static str, v: f64) -> Result<(), FunnelError> {
-    if v > 0.0 && v < 1.0 {
-        Ok(())
-    } else {
-        Err(invalid(field, v, "must lie in (0, 1)"))
-    }
+    ensure(v > 0.0 && v < 1.0, field, v, "must lie in (0, 1)")
 }
 
 impl FunnelParams {
@@ -248,43 +251,23 @@ impl FunnelParams {
     pub fn check(self) -> Result<FunnelConfig, FunnelError> {
         positive("eps_s", self.eps_s)?;
         positive("eps_phi", self.eps_phi)?;
-        if self.min_samples == 0 {
-            return Err(invalid("min_samples", 0, "must be >= 1"));
-        }
-        if !(self.mode_distance_weight.is_finite() && self.mode_distance_weight >= 0.0) {
-            return Err(invalid(
-                "mode_distance_weight",
-                self.mode_distance_weight,
-                "must be finite and >= 0",
-            ));
-        }
+        ensure(self.min_samples != 0, "min_samples", 0, "must be >= 1")?;
+        non_negative("mode_distance_weight", self.mode_distance_weight)?;
         positive("cov_floor_pose", self.cov_floor_pose)?;
         positive("cov_floor_mode", self.cov_floor_mode)?;
-        if !(self.gamma >= 0.0 && self.gamma < 1.0) {
-            return Err(invalid("gamma", self.gamma, "must lie in [0, 1)"));
-        }
-        if !(self.alpha > 0.0 && self.alpha <= 1.0) {
-            return Err(invalid("alpha", self.alpha, "must lie in (0, 1]"));
-        }
+        let (g, a) = (self.gamma, self.alpha);
+        ensure((0.0..1.0).contains(&g), "gamma", g, "must lie in [0, 1)")?;
+        ensure(a > 0.0 && a <= 1.0, "alpha", a, "must lie in (0, 1]")?;
         positive("tolerance", self.tolerance)?;
-        if self.max_sweeps == 0 {
-            return Err(invalid("max_sweeps", 0, "must be >= 1"));
-        }
+        ensure(self.max_sweeps != 0, "max_sweeps", 0, "must be >= 1")?;
         open_unit("novelty_quantile", self.novelty_quantile)?;
         positive("novelty_var_pose", self.novelty_var_pose)?;
         positive("novelty_var_mode", self.novelty_var_mode)?;
         positive("temperature", self.temperature)?;
-        if !(self.greedy_prior_count.is_finite() && self.greedy_prior_count >= 0.0) {
-            return Err(invalid(
-                "greedy_prior_count",
-                self.greedy_prior_count,
-                "must be finite and >= 0",
-            ));
-        }
+        non_negative("greedy_prior_count", self.greedy_prior_count)?;
         let n = self.greedy_retry_values;
-        if n > MAX_RETRY_VALUES {
-            return Err(invalid("greedy_retry_values", n, "must be at most 16"));
-        }
+        let ok = n <= MAX_RETRY_VALUES;
+        ensure(ok, "greedy_retry_values", n, "must be at most 16")?;
         Ok(FunnelConfig(self))
     }
 

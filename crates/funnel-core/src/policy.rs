@@ -47,11 +47,6 @@ impl<M: Borrow<FunnelModel>> GreedyPolicy<M> {
         self.model.borrow()
     }
 
-    /// Gives the model back.
-    pub fn into_model(self) -> M {
-        self.model
-    }
-
     /// Forgets the episode's tries: call it before every episode.
     pub fn reset(&mut self) {
         self.tries.clear();

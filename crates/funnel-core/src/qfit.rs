@@ -42,10 +42,9 @@ pub struct QFitReport {
 fn per_sample_sweep(w: &WeightMatrix, q: &mut [f64], gamma: f64, alpha: f64) {
     for t in 0..w.len() {
         let target = w.class_target(w.class[t] as usize, q, gamma);
-        let delta = alpha * (target - w.q_input(t, q));
-        let r = w.in_start[t]..w.in_start[t + 1];
-        for (&i, wt) in w.in_idx[r.clone()].iter().zip(&w.in_w[r]) {
-            q[i as usize] += delta * wt;
+        let delta = alpha * (target - w.q_input_by(t, |i| q[i]));
+        for (i, wt) in w.inputs(t) {
+            q[i] += delta * wt;
         }
     }
 }
@@ -122,10 +121,8 @@ pub(crate) fn fit_q(
             QUpdate::PerSample => per_sample_sweep(w, q, p.gamma, p.alpha),
             QUpdate::TargetAverage => average_sweep(w, q, (p.gamma, p.alpha), &mut scratch),
         }
-        let mut max_change: f64 = 0.0;
-        for (a, b) in q.iter().zip(&prev) {
-            max_change = max_change.max((a - b).abs());
-        }
+        let changes = q.iter().zip(&prev).map(|(a, b)| (a - b).abs());
+        let max_change = changes.fold(0.0f64, f64::max);
         if !max_change.is_finite() || q.iter().any(|v| !v.is_finite() || v.abs() > bound) {
             q.copy_from_slice(&prev);
             return Err(FunnelError::QDiverged { sweep });

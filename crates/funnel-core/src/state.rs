@@ -37,15 +37,9 @@ impl AugmentedState {
 
     /// Returns the name of the first part holding a NaN or infinite value, if any.
     pub fn first_non_finite(&self) -> Option<&'static str> {
-        if self.pose.iter().any(|v| !v.is_finite()) {
-            Some("pose")
-        } else if self.object.iter().any(|v| !v.is_finite()) {
-            Some("object")
-        } else if self.mode.iter().any(|v| !v.is_finite()) {
-            Some("mode")
-        } else {
-            None
-        }
+        let parts = [&self.pose, &self.object, &self.mode];
+        let bad = parts.iter().position(|p| p.iter().any(|v| !v.is_finite()));
+        bad.map(|k| ["pose", "object", "mode"][k])
     }
 
     /// Writes the feature vector used by the model into `out`: `[pose, object]`, followed by
@@ -187,17 +181,10 @@ pub fn validate_experiences(
                 return Err(FunnelError::NonFiniteExperience { index, field });
             }
         }
-        if !e.reward.is_finite() {
-            return Err(FunnelError::NonFiniteExperience {
-                index,
-                field: "reward",
-            });
-        }
-        if !e.duration.is_finite() {
-            return Err(FunnelError::NonFiniteExperience {
-                index,
-                field: "duration",
-            });
+        for (field, v) in [("reward", e.reward), ("duration", e.duration)] {
+            if !v.is_finite() {
+                return Err(FunnelError::NonFiniteExperience { index, field });
+            }
         }
         if e.duration < 0.0 {
             return Err(FunnelError::NegativeDuration {

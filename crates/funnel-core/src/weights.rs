@@ -57,10 +57,8 @@ impl WeightMatrix {
     }
 
     pub(crate) fn push_input(&mut self, weights: &[(u32, f64)]) {
-        for &(i, w) in weights {
-            self.in_idx.push(i);
-            self.in_w.push(w);
-        }
+        self.in_idx.extend(weights.iter().map(|&(i, _)| i));
+        self.in_w.extend(weights.iter().map(|&(_, w)| w));
         self.in_start.push(self.in_idx.len());
     }
 
@@ -73,10 +71,8 @@ impl WeightMatrix {
             Some(&id) => id,
             None => {
                 let id = (self.grp_start.len() - 1) as u32;
-                for &(i, w) in weights {
-                    self.grp_idx.push(i);
-                    self.grp_w.push(w);
-                }
+                self.grp_idx.extend(weights.iter().map(|&(i, _)| i));
+                self.grp_w.extend(weights.iter().map(|&(_, w)| w));
                 self.grp_start.push(self.grp_idx.len());
                 self.group_ids.insert(self.key.clone(), id);
                 id
@@ -132,20 +128,10 @@ impl WeightMatrix {
             .map(|(&i, &w)| (i as usize, w))
     }
 
-    #[inline]
-    pub(crate) fn q_input(&self, t: usize, q: &[f64]) -> f64 {
-        self.q_input_by(t, |i| q[i])
-    }
-
-    /// [`WeightMatrix::q_input`] with funnel `i` valued `value(i)`.
+    /// `Q(z_t, a_t) = sum_i w_i value(i)` over experience `t`'s input weights.
     #[inline]
     pub(crate) fn q_input_by(&self, t: usize, value: impl Fn(usize) -> f64) -> f64 {
-        let r = self.in_start[t]..self.in_start[t + 1];
-        self.in_idx[r.clone()]
-            .iter()
-            .zip(&self.in_w[r])
-            .map(|(&i, w)| w * value(i as usize))
-            .sum()
+        self.inputs(t).map(|(i, w)| w * value(i)).sum()
     }
 
     /// The groups of class `c`.
@@ -171,36 +157,24 @@ impl WeightMatrix {
             .sum()
     }
 
-    /// The best group of class `c` with funnel `i` valued `value(i)`, and its value (ties:
-    /// the first); `None` if it has no groups.
-    pub(crate) fn best_group_by(
-        &self,
-        c: usize,
-        value: impl Fn(usize) -> f64 + Copy,
-    ) -> Option<(f64, u32)> {
-        let mut best: Option<(f64, u32)> = None;
+    /// `max_{a'} Q(z', a')` over the groups of class `c` with funnel `i` valued `value(i)`
+    /// (ties: the first group), or 0 if there are none or the best value is not finite.
+    pub(crate) fn v_next_by(&self, c: usize, value: impl Fn(usize) -> f64 + Copy) -> f64 {
+        let mut best: Option<f64> = None;
         for &g in self.groups_of(c) {
             let v = self.group_value(g, value);
-            if best.is_none_or(|(b, _)| v > b) {
-                best = Some((v, g));
+            if best.is_none_or(|b| v > b) {
+                best = Some(v);
             }
         }
-        best
+        best.filter(|v| v.is_finite()).unwrap_or(0.0)
     }
 
-    /// `max_{a'} Q(z', a')` over the groups of class `c` with funnel `i` valued `value(i)`,
-    /// or 0 if there are none.
-    pub(crate) fn v_next_by(&self, c: usize, value: impl Fn(usize) -> f64 + Copy) -> f64 {
-        self.best_group_by(c, value)
-            .map(|(v, _)| v)
-            .filter(|v| v.is_finite())
-            .unwrap_or(0.0)
-    }
-
-    /// The most weighted funnel of experience `t`'s start state (`None` without inputs).
+    /// The most weighted funnel of experience `t`'s start state (ties: the first; `None`
+    /// without inputs).
     pub(crate) fn top_input(&self, t: usize) -> Option<u32> {
         let r = self.in_start[t]..self.in_start[t + 1];
-        top_of(&self.in_idx[r.clone()], &self.in_w[r])
+        (!r.is_empty()).then(|| self.in_idx[r.start + argmax(&self.in_w[r])])
     }
 
     /// The target `r + gamma max_{a'} Q(z', a')` of class `c` (`r` alone without bootstrap).
@@ -222,11 +196,6 @@ impl WeightMatrix {
                 0.0
             }
     }
-}
-
-/// The funnel with the largest weight (ties: the first), `None` if there are none.
-fn top_of(idx: &[u32], w: &[f64]) -> Option<u32> {
-    (!idx.is_empty()).then(|| idx[argmax(w)])
 }
 
 /// Per funnel, the total input weight of the experiences.
