@@ -368,13 +368,18 @@ fn run_writes_a_summary_and_refuses_another_experiment_in_the_same_folder() {
     succeeded(run("1"));
     let summary = std::fs::read_to_string(d.join("out/summary.csv")).unwrap();
     assert!(summary.starts_with(
-        "task,robot,condition,policy,checkpoint,run,episodes,successes,success_rate,mean_time_s\n"
+        "task,robot,condition,policy,checkpoint,run,episodes,successes,success_rate,mean_time_s,\
+         exploration,training,validation,probes,robot_time_h\n"
     ));
     // demo, mdp and mdp_recovery, the validations of the two checkpoints, and the
     // demonstration with retries (runs/NAME/baselines.csv) on the same evaluation episodes.
     assert_eq!(summary.lines().count(), 1 + 3 + 2 + 1, "{summary}");
-    assert_eq!(summary.matches(",validation,").count(), 2, "{summary}");
-    assert_eq!(summary.matches(",demo_retry,0,0,").count(), 1, "{summary}");
+    let policy = |p: &str| {
+        let rows = summary.lines().skip(1);
+        rows.filter(|l| l.split(',').nth(3) == Some(p)).count()
+    };
+    assert_eq!(policy("validation"), 2, "{summary}");
+    assert_eq!(policy("demo_retry"), 1, "{summary}");
     let cell = std::fs::read_dir(d.join("out/runs"))
         .unwrap()
         .next()
