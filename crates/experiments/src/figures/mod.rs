@@ -89,6 +89,7 @@ where
         .configure_mesh()
         .x_desc(x_label)
         .y_desc(y_label)
+        .x_label_formatter(&|x| tick_label(*x))
         .light_line_style(WHITE.mix(0.0))
         .draw()
         .map_err(DrawError::from)?;
@@ -103,6 +104,15 @@ where
         .draw()
         .map_err(DrawError::from)?;
     Ok(())
+}
+
+/// A tick label: whole numbers without decimals (episodes, seconds), others with one.
+fn tick_label(x: f64) -> String {
+    if (x - x.round()).abs() < 1e-9 {
+        format!("{x:.0}")
+    } else {
+        format!("{x:.1}")
+    }
 }
 
 /// The mean ± sd band of `points` as a closed outline, clamped to [0, 1]: the upper edge

@@ -3,7 +3,10 @@ crates/experiments, resuming after an interruption with identical results, the b
 the trainer's own evaluation episodes, and the worker pool giving the results of one process.
 Runs in the Meta-World virtual environment (scripts/test-metaworld)."""
 
+import os
 import re
+import shutil
+import subprocess
 import warnings
 
 import numpy as np
@@ -99,6 +102,25 @@ def test_a_rerun_resumes_and_an_interrupted_run_finishes_identically(finished, t
     for f in ("state.ron", "episodes.csv", "model-checkpoint-1.ron"):
         assert (other / name / f).read_text() == (out / name / f).read_text(), f
     assert (other / name / "baselines.csv").read_text() == (out / name / "baselines.csv").read_text()
+
+
+def test_experiments_summarize_rebuilds_the_summary_from_the_folder(finished, tmp_path):
+    """The Rust `experiments summarize` (FUNNELS_EXPERIMENTS, set by scripts/test-metaworld)
+    reads the folder: the same summary.csv, the baselines' rows from runs/*/baselines.csv
+    included, and a report with the scripted expert's column."""
+    binary = os.environ.get("FUNNELS_EXPERIMENTS")
+    if not binary:
+        pytest.skip("FUNNELS_EXPERIMENTS names no experiments binary")
+    out, _, _ = finished
+    copy = tmp_path / "copy"
+    shutil.copytree(out, copy)
+    (copy / "summary.csv").unlink()
+    (copy / "report.md").unlink()
+    done = subprocess.run([binary, "summarize", str(copy)], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert (copy / "summary.csv").read_text() == (out / "summary.csv").read_text()
+    report = (copy / "report.md").read_text()
+    assert "| demo + retries | expert |" in report and "| contact_modes | expert | 1 |" in report, report
 
 
 def test_another_experiment_in_the_same_folder_is_refused(finished):
