@@ -377,17 +377,7 @@ impl GroupRates {
 fn executions_section(rows: &[Row]) -> String {
     let mut body = String::new();
     for ((task, robot, cond), rs) in &group_rows(rows) {
-        let learned: Vec<&&Row> = rs
-            .iter()
-            .filter(|r| matches!(r.policy.as_str(), "mdp" | "mdp_recovery") && r.cost.is_some())
-            .collect();
-        let mut by_checkpoint: BTreeMap<usize, Vec<(f64, RowCost)>> = BTreeMap::new();
-        for r in &learned {
-            by_checkpoint
-                .entry(r.checkpoint)
-                .or_default()
-                .push((r.success_rate, r.cost.unwrap_or(ZERO_COST)));
-        }
+        let by_checkpoint = learned_costs(rs.iter().copied());
         let Some((_, last)) = by_checkpoint.last_key_value() else {
             continue;
         };
@@ -419,12 +409,20 @@ fn executions_section(rows: &[Row]) -> String {
     format!("{EXECUTIONS_SECTION}{body}")
 }
 
-/// A cost of nothing, for rows without one.
-const ZERO_COST: RowCost = RowCost {
-    episodes: [0; 3],
-    probes: 0,
-    robot_time_h: 0.0,
-};
+/// The learned policy's rows (`mdp`, `mdp_recovery`) that have the cost columns, by
+/// checkpoint: each run's success rate and robot cost.
+pub(crate) fn learned_costs<'a>(
+    rows: impl Iterator<Item = &'a Row>,
+) -> BTreeMap<usize, Vec<(f64, RowCost)>> {
+    let mut by_checkpoint: BTreeMap<usize, Vec<(f64, RowCost)>> = BTreeMap::new();
+    for r in rows {
+        if let (Some(cost), "mdp" | "mdp_recovery") = (r.cost, r.policy.as_str()) {
+            let at = by_checkpoint.entry(r.checkpoint).or_default();
+            at.push((r.success_rate, cost));
+        }
+    }
+    by_checkpoint
+}
 
 /// The heading of the section on the robot's executions.
 const EXECUTIONS_SECTION: &str = "\n## What the robot executed while it learned\n\nMeans over runs at the final checkpoint: the episodes the robot ran to learn and deploy the model (exploration, training, validation; the evaluation episodes are the protocol's measurement and are not counted), the probes of the contact constraints in them, and their simulated robot time (skills and probes, resets not). Last column: the first checkpoint (training episodes) whose mean success reached 95 %, with the episodes it had cost.\n\n| task | robot | condition | runs | exploration | training | validation | episodes | probes | robot time (h) | final success (%) | 95 % reached at (episodes) |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n";

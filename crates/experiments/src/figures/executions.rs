@@ -6,8 +6,11 @@ use std::path::{Path, PathBuf};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use super::{BLUE, DrawError, FigureError, GREEN, GREY, ORANGE, RED, Series, draw_series};
-use crate::report::{Row, mean_sd, parse_summary};
+use super::{
+    Axes, BLUE, DrawError, FigureError, GREEN, GREY, ORANGE, RED, Series, conditions_present,
+    panel, read_summary,
+};
+use crate::report::{Row, learned_costs, mean_sd};
 
 /// The paper's exploration episodes (Sec. V-A), the same on every task.
 const PAPER_EXPLORATION: usize = 50;
@@ -28,18 +31,13 @@ fn task_color(task: &str, k: usize) -> RGBColor {
 /// One task's curve: per checkpoint, the mean robot episodes so far (x), the mean success
 /// and its sd over runs. Rows without the cost columns are left out.
 fn task_curve(rows: &[&Row]) -> Vec<(f64, f64, f64)> {
-    let mut at: BTreeMap<usize, (Vec<f64>, Vec<f64>)> = BTreeMap::new();
-    for r in rows {
-        if let (Some(c), "mdp" | "mdp_recovery") = (r.cost, r.policy.as_str()) {
-            let e = at.entry(r.checkpoint).or_default();
-            e.0.push(c.total() as f64);
-            e.1.push(r.success_rate);
-        }
-    }
-    at.values()
-        .map(|(x, y)| {
-            let (m, sd) = mean_sd(y);
-            (mean_sd(x).0, m, sd)
+    learned_costs(rows.iter().copied())
+        .values()
+        .map(|at| {
+            let x: Vec<f64> = at.iter().map(|(_, c)| c.total() as f64).collect();
+            let y: Vec<f64> = at.iter().map(|(rate, _)| *rate).collect();
+            let (m, sd) = mean_sd(&y);
+            (mean_sd(&x).0, m, sd)
         })
         .collect()
 }
@@ -71,48 +69,25 @@ where
         .flat_map(|(_, c)| c.iter().map(|p| p.0))
         .fold(200.0, f64::max)
         * 1.05;
-    let mut chart = ChartBuilder::on(area)
-        .caption(title, ("sans-serif", 18))
-        .margin(12)
-        .x_label_area_size(36)
-        .y_label_area_size(48)
-        .build_cartesian_2d(0.0..x_max, 0.0..1.02)
-        .map_err(DrawError::from)?;
-    chart
-        .configure_mesh()
-        .x_desc("robot episodes (exploration + training + validation); dashed: the paper's")
-        .y_desc("success rate")
-        .x_label_formatter(&|x| format!("{x:.0}"))
-        .light_line_style(WHITE.mix(0.0))
-        .draw()
-        .map_err(DrawError::from)?;
-    for (k, (task, points)) in curves.iter().enumerate() {
-        let series = Series {
+    let series: Vec<Series> = curves
+        .iter()
+        .enumerate()
+        .map(|(k, (task, points))| Series {
             label: task.clone(),
             color: task_color(task, k),
             points: points.clone(),
             markers: true,
-        };
-        draw_series(&mut chart, &series)?;
-    }
-    for budget in paper_budgets(curves) {
-        chart
-            .draw_series(DashedLineSeries::new(
-                [(budget, 0.0), (budget, 1.02)],
-                6,
-                4,
-                BLACK.mix(0.6).stroke_width(1),
-            ))
-            .map_err(DrawError::from)?;
-    }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::LowerRight)
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()
-        .map_err(DrawError::from)?;
-    Ok(())
+        })
+        .collect();
+    let axes = Axes {
+        title,
+        x_max,
+        x_label: "robot episodes (exploration + training + validation); dashed: the paper's",
+        y_label: "success rate",
+        legend: SeriesLabelPosition::LowerRight,
+        verticals: &paper_budgets(curves),
+    };
+    panel(area, axes, &series)
 }
 
 /// The figure of one robot: a panel per condition present.
@@ -148,20 +123,14 @@ where
 /// (exploration, training, validation; evaluations not counted), and the paper's budget
 /// dashed. Nothing for a summary without the cost columns.
 pub fn fig_executions(dir: &Path, out: &Path) -> Result<Vec<PathBuf>, FigureError> {
-    let path = dir.join(crate::layout::SUMMARY);
-    let text = std::fs::read_to_string(&path)
-        .map_err(|e| FigureError::Input(format!("{}: {e}", path.display())))?;
-    let rows = parse_summary(&text).map_err(FigureError::Input)?;
+    let rows = read_summary(dir)?;
     let mut robots: BTreeMap<String, Vec<Row>> = BTreeMap::new();
     for r in rows.into_iter().filter(|r| r.cost.is_some()) {
         robots.entry(r.robot.clone()).or_default().push(r);
     }
     let mut written = Vec::new();
     for (robot, rows) in &robots {
-        let present: Vec<&str> = ["contact_modes", "no_contact_modes"]
-            .into_iter()
-            .filter(|c| rows.iter().any(|r| r.condition == *c))
-            .collect();
+        let present = conditions_present(rows);
         let width = 560 * present.len().max(1) as u32;
         written.extend(png_and_svg!(
             &out.join(format!("fig_executions_{robot}")),

@@ -6,8 +6,11 @@ use std::path::{Path, PathBuf};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use super::{BLUE, DrawError, FigureError, GREEN, GREY, ORANGE, RED, Series, panel};
-use crate::report::{Row, mean_sd, parse_summary};
+use super::{
+    Axes, BLUE, DrawError, FigureError, GREEN, GREY, ORANGE, RED, Series, conditions_present,
+    panel, read_summary,
+};
+use crate::report::{Row, mean_sd};
 
 /// The rows of `summary.csv` by `TASK_ROBOT`.
 type Group = BTreeMap<String, Vec<Row>>;
@@ -97,15 +100,15 @@ where
         let sel: Vec<&Row> = rows.iter().filter(|r| r.condition == *cond).collect();
         let (series, x_max) = fig5_series(&sel);
         let title = format!("{key}: {} ({runs} runs)", cond.replace('_', " "));
-        panel(
-            area,
-            &title,
+        let axes = Axes {
+            title: &title,
             x_max,
-            "training episodes",
-            "success rate",
-            &series,
-            SeriesLabelPosition::LowerLeft,
-        )?;
+            x_label: "training episodes",
+            y_label: "success rate",
+            legend: SeriesLabelPosition::LowerLeft,
+            verticals: &[],
+        };
+        panel(area, axes, &series)?;
     }
     Ok(())
 }
@@ -115,10 +118,7 @@ where
 /// scripted expert), the initial model and the model with recovery skills at every
 /// checkpoint; mean over runs with a ±1 sd band.
 pub fn fig5(dir: &Path, out: &Path) -> Result<Vec<PathBuf>, FigureError> {
-    let path = dir.join(crate::layout::SUMMARY);
-    let text = std::fs::read_to_string(&path)
-        .map_err(|e| FigureError::Input(format!("{}: {e}", path.display())))?;
-    let rows = parse_summary(&text).map_err(FigureError::Input)?;
+    let rows = read_summary(dir)?;
     let mut groups: Group = BTreeMap::new();
     for r in rows {
         groups
@@ -128,10 +128,7 @@ pub fn fig5(dir: &Path, out: &Path) -> Result<Vec<PathBuf>, FigureError> {
     }
     let mut written = Vec::new();
     for (key, rows) in &groups {
-        let present: Vec<&str> = ["contact_modes", "no_contact_modes"]
-            .into_iter()
-            .filter(|c| rows.iter().any(|r| r.condition == *c))
-            .collect();
+        let present = conditions_present(rows);
         let width = 480 * present.len().max(1) as u32;
         written.extend(png_and_svg!(
             &out.join(format!("fig5_{key}")),

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use super::{BLUE, DrawError, FigureError, GREEN, RED, Series, panel};
+use super::{Axes, BLUE, DrawError, FigureError, GREEN, RED, Series, panel};
 
 /// An evaluation episode from a run's `episodes.csv`.
 struct Ep {
@@ -93,15 +93,15 @@ where
         }
     })
     .collect();
-    panel(
-        root,
-        &format!("{key}: solved before time t"),
-        limit,
-        "time (s)",
-        "share of episodes",
-        &series,
-        SeriesLabelPosition::UpperLeft,
-    )
+    let axes = Axes {
+        title: &format!("{key}: solved before time t"),
+        x_max: limit,
+        x_label: "time (s)",
+        y_label: "share of episodes",
+        legend: SeriesLabelPosition::UpperLeft,
+        verticals: &[],
+    };
+    panel(root, axes, &series)
 }
 
 /// Fig. 6: cumulative success over time (share of evaluation episodes solved before `t`), per

@@ -6,11 +6,13 @@
 //! One submodule per figure; this module holds what they share: the error type, the colours,
 //! the line panel of Fig. 5 and Fig. 6, and the macro that draws a figure as PNG and SVG.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use plotters::coord::Shift;
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
+
+use crate::report::{Row, parse_summary};
 
 /// What can go wrong drawing figures.
 #[derive(Debug, thiserror::Error)]
@@ -64,31 +66,38 @@ struct Series {
     markers: bool,
 }
 
-/// A panel of Fig. 5 or Fig. 6: `series` as lines with ±1 sd bands on axes from 0 to `x_max`
-/// and 0 to 1, with a legend at `legend`.
+/// The frame of a line panel: its title, the x axis from 0 to `x_max`, the axis labels,
+/// where the legend goes, and dashed vertical lines at `verticals` (x values).
+struct Axes<'a> {
+    title: &'a str,
+    x_max: f64,
+    x_label: &'a str,
+    y_label: &'a str,
+    legend: SeriesLabelPosition,
+    verticals: &'a [f64],
+}
+
+/// A line panel (Fig. 5, Fig. 6, the robot's executions): `series` as lines with ±1 sd
+/// bands on `axes`, y from 0 to 1.
 fn panel<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
-    title: &str,
-    x_max: f64,
-    x_label: &str,
-    y_label: &str,
+    axes: Axes<'_>,
     series: &[Series],
-    legend: SeriesLabelPosition,
 ) -> Result<(), DrawError>
 where
     DB::ErrorType: 'static,
 {
     let mut chart = ChartBuilder::on(area)
-        .caption(title, ("sans-serif", 18))
+        .caption(axes.title, ("sans-serif", 18))
         .margin(12)
         .x_label_area_size(36)
         .y_label_area_size(48)
-        .build_cartesian_2d(0.0..x_max.max(1.0), 0.0..1.02)
+        .build_cartesian_2d(0.0..axes.x_max.max(1.0), 0.0..1.02)
         .map_err(DrawError::from)?;
     chart
         .configure_mesh()
-        .x_desc(x_label)
-        .y_desc(y_label)
+        .x_desc(axes.x_label)
+        .y_desc(axes.y_label)
         .x_label_formatter(&|x| tick_label(*x))
         .light_line_style(WHITE.mix(0.0))
         .draw()
@@ -96,14 +105,40 @@ where
     for s in series {
         draw_series(&mut chart, s)?;
     }
+    for &x in axes.verticals {
+        chart
+            .draw_series(DashedLineSeries::new(
+                [(x, 0.0), (x, 1.02)],
+                6,
+                4,
+                BLACK.mix(0.6).stroke_width(1),
+            ))
+            .map_err(DrawError::from)?;
+    }
     chart
         .configure_series_labels()
-        .position(legend)
+        .position(axes.legend)
         .background_style(WHITE.mix(0.8))
         .border_style(BLACK)
         .draw()
         .map_err(DrawError::from)?;
     Ok(())
+}
+
+/// The rows of `dir`'s summary.csv; errors name the file.
+fn read_summary(dir: &Path) -> Result<Vec<Row>, FigureError> {
+    let path = dir.join(crate::layout::SUMMARY);
+    let text = std::fs::read_to_string(&path)
+        .map_err(|e| FigureError::Input(format!("{}: {e}", path.display())))?;
+    parse_summary(&text).map_err(FigureError::Input)
+}
+
+/// The conditions `rows` hold, with contact modes first: a figure's panels.
+fn conditions_present(rows: &[Row]) -> Vec<&'static str> {
+    ["contact_modes", "no_contact_modes"]
+        .into_iter()
+        .filter(|c| rows.iter().any(|r| r.condition == *c))
+        .collect()
 }
 
 /// A tick label: whole numbers without decimals (episodes, seconds), others with one.
