@@ -84,7 +84,7 @@ pub struct Experiment {
 }
 
 /// Version of `experiment.ron` this build writes (0: the files before it had a version).
-pub const EXPERIMENT_FORMAT_VERSION: u32 = 1;
+pub const EXPERIMENT_FORMAT_VERSION: u32 = 2;
 
 /// [`Experiment`] as `experiment.ron` holds it.
 #[derive(Serialize, Deserialize)]
@@ -337,10 +337,9 @@ impl Experiment {
             })?;
         let p = config.params();
         let evaluations = config.checkpoints() + usize::from(p.evaluate_demonstration);
-        let episodes = p.exploration_episodes
-            + p.training_episodes
-            + evaluations * p.evaluation_episodes
-            + config.checkpoints() * p.validation_episodes;
+        // Validation episodes are part of the training budget.
+        let episodes =
+            p.exploration_episodes + p.training_episodes + evaluations * p.evaluation_episodes;
         Ok(episodes as f64 * task.file().time_limit_s / task.timestep_s(self.robot))
     }
 

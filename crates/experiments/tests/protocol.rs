@@ -19,14 +19,15 @@ fn tmp(name: &str) -> PathBuf {
     d
 }
 
-/// A tiny experiment on the Maze: 3 exploration episodes, 2 training episodes, a checkpoint
-/// every episode, 3 evaluation and 2 validation episodes, 2 runs, both conditions.
+/// A tiny experiment on the Maze: 3 exploration episodes, 6 training episodes, a checkpoint
+/// every 3, 3 evaluation and 1 validation episode (so 3 of the training episodes are
+/// validation episodes), 2 runs, both conditions.
 fn tiny() -> Experiment {
     let params = TrainerParams {
         exploration_episodes: 3,
-        checkpoint_every: 1,
+        checkpoint_every: 3,
         evaluation_episodes: 3,
-        validation_episodes: 2,
+        validation_episodes: 1,
         ..TrainerParams::default()
     };
     Experiment {
@@ -36,7 +37,7 @@ fn tiny() -> Experiment {
         runs: 2,
         seed: 9,
         params,
-        training_episodes: vec![2],
+        training_episodes: vec![6],
         sweep: vec![],
         task_fingerprints: vec![],
     }
@@ -125,13 +126,13 @@ fn summary_rerun_mismatch_resume_and_shards() {
     let lines: Vec<&str> = summary.lines().collect();
     assert_eq!(lines[0], SUMMARY_HEADER);
     timing_is_written_and_checked(&exp, &a);
-    // Per run: demo, mdp at 0, mdp_recovery at 1 and 2 training episodes, the three
+    // Per run: demo, mdp at 0, mdp_recovery at 3 and 6 training episodes, the three
     // checkpoints' validations, and the demonstration with retries.
     assert_eq!(lines.len(), 1 + 4 * 8, "{summary}");
     assert!(
         lines
             .iter()
-            .any(|l| l.starts_with("maze,floating,no_contact_modes,mdp_recovery,2,1,3,"))
+            .any(|l| l.starts_with("maze,floating,no_contact_modes,mdp_recovery,6,1,3,"))
     );
     // Same seeds in both conditions: the baselines' rows are identical.
     let row = |policy: &str, cond: &str, run: usize| {
@@ -150,7 +151,8 @@ fn summary_rerun_mismatch_resume_and_shards() {
     assert_eq!(retry("contact_modes", 1), retry("no_contact_modes", 1));
 
     // The robot's executions: 3 exploration, then per checkpoint the training episodes so
-    // far and 2 validation episodes per validated checkpoint; nothing for the baselines.
+    // far, one validation episode per checkpoint among them (checkpoint 0's beyond them);
+    // nothing for the baselines.
     let rows = experiments::report::parse_summary(&summary).unwrap();
     for r in &rows {
         let c = r.cost.expect("the cost columns");
@@ -158,7 +160,10 @@ fn summary_rerun_mismatch_resume_and_shards() {
             "demo" | "demo_retry" => assert_eq!(c.total(), 0, "{r:?}"),
             _ => {
                 assert_eq!(c.episodes[0], 3, "{r:?}");
-                assert_eq!(c.episodes[1], r.checkpoint, "{r:?}");
+                let validations = r.checkpoint / 3 + 1;
+                assert_eq!(c.episodes[2], validations, "{r:?}");
+                let training = r.checkpoint.saturating_sub(validations);
+                assert_eq!(c.episodes[1], training, "{r:?}");
                 assert!(c.probes > 0 && c.robot_time_h > 0.0, "{r:?}");
             }
         }
@@ -171,9 +176,9 @@ fn summary_rerun_mismatch_resume_and_shards() {
     };
     // Validations add up checkpoint by checkpoint, and a validation row carries the cost of
     // its checkpoint.
-    assert!(at("mdp_recovery", 2).episodes[2] >= at("mdp_recovery", 1).episodes[2]);
-    assert_eq!(at("validation", 2), at("mdp_recovery", 2));
-    assert!(at("mdp_recovery", 2).probes > at("mdp", 0).probes);
+    assert!(at("mdp_recovery", 6).episodes[2] > at("mdp_recovery", 3).episodes[2]);
+    assert_eq!(at("validation", 6), at("mdp_recovery", 6));
+    assert!(at("mdp_recovery", 6).probes > at("mdp", 0).probes);
 
     // Figures from the results: Fig. 5 and Fig. 6 as PNG and SVG, not blank.
     let figs = a.join("figures");
@@ -513,9 +518,9 @@ fn the_longest_cells_start_first_and_results_keep_their_places() {
     assert_eq!(first, [1, 1, 1, 1, 0, 0, 0, 0]);
     assert_eq!(order[..4], [4, 5, 6, 7]);
     let cost = |i: usize| exp.cell_cost(&cells[i], &tasks[cells[i].task]).unwrap();
-    // (3 exploration + 3 training + (4 checkpoints + the demonstration) x 3 + 4 checkpoints
-    // x 2 validation episodes) x 60 s / 2 ms.
-    assert_eq!(cost(4), 29.0 * 60.0 / 0.002);
+    // (3 exploration + 3 training (the validation episodes among them) + (2 checkpoints +
+    // the demonstration) x 3) x 60 s / 2 ms.
+    assert_eq!(cost(4), 15.0 * 60.0 / 0.002);
     assert!(cost(4) > cost(0));
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(2)

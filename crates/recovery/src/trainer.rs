@@ -345,17 +345,29 @@ impl Trainer {
         if p.evaluate_demonstration && self.demonstration.is_none() {
             return Step::EvaluateDemonstration;
         }
-        if self.checkpoints.len() < self.config.checkpoints_after(self.training.len()) {
-            return Step::Evaluate {
-                checkpoint: self.checkpoints.len(),
-            };
+        let trained = self.training.len() + self.learned_validation();
+        let c = self.checkpoints.len();
+        // Checkpoint c > 0 is validated by the last V episodes of its block.
+        let ahead = if c > 0 { p.validation_episodes } else { 0 };
+        if c < self.config.checkpoints() && trained + ahead >= self.config.checkpoint_episodes(c) {
+            return Step::Evaluate { checkpoint: c };
         }
-        if self.training.len() < p.training_episodes {
+        if trained < p.training_episodes {
             return Step::Train {
                 episode: self.training.len(),
             };
         }
         Step::Done
+    }
+
+    /// Validation episodes run so far: experience, and part of the training budget
+    /// ([`crate::TrainerParams::validation_episodes`]).
+    fn learned_validation(&self) -> usize {
+        self.checkpoints
+            .iter()
+            .filter_map(|c| c.validation.as_ref())
+            .map(|v| v.episodes.len())
+            .sum()
     }
 
     fn check_layout(&mut self, layout: StateLayout) -> Result<(), RecoveryError> {
@@ -470,8 +482,10 @@ impl Trainer {
         Ok(step)
     }
 
-    /// Checkpoint `checkpoint`: with validation, validates the fitted model and chooses the
-    /// model to deploy ([`Trainer::keeps`]); evaluates the deployed model.
+    /// Checkpoint `checkpoint`: with validation, validates the fitted model on fresh
+    /// episodes and chooses the model to deploy ([`Trainer::keeps`]); evaluates the deployed
+    /// model; then updates the model with the validation episodes. After an error the
+    /// trainer is unchanged.
     fn checkpoint<E, F, O>(
         &mut self,
         factory: &F,
@@ -486,11 +500,14 @@ impl Trainer {
         let fitted = self.model.as_ref().ok_or_else(|| internal("no model"))?;
         let regions = fitted.regions().len();
         let count = self.config.validation_episodes;
-        let validation = if count == 0 {
-            None
+        let (validation, learned) = if count == 0 {
+            (None, Vec::new())
         } else {
-            let phase = Phase::Validation { checkpoint };
-            Some(self.evaluate(factory, phase, Frozen::Model(fitted), count, observer)?)
+            // Fresh episodes at every checkpoint, as a robot's are.
+            let phase = (Phase::Validation { checkpoint }, checkpoint * count);
+            let (v, exps) =
+                self.evaluate_from(factory, phase, Frozen::Model(fitted), count, observer)?;
+            (Some(v), exps)
         };
         let kept = validation.as_ref().and_then(|v| self.keeps(v));
         let (deployed, model) = match (kept, &self.deployed) {
@@ -502,6 +519,11 @@ impl Trainer {
         let count = self.config.evaluation_episodes;
         let evaluation = self.evaluate(factory, phase, Frozen::Model(model), count, observer)?;
         let newly_deployed = (validation.is_some() && kept.is_none()).then(|| fitted.clone());
+        // The model learns from the validation once the checkpoint is evaluated.
+        let updated = match learned.is_empty() {
+            true => None,
+            false => Some(self.absorb(learned)?),
+        };
         let c = Checkpoint {
             index: checkpoint,
             training_episodes: self.config.checkpoint_episodes(checkpoint),
@@ -521,6 +543,9 @@ impl Trainer {
         }
         if newly_deployed.is_some() {
             self.deployed = newly_deployed;
+        }
+        if let Some((model, graph, report)) = updated {
+            self.install_model(model, graph, &report, observer);
         }
         Ok(())
     }
@@ -636,8 +661,27 @@ impl Trainer {
         skills_before: usize,
         observer: &mut O,
     ) -> Result<(), RecoveryError> {
+        match self.absorb(experiences) {
+            Ok((model, graph, report)) => {
+                self.install_model(model, graph, &report, observer);
+                self.training.push(record);
+                Ok(())
+            }
+            Err(e) => {
+                self.library.truncate(skills_before);
+                Err(e)
+            }
+        }
+    }
+
+    /// Adds `experiences` to the run's and returns the model and graph updated with them,
+    /// for [`Trainer::install_model`]; on an error, the run's experiences are as before.
+    fn absorb(
+        &mut self,
+        experiences: Vec<Experience>,
+    ) -> Result<(FunnelModel, SuccessorGraph, FitReport), RecoveryError> {
         let Some(mut model) = self.model.clone() else {
-            return Err(internal("training before the model was fitted"));
+            return Err(internal("an update before the model was fitted"));
         };
         let before = self.experiences.len();
         self.experiences.extend(experiences);
@@ -645,14 +689,9 @@ impl Trainer {
             SuccessorGraph::build(&model, &self.experiences, &self.config).map(|g| (report, g))
         });
         match updated {
-            Ok((report, graph)) => {
-                self.install_model(model, graph, &report, observer);
-                self.training.push(record);
-                Ok(())
-            }
+            Ok((report, graph)) => Ok((model, graph, report)),
             Err(e) => {
                 self.experiences.truncate(before);
-                self.library.truncate(skills_before);
                 Err(e.into())
             }
         }
@@ -692,25 +731,47 @@ impl Trainer {
         F: Fn() -> Result<E, E::Error> + Sync,
         O: Observer + ?Sized,
     {
+        let (evaluation, _) = self.evaluate_from(factory, (phase, 0), policy, count, observer)?;
+        Ok(evaluation)
+    }
+
+    /// [`Trainer::evaluate`] on episodes `first..first + count` of `phase`, with the
+    /// episodes' experiences in episode order.
+    fn evaluate_from<E, F, O>(
+        &self,
+        factory: &F,
+        (phase, first): (Phase, usize),
+        policy: Frozen<'_>,
+        count: usize,
+        observer: &mut O,
+    ) -> Result<(Evaluation, Vec<Experience>), RecoveryError>
+    where
+        E: SkillEnvironment,
+        F: Fn() -> Result<E, E::Error> + Sync,
+        O: Observer + ?Sized,
+    {
         let run = EvaluationRun {
             policy,
             seed: self.config.seed,
             config: &self.config,
             phase,
+            first,
         };
         if rayon::current_num_threads() == 1 {
             let mut env = factory().map_err(factory_error)?;
             let (mut library, mut scratch) = (self.library.clone(), QueryScratch::default());
             let mut episodes = Vec::with_capacity(count);
+            let mut experiences = Vec::new();
             for e in 0..count {
-                let record =
+                let (record, exps) =
                     evaluation_episode(&mut env, &run, &mut library, e, &mut scratch, &mut ())?;
                 observer.observe(&Event::EpisodeFinished { record: &record });
                 episodes.push(record);
+                experiences.extend(exps);
             }
-            return Ok(Evaluation { episodes });
+            return Ok((Evaluation { episodes }, experiences));
         }
-        let episodes = (0..count)
+        let done = (0..count)
             .into_par_iter()
             .map_init(
                 || {
@@ -725,10 +786,14 @@ impl Trainer {
                 },
             )
             .collect::<Result<Vec<_>, _>>()?;
-        for record in &episodes {
-            observer.observe(&Event::EpisodeFinished { record });
+        let mut episodes = Vec::with_capacity(count);
+        let mut experiences = Vec::new();
+        for (record, exps) in done {
+            observer.observe(&Event::EpisodeFinished { record: &record });
+            episodes.push(record);
+            experiences.extend(exps);
         }
-        Ok(Evaluation { episodes })
+        Ok((Evaluation { episodes }, experiences))
     }
 
     /// The demonstration with `rule`'s retries ([`RetryRule`]) on this run's evaluation
@@ -779,9 +844,10 @@ impl Trainer {
             seed: self.config.seed,
             config: &self.config,
             phase: Phase::Evaluation { checkpoint },
+            first: 0,
         };
         let mut scratch = QueryScratch::default();
-        evaluation_episode(env, &run, library, episode, &mut scratch, hook)
+        evaluation_episode(env, &run, library, episode, &mut scratch, hook).map(|(r, _)| r)
     }
 
     /// Units of work done so far, counted as [`TrainerConfig::total_steps`] counts them.
@@ -942,6 +1008,8 @@ struct EvaluationRun<'a> {
     seed: u64,
     config: &'a TrainerConfig,
     phase: Phase,
+    /// The stream index of episode 0.
+    first: usize,
 }
 
 /// One frozen evaluation episode.
@@ -952,12 +1020,13 @@ fn evaluation_episode<E, H>(
     episode: usize,
     scratch: &mut QueryScratch,
     hook: &mut H,
-) -> Result<EpisodeRecord, RecoveryError>
+) -> Result<(EpisodeRecord, Vec<Experience>), RecoveryError>
 where
     E: SkillEnvironment,
     H: EpisodeHook<E> + ?Sized,
 {
     let mut experiences = Vec::new();
+    let episode = run.first + episode;
     let (env_seed, mut rng) = episode_streams(run.seed, run.phase, episode);
     let phase = run.phase;
     let model = match run.policy {
@@ -968,7 +1037,9 @@ where
                 env_seed,
             };
             let demo = library.demonstration();
-            return run_demonstration_with_retries(env, demo, rule, slot, &mut experiences, hook);
+            let record =
+                run_demonstration_with_retries(env, demo, rule, slot, &mut experiences, hook)?;
+            return Ok((record, experiences));
         }
         Frozen::Model(model) => model,
     };
@@ -981,7 +1052,8 @@ where
         episode,
         env_seed,
     };
-    run_policy(env, ep, library, &mut rng, scratch, &mut experiences, hook)
+    let record = run_policy(env, ep, library, &mut rng, scratch, &mut experiences, hook)?;
+    Ok((record, experiences))
 }
 
 /// [`RecoveryError::Factory`] with `e` as its source.

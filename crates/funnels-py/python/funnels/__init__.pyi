@@ -163,7 +163,10 @@ class TrainerParams:
     `h`, paper 0.1), `p_gen` (the probability per skill selection of generating a recovery
     skill, paper 0.1), `reuse_radius` (cm or `None`),
     `validation_episodes` (validation episodes per checkpoint that decide whether it deploys
-    its newly fitted model or keeps the one deployed so far; 0 deploys every new model). A bad value
+    its newly fitted model or keeps the one deployed so far; they are part of the training
+    episodes and the model learns from them, so the first block of `checkpoint_every`
+    training episodes must hold two validations and the last one; 0 deploys every new
+    model). A bad value
     raises `ValueError` naming the field; the repr is a valid constructor call."""
 
     seed: int
