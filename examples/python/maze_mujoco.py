@@ -187,8 +187,6 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--training", type=int, default=20, help="training episodes")
     ap.add_argument("--checkpoint-every", type=int, default=10, help="K")
     ap.add_argument("--evaluation", type=int, default=20, help="evaluation episodes per checkpoint (M)")
-    ap.add_argument("--validation", type=int, default=5,
-                    help="validation episodes per checkpoint, among the training episodes (V)")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--save", type=pathlib.Path, help="save the run state here after every step")
     ap.add_argument("--quiet", action="store_true")
@@ -200,7 +198,6 @@ def main(argv: list[str] | None = None) -> int:
         training_episodes=args.training,
         checkpoint_every=args.checkpoint_every,
         evaluation_episodes=args.evaluation,
-        validation_episodes=args.validation,
     )
     trainer = funnels.Trainer(params, maze_demonstration())
     started = time.perf_counter()

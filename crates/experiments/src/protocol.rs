@@ -337,9 +337,10 @@ impl Experiment {
             })?;
         let p = config.params();
         let evaluations = config.checkpoints() + usize::from(p.evaluate_demonstration);
-        // Validation episodes are part of the training budget.
-        let episodes =
-            p.exploration_episodes + p.training_episodes + evaluations * p.evaluation_episodes;
+        let episodes = p.exploration_episodes
+            + p.training_episodes
+            + evaluations * p.evaluation_episodes
+            + config.checkpoints() * p.validation_episodes;
         Ok(episodes as f64 * task.file().time_limit_s / task.timestep_s(self.robot))
     }
 

@@ -159,15 +159,14 @@ fn concurrent_writers_of_one_file_never_mix_or_fail() {
     assert!(leftovers.is_empty());
 }
 
-/// A trainer config with 2 exploration episodes, `eval` evaluation episodes, a checkpoint
-/// every 3 training episodes and one validation episode (so `--training 3` is one training
-/// episode between the two checkpoints' validations), written as `DIR/tiny.ron`.
+/// A trainer config with 2 exploration episodes, `eval` evaluation episodes and a checkpoint
+/// every training episode, written as `DIR/tiny.ron`.
 fn tiny_config(dir: &Path, eval: usize) -> PathBuf {
     let cfg = dir.join("tiny.ron");
     std::fs::write(
         &cfg,
         format!(
-            "(exploration_episodes: 2, evaluation_episodes: {eval}, checkpoint_every: 3, \
+            "(exploration_episodes: 2, evaluation_episodes: {eval}, checkpoint_every: 1, \
              validation_episodes: 1)"
         ),
     )
@@ -202,7 +201,7 @@ fn bin() -> Command {
 /// `experiments run` of the Maze with the tiny config, one training episode, two threads.
 fn tiny_run(cfg: &Path, runs: &str, out: &Path) -> std::process::Output {
     bin()
-        .args(["run", "--task", "maze", "--runs", runs, "--training", "3"])
+        .args(["run", "--task", "maze", "--runs", runs, "--training", "1"])
         .args(["--threads", "2", "--config"])
         .arg(cfg)
         .arg("--out")
@@ -440,7 +439,7 @@ fn a_task_given_by_path_is_named_by_its_file() {
     let cfg = tiny_config(&d, 1);
     let task = experiments::task::tasks_dir().join("maze.ron");
     let out = bin()
-        .args(["run", "--runs", "1", "--training", "3", "--task"])
+        .args(["run", "--runs", "1", "--training", "1", "--task"])
         .arg(&task)
         .arg("--config")
         .arg(&cfg)
@@ -478,7 +477,7 @@ fn sweep_checks_every_set_before_anything_runs_and_writes_a_report() {
             "--runs",
             "1",
             "--training",
-            "3",
+            "1",
             "--both-conditions",
             "--config",
         ])
@@ -537,7 +536,7 @@ fn concurrent_shards_then_summarize_match_one_process() {
     let cfg = tiny_config(&d, 2);
     let grid = |out: &Path, shard: Option<String>| {
         let mut c = bin();
-        c.args(["run", "--task", "maze", "--runs", "2", "--training", "3"])
+        c.args(["run", "--task", "maze", "--runs", "2", "--training", "1"])
             .args(["--both-conditions", "--threads", "1", "--config"])
             .arg(&cfg)
             .arg("--out")
@@ -970,8 +969,7 @@ fn evaluate_replays_the_recorded_episodes_and_runs_fresh_ones() {
     };
     let run = d.join("out/runs/maze-floating-contact_modes-run0");
     let replayed = rows(&std::fs::read_to_string(&csv).unwrap());
-    // Checkpoint 1 is the one after 3 training episodes.
-    assert_eq!(replayed, recorded_evaluations(&run, "3"));
+    assert_eq!(replayed, recorded_evaluations(&run, "1"));
     // Fresh episodes 3 and 4, with two retry values, from the run folder itself.
     let out = bin()
         .arg("evaluate")
@@ -1065,7 +1063,7 @@ fn a_changed_task_under_the_same_name_is_refused_in_a_results_folder() {
     let run = |text: &str| {
         std::fs::write(&task, text).unwrap();
         bin()
-            .args(["run", "--runs", "1", "--training", "3", "--task"])
+            .args(["run", "--runs", "1", "--training", "1", "--task"])
             .arg(&task)
             .arg("--config")
             .arg(&cfg)
@@ -1135,7 +1133,7 @@ fn a_killed_run_resumes_to_identical_results() {
     succeeded(tiny_run(&cfg, "1", &d.join("whole")));
     let state = d.join("killed/runs/maze-floating-contact_modes-run0/state.ron");
     let mut child = bin()
-        .args(["run", "--task", "maze", "--runs", "1", "--training", "3"])
+        .args(["run", "--task", "maze", "--runs", "1", "--training", "1"])
         .args(["--threads", "2", "--config"])
         .arg(&cfg)
         .arg("--out")

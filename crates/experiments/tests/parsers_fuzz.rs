@@ -118,10 +118,9 @@ fn log_text() -> String {
 fn run_text() -> String {
     let params = TrainerParams {
         exploration_episodes: 4,
-        training_episodes: 2,
-        checkpoint_every: 2,
+        training_episodes: 1,
+        checkpoint_every: 1,
         evaluation_episodes: 1,
-        validation_episodes: 1,
         ..TrainerParams::default()
     };
     let mut t = Trainer::new(params.check().unwrap(), demonstration()).unwrap();

@@ -19,15 +19,14 @@ fn tmp(name: &str) -> PathBuf {
     d
 }
 
-/// A tiny experiment on the Maze: 3 exploration episodes, 6 training episodes, a checkpoint
-/// every 3, 3 evaluation and 1 validation episode (so 3 of the training episodes are
-/// validation episodes), 2 runs, both conditions.
+/// A tiny experiment on the Maze: 3 exploration episodes, 2 training episodes, a checkpoint
+/// every episode, 3 evaluation and 2 validation episodes, 2 runs, both conditions.
 fn tiny() -> Experiment {
     let params = TrainerParams {
         exploration_episodes: 3,
-        checkpoint_every: 3,
+        checkpoint_every: 1,
         evaluation_episodes: 3,
-        validation_episodes: 1,
+        validation_episodes: 2,
         ..TrainerParams::default()
     };
     Experiment {
@@ -37,7 +36,7 @@ fn tiny() -> Experiment {
         runs: 2,
         seed: 9,
         params,
-        training_episodes: vec![6],
+        training_episodes: vec![2],
         sweep: vec![],
         task_fingerprints: vec![],
     }
@@ -98,9 +97,9 @@ fn an_older_builds_experiment_file_is_read_and_claimed() {
     exp.claim(&d).unwrap();
     let now = read(&d.join("experiment.ron"));
     assert_ne!(now, old);
-    // Version 1, every field written: a file without a version is version 0.
+    // Version 2, every field written: a file without a version is version 0.
     assert!(!old.contains("format_version"));
-    assert!(now.contains("format_version: 1,"), "{now}");
+    assert!(now.contains("format_version: 2,"), "{now}");
     for field in [
         "sweep: []",
         "task_fingerprints: [",
@@ -111,7 +110,7 @@ fn an_older_builds_experiment_file_is_read_and_claimed() {
     assert_eq!(Experiment::read(&d).unwrap(), exp);
     exp.claim(&d).unwrap();
     assert_eq!(read(&d.join("experiment.ron")), now);
-    let newer = now.replacen("format_version: 1,", "format_version: 2,", 1);
+    let newer = now.replacen("format_version: 2,", "format_version: 3,", 1);
     std::fs::write(d.join("experiment.ron"), newer).unwrap();
     let e = Experiment::read(&d).unwrap_err().to_string();
     assert!(e.contains("read it with that build"), "{e}");
@@ -126,13 +125,13 @@ fn summary_rerun_mismatch_resume_and_shards() {
     let lines: Vec<&str> = summary.lines().collect();
     assert_eq!(lines[0], SUMMARY_HEADER);
     timing_is_written_and_checked(&exp, &a);
-    // Per run: demo, mdp at 0, mdp_recovery at 3 and 6 training episodes, the three
+    // Per run: demo, mdp at 0, mdp_recovery at 1 and 2 training episodes, the three
     // checkpoints' validations, and the demonstration with retries.
     assert_eq!(lines.len(), 1 + 4 * 8, "{summary}");
     assert!(
         lines
             .iter()
-            .any(|l| l.starts_with("maze,floating,no_contact_modes,mdp_recovery,6,1,3,"))
+            .any(|l| l.starts_with("maze,floating,no_contact_modes,mdp_recovery,2,1,3,"))
     );
     // Same seeds in both conditions: the baselines' rows are identical.
     let row = |policy: &str, cond: &str, run: usize| {
@@ -151,8 +150,7 @@ fn summary_rerun_mismatch_resume_and_shards() {
     assert_eq!(retry("contact_modes", 1), retry("no_contact_modes", 1));
 
     // The robot's executions: 3 exploration, then per checkpoint the training episodes so
-    // far, one validation episode per checkpoint among them (checkpoint 0's beyond them);
-    // nothing for the baselines.
+    // far and 2 validation episodes per validated checkpoint; nothing for the baselines.
     let rows = experiments::report::parse_summary(&summary).unwrap();
     for r in &rows {
         let c = r.cost.expect("the cost columns");
@@ -160,10 +158,7 @@ fn summary_rerun_mismatch_resume_and_shards() {
             "demo" | "demo_retry" => assert_eq!(c.total(), 0, "{r:?}"),
             _ => {
                 assert_eq!(c.episodes[0], 3, "{r:?}");
-                let validations = r.checkpoint / 3 + 1;
-                assert_eq!(c.episodes[2], validations, "{r:?}");
-                let training = r.checkpoint.saturating_sub(validations);
-                assert_eq!(c.episodes[1], training, "{r:?}");
+                assert_eq!(c.episodes[1], r.checkpoint, "{r:?}");
                 assert!(c.probes > 0 && c.robot_time_h > 0.0, "{r:?}");
             }
         }
@@ -176,9 +171,9 @@ fn summary_rerun_mismatch_resume_and_shards() {
     };
     // Validations add up checkpoint by checkpoint, and a validation row carries the cost of
     // its checkpoint.
-    assert!(at("mdp_recovery", 6).episodes[2] > at("mdp_recovery", 3).episodes[2]);
-    assert_eq!(at("validation", 6), at("mdp_recovery", 6));
-    assert!(at("mdp_recovery", 6).probes > at("mdp", 0).probes);
+    assert!(at("mdp_recovery", 2).episodes[2] >= at("mdp_recovery", 1).episodes[2]);
+    assert_eq!(at("validation", 2), at("mdp_recovery", 2));
+    assert!(at("mdp_recovery", 2).probes > at("mdp", 0).probes);
 
     // Figures from the results: Fig. 5 and Fig. 6 as PNG and SVG, not blank.
     let figs = a.join("figures");
@@ -518,9 +513,9 @@ fn the_longest_cells_start_first_and_results_keep_their_places() {
     assert_eq!(first, [1, 1, 1, 1, 0, 0, 0, 0]);
     assert_eq!(order[..4], [4, 5, 6, 7]);
     let cost = |i: usize| exp.cell_cost(&cells[i], &tasks[cells[i].task]).unwrap();
-    // (3 exploration + 3 training (the validation episodes among them) + (2 checkpoints +
-    // the demonstration) x 3) x 60 s / 2 ms.
-    assert_eq!(cost(4), 15.0 * 60.0 / 0.002);
+    // (3 exploration + 3 training + (4 checkpoints + the demonstration) x 3 + 4 checkpoints
+    // x 2 validation episodes) x 60 s / 2 ms.
+    assert_eq!(cost(4), 29.0 * 60.0 / 0.002);
     assert!(cost(4) > cost(0));
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(2)

@@ -162,10 +162,10 @@ def tiny_trainer_params(**changes) -> funnels.TrainerParams:
     base = dict(
         seed=3,
         exploration_episodes=12,
-        training_episodes=12,
-        checkpoint_every=6,
+        training_episodes=6,
+        checkpoint_every=3,
         evaluation_episodes=6,
-        validation_episodes=2,
+        validation_episodes=4,
     )
     base.update(changes)
     return funnels.TrainerParams(**base)

@@ -43,7 +43,7 @@ def _skills(maze):
 
 def test_a_tiny_run_prints_both_successes(maze, capsys, tmp_path):
     args = ["--exploration", "4", "--training", "2", "--checkpoint-every", "2",
-            "--evaluation", "2", "--validation", "1", "--quiet", "--save", str(tmp_path / "run.ron")]
+            "--evaluation", "2", "--quiet", "--save", str(tmp_path / "run.ron")]
     assert maze.main(args) == 0
     out = capsys.readouterr().out
     assert "demonstration success:" in out and "trained policy success:" in out

@@ -32,10 +32,9 @@ def finished():
 def test_a_run_completes_with_checkpoints(finished):
     t, events = finished
     assert t.done and t.next_step == "Done"
-    assert [c["training_episodes"] for c in t.checkpoints] == [0, 6, 12]
+    assert [c["training_episodes"] for c in t.checkpoints] == [0, 3, 6]
     assert 0.0 <= t.demonstration_success <= 1.0
-    # 2 validation episodes per checkpoint are among the 12 training episodes.
-    assert len(t.exploration) == 12 and len(t.training) == 12 - 3 * 2
+    assert len(t.exploration) == 12 and len(t.training) == 6
     kinds = {e["event"] for e in events}
     assert {"step_started", "episode_finished", "model_updated", "checkpoint_evaluated",
             "demonstration_evaluated"} <= kinds
@@ -51,21 +50,20 @@ def test_checkpoints_report_their_validation_and_the_model_they_deployed(finishe
     cs = t.checkpoints
     assert cs[0]["deployed"] == 0
     for k, c in enumerate(cs):
-        assert len(c["validation"]["episodes"]) == 2
+        assert len(c["validation"]["episodes"]) == 4
         assert c["validation_success_rate"] == sum(
-            e["end"] == "Goal" for e in c["validation"]["episodes"]) / 2
+            e["end"] == "Goal" for e in c["validation"]["episodes"]) / 4
         if k > 0:
             before = cs[k - 1]["deployed"]
             keeps = cs[before]["validation_success_rate"] > c["validation_success_rate"]
             assert c["deployed"] == (before if keeps else k)
     # What the robot executed up to each checkpoint: 12 exploration episodes, the training
-    # episodes so far, 2 validation episodes per checkpoint among them (checkpoint 0's
-    # beyond them), evaluations not counted.
+    # episodes so far and 4 validation episodes per checkpoint, evaluations not counted.
     for k, c in enumerate(cs):
         cost = c["robot_cost"]
-        trained = max(0, c["training_episodes"] - 2 * (k + 1))
-        assert (cost["exploration"], cost["training"], cost["validation"]) == (12, trained, 2 * (k + 1))
-        runs = t.exploration + t.training[:trained] + [
+        assert (cost["exploration"], cost["training"], cost["validation"]) == (
+            12, c["training_episodes"], 4 * (k + 1))
+        runs = t.exploration + t.training[:c["training_episodes"]] + [
             e for d in cs[:k + 1] for e in d["validation"]["episodes"]]
         assert cost["robot_time_s"] == pytest.approx(sum(e["duration"] for e in runs))
         assert 0 < cost["probes"] <= sum(len(e["skills"]) for e in runs)
@@ -74,7 +72,7 @@ def test_checkpoints_report_their_validation_and_the_model_they_deployed(finishe
     off.run(WallEnv())
     assert off.deployed_model.to_ron() == off.model.to_ron()
     assert all(c["validation"] is None and c["deployed"] == c["index"] for c in off.checkpoints)
-    assert len(off.training) == 12
+    assert len(off.training) == len(t.training) == 6
     with pytest.raises(ValueError, match="validation_episodes"):
         funnels.TrainerParams(validation_episodes=-1)
 
@@ -276,12 +274,11 @@ def test_environment_seed_is_the_seed_the_trainer_resets_with():
     explore = [s for step, seeds in phases if isinstance(step, dict) and "Explore" in step for s in seeds]
     assert explore == [seed("exploration", k) for k in range(p.exploration_episodes)]
     train = [s for step, seeds in phases if isinstance(step, dict) and "Train" in step for s in seeds]
-    v, checkpoints = p.validation_episodes, len(t.checkpoints)
-    assert train == [seed("training", k) for k in range(p.training_episodes - checkpoints * v)]
+    assert train == [seed("training", k) for k in range(p.training_episodes)]
     evaluation = [seed("evaluation", k) for k in range(p.evaluation_episodes)]
     (demo,) = [seeds for step, seeds in phases if step == "EvaluateDemonstration"]
     assert demo == evaluation  # the demonstration baseline faces the evaluation episodes
-    validations = []
+    v, validations = p.validation_episodes, []
     for step, seeds in phases:
         if isinstance(step, dict) and "Evaluate" in step:
             # Each checkpoint validates its fitted model on fresh episodes, then evaluates
@@ -290,7 +287,7 @@ def test_environment_seed_is_the_seed_the_trainer_resets_with():
             validation = [seed("validation", c * v + k) for k in range(v)]
             assert sorted(seeds) == sorted(validation + evaluation), step
             validations += validation
-    assert len(set(evaluation) | set(validations)) == len(evaluation) + checkpoints * v
+    assert len(set(evaluation) | set(validations)) == len(evaluation) + len(t.checkpoints) * v
     with pytest.raises(ValueError, match='phase = "demo"'):
         funnels.environment_seed(1, "demo", 0)
 

@@ -95,7 +95,7 @@ fn conditions() -> Vec<Condition> {
             "validation_episodes=0 (paper: deploy every new model)",
             |p| p.validation_episodes(0),
         ),
-        ("validation_episodes=10", |p| p.validation_episodes(10)),
+        ("validation_episodes=100", |p| p.validation_episodes(100)),
     ]
 }
 

@@ -47,15 +47,14 @@ pub struct TrainerParams {
     /// new skill. Default 0.5 cm, half the 1 cm action noise (docs/DECISIONS.md: literal
     /// libraries held up to 7 copies of one goal, each with a few noisy samples).
     pub reuse_radius: Option<f64>,
-    /// `V`: validation episodes per checkpoint, part of the training budget. Every
-    /// checkpoint first runs the newly fitted model's evaluation policy on `V` fresh episodes
-    /// of a stream of their own (never the evaluation's) and deploys it when it succeeds in
-    /// at least as many of them as the model deployed so far did in its own; otherwise the
-    /// checkpoint keeps (and evaluates) that model. The validation episodes are experience:
-    /// those of checkpoint `c > 0` are the last `V` of the `training_episodes` before it,
-    /// those of checkpoint 0 the first `V` after it, and the model learns from them once the
-    /// checkpoint is evaluated. `0` is the paper's rule: every checkpoint deploys its newest
-    /// model (docs/DECISIONS.md, sections 28 and 29).
+    /// `V`: validation episodes per checkpoint. Every checkpoint first runs the newly fitted
+    /// model's evaluation policy on `V` fresh episodes of a stream of their own (never the
+    /// evaluation's; checkpoint `c` runs its episodes `cV..cV + V`) and deploys it when it
+    /// succeeds in at least as many of them as the model deployed so far did in its own;
+    /// otherwise the checkpoint keeps (and evaluates) that model. The validation episodes are
+    /// experience: the model learns from them once the checkpoint is evaluated. They come on
+    /// top of the `training_episodes`. `0` is the paper's rule: every checkpoint deploys its
+    /// newest model (docs/DECISIONS.md, sections 28 and 29).
     pub validation_episodes: usize,
 }
 
@@ -73,7 +72,7 @@ impl Default for TrainerParams {
             successor_threshold: 0.1,
             p_gen: 0.1,
             reuse_radius: Some(0.5),
-            validation_episodes: 5,
+            validation_episodes: 3,
         }
     }
 }
@@ -169,7 +168,6 @@ impl TrainerParams {
         for (field, n, least) in counts {
             count_in_range(field, n, least)?;
         }
-        self.check_validation_fits()?;
         let h = self.successor_threshold;
         if !(h > 0.0 && h < 1.0) {
             return Err(invalid("successor_threshold", h, "must lie in (0, 1)"));
@@ -187,29 +185,6 @@ impl TrainerParams {
             params: self,
             funnel,
         })
-    }
-
-    /// Checks that every block of training episodes holds its checkpoint's validation
-    /// ([`TrainerParams::validation_episodes`]): the first block two (checkpoint 0's and
-    /// checkpoint 1's), the last block one.
-    fn check_validation_fits(&self) -> Result<(), RecoveryError> {
-        let v = self.validation_episodes;
-        if v == 0 {
-            return Ok(());
-        }
-        let first = self.training_episodes.min(self.checkpoint_every);
-        let last = match self.training_episodes % self.checkpoint_every {
-            0 => self.checkpoint_every,
-            r => r,
-        };
-        if first < 2 * v || last < v {
-            let reason = "validation episodes are part of the training budget: the first \
-                          block of training episodes (the smaller of training_episodes and \
-                          checkpoint_every) must hold two validations, the last block one \
-                          (0 turns validation off)";
-            return Err(invalid("validation_episodes", v, reason));
-        }
-        Ok(())
     }
 }
 
@@ -253,8 +228,7 @@ impl TrainerConfig {
 
     /// Units of work a complete run takes (every [`crate::Step`] but `Done`): the exploration
     /// episodes, the initial fit, the demonstration's evaluation (with
-    /// `evaluate_demonstration`), the checkpoints (each with its validation) and the training
-    /// episodes that are not validation episodes.
+    /// `evaluate_demonstration`), the checkpoints' evaluations and the training episodes.
     /// [`crate::Trainer::steps_done`] counts the same units.
     pub fn total_steps(&self) -> usize {
         let p = &self.params;
@@ -263,7 +237,6 @@ impl TrainerConfig {
             + usize::from(p.evaluate_demonstration)
             + self.checkpoints()
             + p.training_episodes
-            - self.checkpoints() * p.validation_episodes
     }
 
     /// Checkpoints due once `trained` training episodes are done: one after the initial
@@ -334,24 +307,7 @@ mod tests {
         ] {
             assert_eq!(field_of(p), field);
         }
-        // Validation episodes fit the blocks of training: the first holds two, the last one.
-        assert!(d().validation_episodes(12).check().is_ok());
-        assert_eq!(field_of(d().validation_episodes(13)), "validation_episodes");
-        assert!(
-            d().training_episodes(30)
-                .validation_episodes(5)
-                .check()
-                .is_ok()
-        );
-        let short_last = d().training_episodes(30).validation_episodes(6);
-        assert_eq!(field_of(short_last), "validation_episodes");
-        assert_eq!(field_of(d().training_episodes(0)), "validation_episodes");
-        assert!(
-            d().training_episodes(0)
-                .validation_episodes(0)
-                .check()
-                .is_ok()
-        );
+        assert!(d().validation_episodes(MAX_COUNT).check().is_ok());
         assert_eq!(field_of(d().reuse_radius(Some(-1.0))), "reuse_radius");
         assert_eq!(field_of(d().reuse_radius(Some(f64::NAN))), "reuse_radius");
         assert_eq!(field_of(d().p_gen(1.5)), "p_gen");
@@ -449,7 +405,7 @@ mod tests {
     #[test]
     fn fields_left_out_of_a_configuration_are_the_defaults() {
         let person: TrainerParams = ron::from_str("(seed: 2, funnel: (gamma: 0.9))").unwrap();
-        assert_eq!(person.validation_episodes, 5);
+        assert_eq!(person.validation_episodes, 3);
         assert_eq!(person.funnel.greedy_retry_values, 1);
     }
 

@@ -6,9 +6,7 @@ use crate::{EpisodeEnd, EpisodeRecord, Trainer};
 
 /// The robot's executions while learning, up to a checkpoint: the exploration, the training
 /// episodes before it and every validation up to and including its own. The evaluations
-/// (the protocol's measurement, not the robot's learning) are not counted. Validation
-/// episodes are part of the training budget: from checkpoint 1 on, `training + validation`
-/// is the checkpoint's [`crate::Checkpoint::training_episodes`].
+/// (the protocol's measurement, not the robot's learning) are not counted.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct RobotCost {
     /// Exploration episodes (the demonstration).
@@ -45,14 +43,7 @@ impl Trainer {
     /// deployment; `None` for a checkpoint not yet evaluated.
     pub fn robot_cost(&self, checkpoint: usize) -> Option<RobotCost> {
         let c = self.checkpoints().get(checkpoint)?;
-        // Validation episodes are part of the training budget.
-        let learned: usize = self.checkpoints()[..=checkpoint]
-            .iter()
-            .filter_map(|c| c.validation.as_ref())
-            .map(|v| v.episodes.len())
-            .sum();
-        let trained = c.training_episodes.saturating_sub(learned);
-        let training = &self.training()[..trained.min(self.training().len())];
+        let training = &self.training()[..c.training_episodes.min(self.training().len())];
         let mut cost = RobotCost {
             exploration: self.exploration().len(),
             training: training.len(),

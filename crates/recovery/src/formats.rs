@@ -12,7 +12,7 @@
 //! | | 2 | `successor_threshold` and `p_gen` left `funnel` for the top level | them at the top level (the value in `funnel` wins) |
 //! | | 3 | validation (`validation_episodes`, the deployed model) | `validation_episodes: 0`, each checkpoint deploying its own model |
 //! | | 4 | every field written; version 4 builds left out `funnel.greedy_retry_values` when 0 | it as 0 |
-//! | | 5 | validation episodes part of the training budget and learned from (they were run beside it) | `validation_episodes: 0` as it is; any other value refused by name (such a run cannot be continued or accounted under the new rule) |
+//! | | 5 | validation episodes learned from and fresh at every checkpoint (they were the same episodes at every checkpoint, and not experience) | `validation_episodes: 0` as it is; any other value refused by name (such a run cannot be continued under the new rule) |
 //! | | 6 | (current) | |
 //! | skill library | 1 | (current) | |
 //! | results folder (`experiment.ron`) | 0 (no `format_version`) | as run state 1 to 4, every step | as a run state of version 1 |
@@ -84,14 +84,14 @@ pub fn upgrade_params(stored: StoredParams, version: u32) -> Result<TrainerParam
     }
     // 4 -> 5: every field written.
     retry_values_step(&mut params.funnel, &taken, version >= 5)?;
-    // 5 -> 6: validation episodes inside the training budget.
+    // 5 -> 6: validation episodes are experience.
     let v = params.validation_episodes;
     if version < 6 && v > 0 {
         return Err(format!(
             "`{VALIDATION}: {v}` in a file of format version {version}: builds before version 6 \
-             ran validation episodes beside the training budget and did not learn from them; \
-             this build counts them in it (docs/DECISIONS.md, section 29), so it cannot continue \
-             or account that run: use the build that wrote it, or start the run again"
+             ran the same validation episodes at every checkpoint and did not learn from them; \
+             this build learns from fresh ones (docs/DECISIONS.md, section 29), so it cannot \
+             continue that run: use the build that wrote it, or start the run again"
         ));
     }
     Ok(params)
@@ -168,12 +168,12 @@ mod tests {
             assert!(err.contains("`validation_episodes`"), "{bad}: {err}");
         }
         let written = ron::to_string(&TrainerParams::default()).unwrap();
-        assert!(written.contains("validation_episodes:5"), "{written}");
-        assert_eq!(validation(&written, 6).unwrap(), 5);
+        assert!(written.contains("validation_episodes:3"), "{written}");
+        assert_eq!(validation(&written, 6).unwrap(), 3);
     }
 
-    /// Before version 6 validation episodes were run beside the training budget: such a run
-    /// is refused by name (also one of version 4 or 5 that left the field out, at that
+    /// Before version 6 validation episodes were not experience: such a run is refused by
+    /// name (also one of version 4 or 5 that left the field out, at that
     /// build's default of 50), one without validation reads.
     #[test]
     fn validation_beside_the_budget_is_refused_before_version_6() {

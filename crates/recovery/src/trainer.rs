@@ -345,29 +345,17 @@ impl Trainer {
         if p.evaluate_demonstration && self.demonstration.is_none() {
             return Step::EvaluateDemonstration;
         }
-        let trained = self.training.len() + self.learned_validation();
-        let c = self.checkpoints.len();
-        // Checkpoint c > 0 is validated by the last V episodes of its block.
-        let ahead = if c > 0 { p.validation_episodes } else { 0 };
-        if c < self.config.checkpoints() && trained + ahead >= self.config.checkpoint_episodes(c) {
-            return Step::Evaluate { checkpoint: c };
+        if self.checkpoints.len() < self.config.checkpoints_after(self.training.len()) {
+            return Step::Evaluate {
+                checkpoint: self.checkpoints.len(),
+            };
         }
-        if trained < p.training_episodes {
+        if self.training.len() < p.training_episodes {
             return Step::Train {
                 episode: self.training.len(),
             };
         }
         Step::Done
-    }
-
-    /// Validation episodes run so far: experience, and part of the training budget
-    /// ([`crate::TrainerParams::validation_episodes`]).
-    fn learned_validation(&self) -> usize {
-        self.checkpoints
-            .iter()
-            .filter_map(|c| c.validation.as_ref())
-            .map(|v| v.episodes.len())
-            .sum()
     }
 
     fn check_layout(&mut self, layout: StateLayout) -> Result<(), RecoveryError> {

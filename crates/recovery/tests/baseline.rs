@@ -12,8 +12,7 @@ fn trainer(seed: u64) -> Trainer {
         .seed(seed)
         .exploration_episodes(5)
         .training_episodes(0)
-        .evaluation_episodes(20)
-        .validation_episodes(0);
+        .evaluation_episodes(20);
     Trainer::new(p.check().unwrap(), demonstration()).unwrap()
 }
 
@@ -181,29 +180,21 @@ fn the_robot_cost_counts_exploration_training_and_validation_up_to_a_checkpoint(
     let p = TrainerParams::default()
         .seed(7)
         .exploration_episodes(6)
-        .training_episodes(12)
-        .checkpoint_every(6)
+        .training_episodes(4)
+        .checkpoint_every(2)
         .evaluation_episodes(3)
-        .validation_episodes(2);
+        .validation_episodes(5);
     let mut t = Trainer::new(p.check().unwrap(), demonstration()).unwrap();
     t.run(&ToyEnv::factory, &mut NoObserver).unwrap();
     assert_eq!(t.checkpoints().len(), 3);
-    assert_eq!(t.training().len(), 12 - 3 * 2);
     let costs: Vec<_> = (0..3).map(|c| t.robot_cost(c).unwrap()).collect();
     assert_eq!(t.robot_cost(3), None);
-    // The validations are inside the training budget: 6 episodes per block in all.
     for (c, cost) in costs.iter().enumerate() {
-        let training = (6 * c).saturating_sub(2 * (c + 1));
         assert_eq!(
             (cost.exploration, cost.training, cost.validation),
-            (6, training, 2 * (c + 1))
+            (6, 2 * c, 5 * (c + 1))
         );
-        if c > 0 {
-            assert_eq!(
-                cost.training + cost.validation,
-                t.checkpoints()[c].training_episodes
-            );
-        }
+        assert_eq!(cost.episodes(), 6 + 2 * c + 5 * (c + 1));
     }
     // By hand for checkpoint 1: every record counted, the evaluations not.
     let records: Vec<&recovery::EpisodeRecord> = t

@@ -2,8 +2,8 @@
 //! the last build writing that version wrote: the toy task (seed 3, 6 exploration and 4
 //! training episodes, a checkpoint every 2, 3 evaluation episodes, `p_gen` 0.5, `h` 0.2),
 //! saved after two training episodes. Each without validation loads with its parameters
-//! where they are now and runs to its end; one with validation (run beside the training
-//! budget before version 6) is refused by name.
+//! where they are now and runs to its end; one with validation (not experience before
+//! version 6) is refused by name.
 
 use funnel_core::{FunnelParams, SkillId};
 use recovery::toy::{ToyEnv, demonstration};
@@ -101,8 +101,8 @@ fn a_version_3_run_state_resumes() {
     loads_and_finishes(v3, &fixture_params().validation_episodes(0));
 }
 
-/// Version 4 (commit cce5abc, 3 validation episodes beside the training budget): refused by
-/// name, since this build counts validation episodes inside the budget.
+/// Version 4 (commit cce5abc, 3 validation episodes, the same at every checkpoint and not
+/// experience): refused by name, since this build learns from fresh ones.
 #[test]
 fn a_version_4_run_state_with_validation_is_refused() {
     let v4 = include_str!("data/run-v4.ron");
@@ -115,9 +115,9 @@ fn a_version_4_run_state_with_validation_is_refused() {
 /// This build writes version 6, every field; a newer version is refused.
 #[test]
 fn this_build_writes_the_current_version_and_refuses_a_newer_one() {
-    // 2 of the 6 training episodes are not validation episodes.
-    let validated = fixture_params().training_episodes(6).validation_episodes(1);
-    let text = made_now(validated).save().unwrap();
+    let text = made_now(fixture_params().validation_episodes(1))
+        .save()
+        .unwrap();
     let current = format!("format_version: {RUN_FORMAT_VERSION},");
     assert!(text.contains(&current), "{text}");
     assert!(text.contains("greedy_retry_values: 1,"), "{text}");

@@ -212,8 +212,7 @@ fn resume_after_save_gives_identical_results() {
     let p = params(5)
         .training_episodes(12)
         .checkpoint_every(6)
-        .evaluation_episodes(20)
-        .validation_episodes(2);
+        .evaluation_episodes(20);
     let mut straight = trainer(p.clone());
     straight.run(&ToyEnv::factory, &mut NoObserver).unwrap();
 
@@ -338,10 +337,10 @@ fn mismatched_environment_is_a_typed_error() {
 fn observer_sees_every_step_and_episode() {
     let p = params(9)
         .exploration_episodes(10)
-        .training_episodes(10)
+        .training_episodes(6)
         .checkpoint_every(4)
         .evaluation_episodes(8)
-        .validation_episodes(1);
+        .validation_episodes(5);
     let mut t = trainer(p);
     let mut steps = Vec::new();
     let (mut episodes, mut updates, mut checkpoints, mut demo) = (0, 0, 0, 0);
@@ -354,13 +353,12 @@ fn observer_sees_every_step_and_episode() {
         _ => {}
     })
     .unwrap();
-    // Checkpoints at 0, 4, 8 and 10 (the end) training episodes, each validated by one of
-    // them: 6 episodes of training, and an update after each training episode and each
-    // validation.
-    assert_eq!(checkpoints, 4);
+    // Checkpoints at 0, 4 and 6 (the end) training episodes; an update after each training
+    // episode and each validation.
+    assert_eq!(checkpoints, 3);
     assert_eq!(demo, 1);
-    assert_eq!(updates, 1 + 6 + 4);
-    assert_eq!(episodes, 10 + 6 + 4 * (1 + 8) + 8);
+    assert_eq!(updates, 1 + 6 + 3);
+    assert_eq!(episodes, 10 + 6 + 3 * (5 + 8) + 8);
     let mut want = (0..10)
         .map(|episode| Step::Explore { episode })
         .collect::<Vec<_>>();
@@ -369,19 +367,16 @@ fn observer_sees_every_step_and_episode() {
         Step::EvaluateDemonstration,
         Step::Evaluate { checkpoint: 0 },
     ]);
-    // Checkpoint 0's validation is the first of the block, checkpoint 1's its last.
-    want.extend((0..2).map(|episode| Step::Train { episode }));
+    want.extend((0..4).map(|episode| Step::Train { episode }));
     want.push(Step::Evaluate { checkpoint: 1 });
-    want.extend((2..5).map(|episode| Step::Train { episode }));
+    want.extend((4..6).map(|episode| Step::Train { episode }));
     want.push(Step::Evaluate { checkpoint: 2 });
-    want.push(Step::Train { episode: 5 });
-    want.push(Step::Evaluate { checkpoint: 3 });
     assert_eq!(steps, want);
     assert_eq!(t.next_step(), Step::Done);
     let c = t.checkpoints();
     assert_eq!(
         c.iter().map(|c| c.training_episodes).collect::<Vec<_>>(),
-        vec![0, 4, 8, 10]
+        vec![0, 4, 6]
     );
 }
 
@@ -468,13 +463,12 @@ fn a_failing_factory_is_a_typed_error() {
 /// demonstration's evaluation, and `steps_done` follows them one by one.
 #[test]
 fn total_steps_counts_every_step_of_a_run() {
-    for (demo, validation) in [(true, 0), (false, 0), (true, 1)] {
+    for demo in [true, false] {
         let mut p = params(5);
         p.training_episodes = 3;
         p.checkpoint_every = 2;
         p.evaluation_episodes = 2;
         p.evaluate_demonstration = demo;
-        p.validation_episodes = validation;
         let mut t = trainer(p);
         let total = t.config().total_steps();
         let mut steps = 0;
@@ -484,7 +478,6 @@ fn total_steps_counts_every_step_of_a_run() {
                 .unwrap();
             steps += 1;
         }
-        let label = format!("demo {demo}, validation {validation}");
-        assert_eq!((t.steps_done(), steps), (total, total), "{label}");
+        assert_eq!((t.steps_done(), steps), (total, total), "demo {demo}");
     }
 }

@@ -66,18 +66,19 @@ fn a_checkpoint_deploys_its_fitted_model_only_when_it_validates_at_least_as_well
     );
 }
 
-/// Validation episodes are experience inside the training budget: each checkpoint's are
-/// fresh episodes of its own stream (never an evaluation's, never another checkpoint's), the
-/// model learns from them, and the training episodes make up the rest of the budget. Without
-/// validation every checkpoint evaluates its own fitted model.
+/// Validation episodes are experience: each checkpoint's are fresh episodes of its own
+/// stream (never an evaluation's, never another checkpoint's), and the model learns from
+/// them; they come on top of the training episodes. Without validation every checkpoint
+/// evaluates its own fitted model.
 #[test]
-fn validation_episodes_are_fresh_experience_inside_the_training_budget() {
+fn validation_episodes_are_fresh_experience_beside_the_training_episodes() {
     let with = run(params(3, 4));
     let without = run(params(3, 0));
-    assert_eq!(
-        (with.training().len(), without.training().len()),
-        (40 - 5 * 4, 40)
-    );
+    assert_eq!((with.training().len(), without.training().len()), (40, 40));
+    // Checkpoint 0 (the initial model) is the same; the validations' data change the rest.
+    let first = |t: &Trainer| outcomes(&t.checkpoints()[0]);
+    assert_eq!(first(&with), first(&without));
+    assert_ne!(with.experiences().len(), without.experiences().len());
     assert_eq!(
         without.deployed_model().unwrap().to_ron().unwrap(),
         without.model().unwrap().to_ron().unwrap()

@@ -132,7 +132,7 @@ class Protocol:
     """The paper's protocol (Sec. V-A) with this project's defaults (`TrainerParams`):
     `exploration` episodes of the demonstration, `training` episodes with recovery skills,
     a checkpoint every `checkpoint_every` training episodes with `validation` validation
-    episodes (part of the training episodes, `TrainerParams.validation_episodes`) and
+    episodes (fresh, and experience: `TrainerParams.validation_episodes`) and
     `evaluation` evaluation episodes (and the demonstration, open loop, on the same
     evaluation episodes)."""
 
@@ -140,7 +140,7 @@ class Protocol:
     training: int = 100
     checkpoint_every: int = 25
     evaluation: int = 100
-    validation: int = 5
+    validation: int = 3
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):

@@ -19,8 +19,7 @@ import funnels.bench as fb  # noqa: E402
 import funnels.gym as fg  # noqa: E402
 
 TASK = "drawer-open-v3"
-# 3 training episodes: checkpoint 0's validation, one training episode, checkpoint 1's.
-TINY = fb.Protocol(exploration=2, training=3, checkpoint_every=3, evaluation=2, validation=1)
+TINY = fb.Protocol(exploration=2, training=1, checkpoint_every=1, evaluation=2, validation=1)
 
 
 class Interrupt(Exception):
@@ -50,11 +49,11 @@ def test_the_results_folder_has_the_experiments_layout(finished):
     assert lines[0] == ("task,robot,condition,policy,checkpoint,run,episodes,successes,success_rate,mean_time_s,"
                         "exploration,training,validation,probes,robot_time_h")
     policies = [(r.split(",")[3], r.split(",")[4]) for r in lines[1:]]
-    assert policies == [("demo", "0"), ("mdp", "0"), ("validation", "0"), ("mdp_recovery", "3"),
-                        ("validation", "3"), ("demo_retry", "0"), ("expert", "0")]
+    assert policies == [("demo", "0"), ("mdp", "0"), ("validation", "0"), ("mdp_recovery", "1"),
+                        ("validation", "1"), ("demo_retry", "0"), ("expert", "0")]
     t = funnels.Trainer.load(run / "state.ron")
     assert (run / "library.ron").read_text() == t.library_ron()
-    assert t.done and [c["training_episodes"] for c in t.checkpoints] == [0, 3]
+    assert t.done and [c["training_episodes"] for c in t.checkpoints] == [0, 1]
     demo_row = lines[1].split(",")
     assert demo_row[6] == "2" and float(demo_row[8]) == t.demonstration_success
     assert demo_row[10:] == ["0", "0", "0", "0", "0.000"]
@@ -163,7 +162,7 @@ def test_the_worker_pool_gives_the_results_of_one_process(finished, tmp_path):
     # model was guessed right), and only the training episode ran here.
     last = [m for m in logs if "pool:" in m][-1]
     served, replayed, live = map(int, re.search(r"pool: (\d+) served, (\d+) replayed, (\d+) live", last).groups())
-    assert (served, replayed, live) == (2 + 2 + 2 * (1 + 2), 0, TINY.training - 2 * TINY.validation)
+    assert (served, replayed, live) == (2 + 2 + 2 * (1 + 2), 0, TINY.training)
     assert "threads:2" in (pooled / name / "timing.ron").read_text()
 
 
