@@ -84,7 +84,7 @@ pub struct Experiment {
 }
 
 /// Version of `experiment.ron` this build writes (0: the files before it had a version).
-pub const EXPERIMENT_FORMAT_VERSION: u32 = 2;
+pub const EXPERIMENT_FORMAT_VERSION: u32 = 1;
 
 /// [`Experiment`] as `experiment.ron` holds it.
 #[derive(Serialize, Deserialize)]

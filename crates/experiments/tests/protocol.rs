@@ -97,9 +97,9 @@ fn an_older_builds_experiment_file_is_read_and_claimed() {
     exp.claim(&d).unwrap();
     let now = read(&d.join("experiment.ron"));
     assert_ne!(now, old);
-    // Version 2, every field written: a file without a version is version 0.
+    // Version 1, every field written: a file without a version is version 0.
     assert!(!old.contains("format_version"));
-    assert!(now.contains("format_version: 2,"), "{now}");
+    assert!(now.contains("format_version: 1,"), "{now}");
     for field in [
         "sweep: []",
         "task_fingerprints: [",
@@ -110,7 +110,7 @@ fn an_older_builds_experiment_file_is_read_and_claimed() {
     assert_eq!(Experiment::read(&d).unwrap(), exp);
     exp.claim(&d).unwrap();
     assert_eq!(read(&d.join("experiment.ron")), now);
-    let newer = now.replacen("format_version: 2,", "format_version: 3,", 1);
+    let newer = now.replacen("format_version: 1,", "format_version: 2,", 1);
     std::fs::write(d.join("experiment.ron"), newer).unwrap();
     let e = Experiment::read(&d).unwrap_err().to_string();
     assert!(e.contains("read it with that build"), "{e}");

@@ -304,8 +304,7 @@ impl PyTrainer {
 /// The seed the trainer hands to the environment's `reset` for episode `episode` of `phase`
 /// in the run with seed `run` (the Rust `recovery::environment_seed`): `phase` is
 /// `"exploration"`, `"training"`, `"evaluation"` (every checkpoint's evaluation and the
-/// demonstration baseline share these seeds) or `"validation"` (checkpoint `c` runs episodes
-/// `c V .. c V + V` of it, `V` the `validation_episodes`). A tool that runs episodes on
+/// demonstration baseline share these seeds) or `"validation"`. A tool that runs episodes on
 /// its own (a baseline, a replay) sees the very same initial states and noise.
 #[pyfunction]
 pub fn environment_seed(run: u64, phase: &str, episode: usize) -> PyResult<u64> {

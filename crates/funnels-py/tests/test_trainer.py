@@ -67,12 +67,14 @@ def test_checkpoints_report_their_validation_and_the_model_they_deployed(finishe
             e for d in cs[:k + 1] for e in d["validation"]["episodes"]]
         assert cost["robot_time_s"] == pytest.approx(sum(e["duration"] for e in runs))
         assert 0 < cost["probes"] <= sum(len(e["skills"]) for e in runs)
+    last = cs[-1]["deployed"]
+    assert (t.deployed_model.to_ron() == t.model.to_ron()) == (last == len(cs) - 1)
     off = funnels.Trainer(tiny_trainer_params(validation_episodes=0), DEMONSTRATION)
     assert off.deployed_model is None
     off.run(WallEnv())
     assert off.deployed_model.to_ron() == off.model.to_ron()
     assert all(c["validation"] is None and c["deployed"] == c["index"] for c in off.checkpoints)
-    assert len(off.training) == len(t.training) == 6
+    assert off.training == t.training
     with pytest.raises(ValueError, match="validation_episodes"):
         funnels.TrainerParams(validation_episodes=-1)
 
@@ -276,18 +278,14 @@ def test_environment_seed_is_the_seed_the_trainer_resets_with():
     train = [s for step, seeds in phases if isinstance(step, dict) and "Train" in step for s in seeds]
     assert train == [seed("training", k) for k in range(p.training_episodes)]
     evaluation = [seed("evaluation", k) for k in range(p.evaluation_episodes)]
+    validation = [seed("validation", k) for k in range(p.validation_episodes)]
     (demo,) = [seeds for step, seeds in phases if step == "EvaluateDemonstration"]
     assert demo == evaluation  # the demonstration baseline faces the evaluation episodes
-    v, validations = p.validation_episodes, []
     for step, seeds in phases:
         if isinstance(step, dict) and "Evaluate" in step:
-            # Each checkpoint validates its fitted model on fresh episodes, then evaluates
-            # the deployed one.
-            c = step["Evaluate"]["checkpoint"]
-            validation = [seed("validation", c * v + k) for k in range(v)]
+            # Each checkpoint validates its fitted model, then evaluates the deployed one.
             assert sorted(seeds) == sorted(validation + evaluation), step
-            validations += validation
-    assert len(set(evaluation) | set(validations)) == len(evaluation) + len(t.checkpoints) * v
+    assert len(set(evaluation) | set(validation)) == len(evaluation) + len(validation)
     with pytest.raises(ValueError, match='phase = "demo"'):
         funnels.environment_seed(1, "demo", 0)
 

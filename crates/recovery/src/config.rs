@@ -47,14 +47,13 @@ pub struct TrainerParams {
     /// new skill. Default 0.5 cm, half the 1 cm action noise (docs/DECISIONS.md: literal
     /// libraries held up to 7 copies of one goal, each with a few noisy samples).
     pub reuse_radius: Option<f64>,
-    /// `V`: validation episodes per checkpoint. Every checkpoint first runs the newly fitted
-    /// model's evaluation policy on `V` fresh episodes of a stream of their own (never the
-    /// evaluation's; checkpoint `c` runs its episodes `cV..cV + V`) and deploys it when it
-    /// succeeds in at least as many of them as the model deployed so far did in its own;
-    /// otherwise the checkpoint keeps (and evaluates) that model. The validation episodes are
-    /// experience: the model learns from them once the checkpoint is evaluated. They come on
-    /// top of the `training_episodes`. `0` is the paper's rule: every checkpoint deploys its
-    /// newest model (docs/DECISIONS.md, sections 28 and 29).
+    /// `V`: validation episodes per checkpoint. With `V > 0`, every checkpoint runs the newly
+    /// fitted model's evaluation policy on `V` episodes of a stream of their own (never the
+    /// evaluation's), and deploys it when it succeeds in at least as many of them as the
+    /// model deployed so far did; otherwise the checkpoint keeps (and evaluates) that model.
+    /// More experience then cannot make the deployed policy worse beyond the validation's
+    /// noise. `0` is the paper's rule: every checkpoint deploys its newest model. Validation
+    /// episodes are not training data (docs/DECISIONS.md, section 28).
     pub validation_episodes: usize,
 }
 
@@ -72,7 +71,7 @@ impl Default for TrainerParams {
             successor_threshold: 0.1,
             p_gen: 0.1,
             reuse_radius: Some(0.5),
-            validation_episodes: 3,
+            validation_episodes: 50,
         }
     }
 }
@@ -405,7 +404,7 @@ mod tests {
     #[test]
     fn fields_left_out_of_a_configuration_are_the_defaults() {
         let person: TrainerParams = ron::from_str("(seed: 2, funnel: (gamma: 0.9))").unwrap();
-        assert_eq!(person.validation_episodes, 3);
+        assert_eq!(person.validation_episodes, 50);
         assert_eq!(person.funnel.greedy_retry_values, 1);
     }
 

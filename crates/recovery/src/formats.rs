@@ -12,12 +12,10 @@
 //! | | 2 | `successor_threshold` and `p_gen` left `funnel` for the top level | them at the top level (the value in `funnel` wins) |
 //! | | 3 | validation (`validation_episodes`, the deployed model) | `validation_episodes: 0`, each checkpoint deploying its own model |
 //! | | 4 | every field written; version 4 builds left out `funnel.greedy_retry_values` when 0 | it as 0 |
-//! | | 5 | validation episodes learned from and fresh at every checkpoint (they were the same episodes at every checkpoint, and not experience) | `validation_episodes: 0` as it is; any other value refused by name (such a run cannot be continued under the new rule) |
-//! | | 6 | (current) | |
+//! | | 5 | (current) | |
 //! | skill library | 1 | (current) | |
 //! | results folder (`experiment.ron`) | 0 (no `format_version`) | as run state 1 to 4, every step | as a run state of version 1 |
-//! | | 1 | as run state 5 | its parameters as run state 5 |
-//! | | 2 | (current; its parameters as run state 6) | |
+//! | | 1 | (current; its parameters as run state 5) | |
 
 use funnel_core::migrate::{Key, RETRY_VALUES_KEY, Stored, TakeOut, Within, retry_values_step};
 
@@ -25,7 +23,7 @@ use crate::{MOVED_FROM_FUNNEL, TrainerParams, moved_message};
 
 /// Version of the run file format written by [`crate::Trainer::save`]; [`crate::Trainer::load`]
 /// reads every version from 1.
-pub const RUN_FORMAT_VERSION: u32 = 6;
+pub const RUN_FORMAT_VERSION: u32 = 5;
 
 /// The trainer field that run states before version 4 leave out: they deployed every
 /// checkpoint's newest model, which `validation_episodes: 0` keeps.
@@ -74,37 +72,19 @@ pub fn upgrade_params(stored: StoredParams, version: u32) -> Result<TrainerParam
             _ => {}
         }
     }
-    // 3 -> 4: validation (50 episodes by default until version 6).
-    if !taken.iter().any(|(k, _)| *k == VALIDATION) {
-        params.validation_episodes = match version {
-            ..4 => 0,
-            4 | 5 => 50,
-            _ => params.validation_episodes,
-        };
+    // 3 -> 4: validation.
+    if version < 4 && !taken.iter().any(|(k, _)| *k == VALIDATION) {
+        params.validation_episodes = 0;
     }
     // 4 -> 5: every field written.
     retry_values_step(&mut params.funnel, &taken, version >= 5)?;
-    // 5 -> 6: validation episodes are experience.
-    let v = params.validation_episodes;
-    if version < 6 && v > 0 {
-        return Err(format!(
-            "`{VALIDATION}: {v}` in a file of format version {version}: builds before version 6 \
-             ran the same validation episodes at every checkpoint and did not learn from them; \
-             this build learns from fresh ones (docs/DECISIONS.md, section 29), so it cannot \
-             continue that run: use the build that wrote it, or start the run again"
-        ));
-    }
     Ok(params)
 }
 
 /// The run-state version whose steps upgrade the parameters of a results folder of
 /// `version` (0: written before results folders had a version).
 pub fn results_params_version(version: u32) -> u32 {
-    match version {
-        0 => 1,
-        1 => 5,
-        _ => RUN_FORMAT_VERSION,
-    }
+    if version == 0 { 1 } else { RUN_FORMAT_VERSION }
 }
 
 #[cfg(test)]
@@ -143,17 +123,9 @@ mod tests {
     #[test]
     fn retry_values_left_out_were_off_before_version_5() {
         let retries = |text: &str, v| read(text, v).map(|p| p.funnel.greedy_retry_values);
-        let off = "validation_episodes: 0";
-        assert_eq!(
-            retries(&format!("({off}, funnel: (gamma: 0.9))"), 4).unwrap(),
-            0
-        );
-        assert_eq!(
-            retries(&format!("({off}, funnel: (gamma: 0.9))"), 5).unwrap(),
-            1
-        );
-        let two = format!("({off}, funnel: (greedy_retry_values: 2))");
-        assert_eq!(retries(&two, 4).unwrap(), 2);
+        assert_eq!(retries("(funnel: (gamma: 0.9))", 4).unwrap(), 0);
+        assert_eq!(retries("(funnel: (gamma: 0.9))", 5).unwrap(), 1);
+        assert_eq!(retries("(funnel: (greedy_retry_values: 2))", 4).unwrap(), 2);
         let err = retries("(funnel: (greedy_retry_values: 1.5))", 5).unwrap_err();
         assert!(err.contains("`greedy_retry_values`: 1.5"), "{err}");
     }
@@ -162,36 +134,18 @@ mod tests {
     fn validation_left_out_was_off_before_version_4() {
         let validation = |text: &str, v| read(text, v).map(|p| p.validation_episodes);
         assert_eq!(validation("(seed: 2, funnel: (gamma: 0.9))", 3).unwrap(), 0);
-        assert_eq!(validation("(validation_episodes: 0)", 5).unwrap(), 0);
+        assert_eq!(validation("(seed: 2)", 4).unwrap(), 50);
+        assert_eq!(
+            validation("(validation_episodes: 7, seed: 2)", 3).unwrap(),
+            7
+        );
         for bad in ["-1", "2.5", "true"] {
-            let err = validation(&format!("(validation_episodes: {bad})"), 6).unwrap_err();
+            let err = validation(&format!("(validation_episodes: {bad})"), 5).unwrap_err();
             assert!(err.contains("`validation_episodes`"), "{bad}: {err}");
         }
         let written = ron::to_string(&TrainerParams::default()).unwrap();
-        assert!(written.contains("validation_episodes:3"), "{written}");
-        assert_eq!(validation(&written, 6).unwrap(), 3);
-    }
-
-    /// Before version 6 validation episodes were not experience: such a run is refused by
-    /// name (also one of version 4 or 5 that left the field out, at that
-    /// build's default of 50), one without validation reads.
-    #[test]
-    fn validation_beside_the_budget_is_refused_before_version_6() {
-        for (text, version) in [
-            ("(validation_episodes: 50, seed: 2)", 5),
-            ("(validation_episodes: 7, seed: 2)", 3),
-            ("(seed: 2)", 4),
-        ] {
-            let err = read(text, version).unwrap_err();
-            assert!(err.contains("`validation_episodes: "), "{text}: {err}");
-            assert!(err.contains(&format!("format version {version}")), "{err}");
-        }
-        assert_eq!(
-            read("(validation_episodes: 5)", 6)
-                .unwrap()
-                .validation_episodes,
-            5
-        );
+        assert!(written.contains("validation_episodes:50"), "{written}");
+        assert_eq!(validation(&written, 5).unwrap(), 50);
     }
 
     /// A run state may hold retired fields at the values the trainer now always uses.
@@ -199,8 +153,7 @@ mod tests {
     fn a_written_file_with_retired_fields_at_their_kept_values_reads() {
         let kept = "(evaluation_policy: Greedy, training_selection: Gated, \
                     candidate_filter: Discounted, successor_weighting: Responsibility, \
-                    greedy_repeat_limit: None, seed: 4, validation_episodes: 0, \
-                    funnel: (fail_timeouts: false))";
+                    greedy_repeat_limit: None, seed: 4, funnel: (fail_timeouts: false))";
         assert_eq!(read(kept, 4).unwrap().seed, 4);
         let err = read("(funnel: (fail_timeouts: true))", 4).unwrap_err();
         assert!(err.contains("`fail_timeouts: true`"), "{err}");
@@ -209,7 +162,6 @@ mod tests {
     #[test]
     fn results_folders_before_versions_take_every_step() {
         assert_eq!(results_params_version(0), 1);
-        assert_eq!(results_params_version(1), 5);
-        assert_eq!(results_params_version(2), RUN_FORMAT_VERSION);
+        assert_eq!(results_params_version(1), RUN_FORMAT_VERSION);
     }
 }

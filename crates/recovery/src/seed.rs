@@ -25,8 +25,7 @@ pub enum Phase {
     DemoBaseline,
     /// Validation episodes of the model fitted by checkpoint `checkpoint`, which decide the
     /// model the checkpoint deploys ([`crate::TrainerParams::validation_episodes`]). Their
-    /// environment stream is their own, so they never repeat an evaluation episode, and
-    /// checkpoint `c` runs episodes `cV..cV + V` of it, so each checkpoint's are fresh.
+    /// environment stream is their own, so they never repeat an evaluation episode.
     Validation {
         /// Index of the checkpoint.
         checkpoint: usize,

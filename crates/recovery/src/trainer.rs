@@ -470,10 +470,8 @@ impl Trainer {
         Ok(step)
     }
 
-    /// Checkpoint `checkpoint`: with validation, validates the fitted model on fresh
-    /// episodes and chooses the model to deploy ([`Trainer::keeps`]); evaluates the deployed
-    /// model; then updates the model with the validation episodes. After an error the
-    /// trainer is unchanged.
+    /// Checkpoint `checkpoint`: with validation, validates the fitted model and chooses the
+    /// model to deploy ([`Trainer::keeps`]); evaluates the deployed model.
     fn checkpoint<E, F, O>(
         &mut self,
         factory: &F,
@@ -488,14 +486,11 @@ impl Trainer {
         let fitted = self.model.as_ref().ok_or_else(|| internal("no model"))?;
         let regions = fitted.regions().len();
         let count = self.config.validation_episodes;
-        let (validation, learned) = if count == 0 {
-            (None, Vec::new())
+        let validation = if count == 0 {
+            None
         } else {
-            // Fresh episodes at every checkpoint, as a robot's are.
-            let phase = (Phase::Validation { checkpoint }, checkpoint * count);
-            let (v, exps) =
-                self.evaluate_from(factory, phase, Frozen::Model(fitted), count, observer)?;
-            (Some(v), exps)
+            let phase = Phase::Validation { checkpoint };
+            Some(self.evaluate(factory, phase, Frozen::Model(fitted), count, observer)?)
         };
         let kept = validation.as_ref().and_then(|v| self.keeps(v));
         let (deployed, model) = match (kept, &self.deployed) {
@@ -507,11 +502,6 @@ impl Trainer {
         let count = self.config.evaluation_episodes;
         let evaluation = self.evaluate(factory, phase, Frozen::Model(model), count, observer)?;
         let newly_deployed = (validation.is_some() && kept.is_none()).then(|| fitted.clone());
-        // The model learns from the validation once the checkpoint is evaluated.
-        let updated = match learned.is_empty() {
-            true => None,
-            false => Some(self.absorb(learned)?),
-        };
         let c = Checkpoint {
             index: checkpoint,
             training_episodes: self.config.checkpoint_episodes(checkpoint),
@@ -531,9 +521,6 @@ impl Trainer {
         }
         if newly_deployed.is_some() {
             self.deployed = newly_deployed;
-        }
-        if let Some((model, graph, report)) = updated {
-            self.install_model(model, graph, &report, observer);
         }
         Ok(())
     }
@@ -649,27 +636,8 @@ impl Trainer {
         skills_before: usize,
         observer: &mut O,
     ) -> Result<(), RecoveryError> {
-        match self.absorb(experiences) {
-            Ok((model, graph, report)) => {
-                self.install_model(model, graph, &report, observer);
-                self.training.push(record);
-                Ok(())
-            }
-            Err(e) => {
-                self.library.truncate(skills_before);
-                Err(e)
-            }
-        }
-    }
-
-    /// Adds `experiences` to the run's and returns the model and graph updated with them,
-    /// for [`Trainer::install_model`]; on an error, the run's experiences are as before.
-    fn absorb(
-        &mut self,
-        experiences: Vec<Experience>,
-    ) -> Result<(FunnelModel, SuccessorGraph, FitReport), RecoveryError> {
         let Some(mut model) = self.model.clone() else {
-            return Err(internal("an update before the model was fitted"));
+            return Err(internal("training before the model was fitted"));
         };
         let before = self.experiences.len();
         self.experiences.extend(experiences);
@@ -677,9 +645,14 @@ impl Trainer {
             SuccessorGraph::build(&model, &self.experiences, &self.config).map(|g| (report, g))
         });
         match updated {
-            Ok((report, graph)) => Ok((model, graph, report)),
+            Ok((report, graph)) => {
+                self.install_model(model, graph, &report, observer);
+                self.training.push(record);
+                Ok(())
+            }
             Err(e) => {
                 self.experiences.truncate(before);
+                self.library.truncate(skills_before);
                 Err(e.into())
             }
         }
@@ -719,47 +692,25 @@ impl Trainer {
         F: Fn() -> Result<E, E::Error> + Sync,
         O: Observer + ?Sized,
     {
-        let (evaluation, _) = self.evaluate_from(factory, (phase, 0), policy, count, observer)?;
-        Ok(evaluation)
-    }
-
-    /// [`Trainer::evaluate`] on episodes `first..first + count` of `phase`, with the
-    /// episodes' experiences in episode order.
-    fn evaluate_from<E, F, O>(
-        &self,
-        factory: &F,
-        (phase, first): (Phase, usize),
-        policy: Frozen<'_>,
-        count: usize,
-        observer: &mut O,
-    ) -> Result<(Evaluation, Vec<Experience>), RecoveryError>
-    where
-        E: SkillEnvironment,
-        F: Fn() -> Result<E, E::Error> + Sync,
-        O: Observer + ?Sized,
-    {
         let run = EvaluationRun {
             policy,
             seed: self.config.seed,
             config: &self.config,
             phase,
-            first,
         };
         if rayon::current_num_threads() == 1 {
             let mut env = factory().map_err(factory_error)?;
             let (mut library, mut scratch) = (self.library.clone(), QueryScratch::default());
             let mut episodes = Vec::with_capacity(count);
-            let mut experiences = Vec::new();
             for e in 0..count {
-                let (record, exps) =
+                let record =
                     evaluation_episode(&mut env, &run, &mut library, e, &mut scratch, &mut ())?;
                 observer.observe(&Event::EpisodeFinished { record: &record });
                 episodes.push(record);
-                experiences.extend(exps);
             }
-            return Ok((Evaluation { episodes }, experiences));
+            return Ok(Evaluation { episodes });
         }
-        let done = (0..count)
+        let episodes = (0..count)
             .into_par_iter()
             .map_init(
                 || {
@@ -774,14 +725,10 @@ impl Trainer {
                 },
             )
             .collect::<Result<Vec<_>, _>>()?;
-        let mut episodes = Vec::with_capacity(count);
-        let mut experiences = Vec::new();
-        for (record, exps) in done {
-            observer.observe(&Event::EpisodeFinished { record: &record });
-            episodes.push(record);
-            experiences.extend(exps);
+        for record in &episodes {
+            observer.observe(&Event::EpisodeFinished { record });
         }
-        Ok((Evaluation { episodes }, experiences))
+        Ok(Evaluation { episodes })
     }
 
     /// The demonstration with `rule`'s retries ([`RetryRule`]) on this run's evaluation
@@ -832,10 +779,9 @@ impl Trainer {
             seed: self.config.seed,
             config: &self.config,
             phase: Phase::Evaluation { checkpoint },
-            first: 0,
         };
         let mut scratch = QueryScratch::default();
-        evaluation_episode(env, &run, library, episode, &mut scratch, hook).map(|(r, _)| r)
+        evaluation_episode(env, &run, library, episode, &mut scratch, hook)
     }
 
     /// Units of work done so far, counted as [`TrainerConfig::total_steps`] counts them.
@@ -996,8 +942,6 @@ struct EvaluationRun<'a> {
     seed: u64,
     config: &'a TrainerConfig,
     phase: Phase,
-    /// The stream index of episode 0.
-    first: usize,
 }
 
 /// One frozen evaluation episode.
@@ -1008,13 +952,12 @@ fn evaluation_episode<E, H>(
     episode: usize,
     scratch: &mut QueryScratch,
     hook: &mut H,
-) -> Result<(EpisodeRecord, Vec<Experience>), RecoveryError>
+) -> Result<EpisodeRecord, RecoveryError>
 where
     E: SkillEnvironment,
     H: EpisodeHook<E> + ?Sized,
 {
     let mut experiences = Vec::new();
-    let episode = run.first + episode;
     let (env_seed, mut rng) = episode_streams(run.seed, run.phase, episode);
     let phase = run.phase;
     let model = match run.policy {
@@ -1025,9 +968,7 @@ where
                 env_seed,
             };
             let demo = library.demonstration();
-            let record =
-                run_demonstration_with_retries(env, demo, rule, slot, &mut experiences, hook)?;
-            return Ok((record, experiences));
+            return run_demonstration_with_retries(env, demo, rule, slot, &mut experiences, hook);
         }
         Frozen::Model(model) => model,
     };
@@ -1040,8 +981,7 @@ where
         episode,
         env_seed,
     };
-    let record = run_policy(env, ep, library, &mut rng, scratch, &mut experiences, hook)?;
-    Ok((record, experiences))
+    run_policy(env, ep, library, &mut rng, scratch, &mut experiences, hook)
 }
 
 /// [`RecoveryError::Factory`] with `e` as its source.

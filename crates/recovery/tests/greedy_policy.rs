@@ -219,22 +219,15 @@ fn a_failing_hook_ends_the_episode_with_its_error_as_the_source() {
 /// version is refused.
 #[test]
 fn older_run_files_are_resumed_and_a_repeat_limit_is_refused() {
-    // Without validation: runs of older versions that validated are refused
-    // (recovery::formats).
-    let config = TrainerParams::default()
-        .max_steps(12)
-        .validation_episodes(0)
-        .check()
-        .unwrap();
-    let trainer = Trainer::new(config, library().demonstration().to_vec()).unwrap();
+    let trainer = Trainer::new(config(), library().demonstration().to_vec()).unwrap();
     let text = trainer.save().unwrap();
-    assert!(text.contains("format_version: 6"), "{text}");
+    assert!(text.contains("format_version: 5"), "{text}");
     assert!(!text.contains("greedy_repeat_limit"), "{text}");
-    let v1 = text.replace("format_version: 6", "format_version: 1");
+    let v1 = text.replace("format_version: 5", "format_version: 1");
     assert_eq!(Trainer::load(&v1).unwrap().config(), trainer.config());
     let with = |limit: &str| {
         text.replace(
-            "(\n    format_version: 6,\n    params: (",
+            "(\n    format_version: 5,\n    params: (",
             &format!(
                 "(\n    format_version: 3,\n    params: (\n        greedy_repeat_limit: {limit},"
             ),
@@ -245,11 +238,11 @@ fn older_run_files_are_resumed_and_a_repeat_limit_is_refused() {
     assert_eq!(Trainer::load(&off).unwrap().config(), trainer.config());
     let e = Trainer::load(&with("Some(3)")).err().unwrap().to_string();
     assert!(e.contains("`greedy_repeat_limit: 3`"), "{e}");
-    let e = Trainer::load(&text.replace("format_version: 6", "format_version: 7"))
+    let e = Trainer::load(&text.replace("format_version: 5", "format_version: 6"))
         .err()
         .unwrap()
         .to_string();
-    assert!(e.contains("format version 7"), "{e}");
+    assert!(e.contains("format version 6"), "{e}");
 }
 
 /// What the trainer evaluated is what the deployed policy chooses: on every recorded

@@ -1,9 +1,8 @@
 //! Run states of every format version (`recovery::formats`), each from a small fixture that
 //! the last build writing that version wrote: the toy task (seed 3, 6 exploration and 4
 //! training episodes, a checkpoint every 2, 3 evaluation episodes, `p_gen` 0.5, `h` 0.2),
-//! saved after two training episodes. Each without validation loads with its parameters
-//! where they are now and runs to its end; one with validation (not experience before
-//! version 6) is refused by name.
+//! saved after two training episodes. Each loads with its parameters where they are now and
+//! runs to its end; the newest equals the same run made with this build.
 
 use funnel_core::{FunnelParams, SkillId};
 use recovery::toy::{ToyEnv, demonstration};
@@ -19,7 +18,6 @@ fn fixture_params() -> TrainerParams {
         .evaluation_episodes(3)
         .p_gen(0.5)
         .successor_threshold(0.2)
-        .validation_episodes(0)
 }
 
 /// The same run made with this build, up to two training episodes.
@@ -101,29 +99,30 @@ fn a_version_3_run_state_resumes() {
     loads_and_finishes(v3, &fixture_params().validation_episodes(0));
 }
 
-/// Version 4 (commit cce5abc, 3 validation episodes, the same at every checkpoint and not
-/// experience): refused by name, since this build learns from fresh ones.
+/// Version 4 (commit cce5abc, 3 validation episodes): the same learner as this build's, so
+/// the loaded run equals the one this build makes, and both end alike.
 #[test]
-fn a_version_4_run_state_with_validation_is_refused() {
+fn a_version_4_run_state_resumes() {
     let v4 = include_str!("data/run-v4.ron");
     assert!(v4.contains("format_version: 4,"));
-    let e = Trainer::load(v4).err().unwrap().to_string();
-    assert!(e.contains("`validation_episodes: 3`"), "{e}");
-    assert!(e.contains("format version 4"), "{e}");
+    let want = fixture_params().validation_episodes(3);
+    let mut now = made_now(want.clone());
+    let old = Trainer::load(v4).unwrap();
+    assert_eq!(old.save().unwrap(), now.save().unwrap());
+    let old = loads_and_finishes(v4, &want);
+    now.run(&ToyEnv::factory, &mut NoObserver).unwrap();
+    assert_eq!(old.save().unwrap(), now.save().unwrap());
 }
 
-/// This build writes version 6, every field; a newer version is refused.
+/// This build writes version 5, every field; a newer version is refused.
 #[test]
 fn this_build_writes_the_current_version_and_refuses_a_newer_one() {
-    let text = made_now(fixture_params().validation_episodes(1))
-        .save()
-        .unwrap();
+    let text = made_now(fixture_params()).save().unwrap();
     let current = format!("format_version: {RUN_FORMAT_VERSION},");
     assert!(text.contains(&current), "{text}");
     assert!(text.contains("greedy_retry_values: 1,"), "{text}");
-    assert!(text.contains("validation_episodes: 1,"), "{text}");
-    assert_eq!(Trainer::load(&text).unwrap().save().unwrap(), text);
-    let newer = text.replacen(&current, "format_version: 7,", 1);
+    assert!(text.contains("validation_episodes: 50,"), "{text}");
+    let newer = text.replacen(&current, "format_version: 6,", 1);
     let err = Trainer::load(&newer).unwrap_err().to_string();
     assert!(err.contains("read it with that build"), "{err}");
 }

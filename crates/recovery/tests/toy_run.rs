@@ -353,11 +353,10 @@ fn observer_sees_every_step_and_episode() {
         _ => {}
     })
     .unwrap();
-    // Checkpoints at 0, 4 and 6 (the end) training episodes; an update after each training
-    // episode and each validation.
+    // Checkpoints at 0, 4 and 6 (the end) training episodes.
     assert_eq!(checkpoints, 3);
     assert_eq!(demo, 1);
-    assert_eq!(updates, 1 + 6 + 3);
+    assert_eq!(updates, 1 + 6);
     assert_eq!(episodes, 10 + 6 + 3 * (5 + 8) + 8);
     let mut want = (0..10)
         .map(|episode| Step::Explore { episode })

@@ -59,6 +59,10 @@ fn a_checkpoint_deploys_its_fitted_model_only_when_it_validates_at_least_as_well
                 assert_eq!(outcomes(&cs[k]), outcomes(&cs[before]), "seed {seed}, {k}");
             }
         }
+        let last = cs[cs.len() - 1].deployed_checkpoint();
+        let deployed = t.deployed_model().unwrap().to_ron().unwrap();
+        let fitted = t.model().unwrap().to_ron().unwrap();
+        assert_eq!(deployed == fitted, last == cs.len() - 1, "seed {seed}");
     }
     assert!(
         kept > 0,
@@ -66,59 +70,47 @@ fn a_checkpoint_deploys_its_fitted_model_only_when_it_validates_at_least_as_well
     );
 }
 
-/// Validation episodes are experience: each checkpoint's are fresh episodes of its own
-/// stream (never an evaluation's, never another checkpoint's), and the model learns from
-/// them; they come on top of the training episodes. Without validation every checkpoint
-/// evaluates its own fitted model.
+/// Validation episodes are not training data: the training episodes, experiences and fitted
+/// models of a run are those of the same run without validation, and without validation every
+/// checkpoint evaluates its own fitted model.
 #[test]
-fn validation_episodes_are_fresh_experience_beside_the_training_episodes() {
+fn validation_changes_which_model_is_evaluated_and_nothing_the_learner_sees() {
     let with = run(params(3, 4));
     let without = run(params(3, 0));
-    assert_eq!((with.training().len(), without.training().len()), (40, 40));
-    // Checkpoint 0 (the initial model) is the same; the validations' data change the rest.
-    let first = |t: &Trainer| outcomes(&t.checkpoints()[0]);
-    assert_eq!(first(&with), first(&without));
-    assert_ne!(with.experiences().len(), without.experiences().len());
+    assert_eq!(with.experiences(), without.experiences());
+    assert_eq!(with.training(), without.training());
+    assert_eq!(with.library(), without.library());
+    assert_eq!(
+        with.model().unwrap().to_ron().unwrap(),
+        without.model().unwrap().to_ron().unwrap()
+    );
     assert_eq!(
         without.deployed_model().unwrap().to_ron().unwrap(),
         without.model().unwrap().to_ron().unwrap()
     );
-    let mut validation_seeds = Vec::new();
     for (a, b) in with.checkpoints().iter().zip(without.checkpoints()) {
         assert_eq!((b.validation.as_ref(), b.deployed), (None, None));
-        assert_eq!(a.training_episodes, b.training_episodes);
+        if a.deployed_checkpoint() == a.index {
+            assert_eq!(outcomes(a), outcomes(b), "checkpoint {}", a.index);
+        }
         let v = a.validation.as_ref().unwrap();
         assert_eq!(v.episodes.len(), 4);
-        for (k, e) in v.episodes.iter().enumerate() {
-            let phase = Phase::Validation {
-                checkpoint: a.index,
-            };
-            assert_eq!((e.phase, e.episode), (phase, 4 * a.index + k));
-            validation_seeds.push(environment_seed(3, phase, e.episode));
-        }
+        assert!(v.episodes.iter().all(|e| e.phase
+            == Phase::Validation {
+                checkpoint: a.index
+            }));
     }
-    // The model learned from every exploration, training and validation episode.
-    let records = with.exploration().iter().chain(with.training()).chain(
-        with.checkpoints()
-            .iter()
-            .flat_map(|c| &c.validation.as_ref().unwrap().episodes),
-    );
-    let executed: usize = records.map(|r| r.skills.len()).sum();
-    assert_eq!(with.experiences().len(), executed);
-    let evaluation: Vec<u64> = (0..20)
-        .map(|i| environment_seed(3, Phase::Evaluation { checkpoint: 0 }, i))
-        .collect();
+    let seeds = |phase: Phase, n: usize| (0..n).map(move |i| environment_seed(3, phase, i));
+    let evaluation: Vec<u64> = seeds(Phase::Evaluation { checkpoint: 0 }, 20).collect();
+    let mut validation = seeds(Phase::Validation { checkpoint: 0 }, 4);
     assert!(
-        validation_seeds.iter().all(|s| !evaluation.contains(s)),
+        validation.all(|s| !evaluation.contains(&s)),
         "a validation episode repeats an evaluation episode"
     );
-    let mut distinct = validation_seeds.clone();
-    distinct.sort_unstable();
-    distinct.dedup();
     assert_eq!(
-        distinct.len(),
-        5 * 4,
-        "a validation episode repeats another"
+        environment_seed(3, Phase::Validation { checkpoint: 2 }, 1),
+        environment_seed(3, Phase::Validation { checkpoint: 0 }, 1),
+        "checkpoints do not face the same validation episodes"
     );
 }
 

@@ -162,9 +162,8 @@ class TrainerParams:
     `evaluate_demonstration`, `max_steps`, `successor_threshold` (the successor threshold
     `h`, paper 0.1), `p_gen` (the probability per skill selection of generating a recovery
     skill, paper 0.1), `reuse_radius` (cm or `None`),
-    `validation_episodes` (fresh validation episodes per checkpoint that decide whether it
-    deploys its newly fitted model or keeps the one deployed so far; the model learns from
-    them; 0 deploys every new model). A bad value
+    `validation_episodes` (validation episodes per checkpoint that decide whether it deploys
+    its newly fitted model or keeps the one deployed so far; 0 deploys every new model). A bad value
     raises `ValueError` naming the field; the repr is a valid constructor call."""
 
     seed: int
@@ -402,8 +401,7 @@ def probe_perturbations(size_cm: float = 0.5) -> FloatArray:
 def environment_seed(run: int, phase: str, episode: int) -> int:
     """The seed `Trainer` hands to `reset` for episode `episode` of `phase` (`"exploration"`,
     `"training"`, `"evaluation"`, shared by every checkpoint's evaluation and the
-    demonstration baseline, or `"validation"`, of which checkpoint `c` runs episodes
-    `c * V` to `c * V + V - 1`) in the run with seed `run`: the Rust
+    demonstration baseline, or `"validation"`) in the run with seed `run`: the Rust
     `recovery::environment_seed`, so that a baseline run outside the trainer sees the very
     same episodes."""
 

@@ -123,7 +123,6 @@ class RetryRule:
 # Episode counts beyond these are refused where they are given (a typo such as 10**12
 # evaluation episodes would otherwise run for ever).
 MAX_RUNS = 1000
-EXPERIMENT_FORMAT_VERSION = 2  # crates/experiments' EXPERIMENT_FORMAT_VERSION
 MAX_EPISODES = 100_000
 
 
@@ -131,8 +130,7 @@ MAX_EPISODES = 100_000
 class Protocol:
     """The paper's protocol (Sec. V-A) with this project's defaults (`TrainerParams`):
     `exploration` episodes of the demonstration, `training` episodes with recovery skills,
-    a checkpoint every `checkpoint_every` training episodes with `validation` validation
-    episodes (fresh, and experience: `TrainerParams.validation_episodes`) and
+    a checkpoint every `checkpoint_every` training episodes with `validation` validation and
     `evaluation` evaluation episodes (and the demonstration, open loop, on the same
     evaluation episodes)."""
 
@@ -140,7 +138,7 @@ class Protocol:
     training: int = 100
     checkpoint_every: int = 25
     evaluation: int = 100
-    validation: int = 3
+    validation: int = 50
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -364,10 +362,9 @@ class AheadEnv:
 
     Which episodes: every remaining exploration episode (the demonstration open loop) at
     the first exploration step, the demonstration baseline's, and at a checkpoint the
-    validation episodes of the newly fitted model (fresh at each checkpoint) and then the
-    evaluation episodes of the model the checkpoint will deploy (by the rule of
-    docs/DECISIONS.md section 28: the new model if it validated at least as well as the
-    deployed one)."""
+    validation episodes of the newly fitted model and then the evaluation episodes of the
+    model the checkpoint will deploy (guessed by the rule of docs/DECISIONS.md section 28:
+    the new model if it validated at least as well as the deployed one)."""
 
     def __init__(self, env: fg.GymAdapter, pool: WorkerPool, name: str, setting: TaskSetting,
                  log: Callable[[str], Any] | None = None):
@@ -421,9 +418,8 @@ class AheadEnv:
             if fitted is None:
                 return
             model = fitted
-            v, c = p.validation_episodes, step["Evaluate"]["checkpoint"]
-            if v > 0:
-                val = self._submit([seed("validation", c * v + k) for k in range(v)], "validation",
+            if p.validation_episodes > 0:
+                val = self._submit([seed("validation", k) for k in range(p.validation_episodes)], "validation",
                                    model=fitted.to_ron(), library=library, max_steps=p.max_steps)
                 rate = sum(_trace_success(f.result()) for f in val) / len(val)
                 cs = trainer.checkpoints
@@ -531,7 +527,6 @@ def experiment_ron(tasks: Sequence[str], conditions: Sequence[str], runs: int, s
     q = lambda xs: "".join(f"\n        {x}," for x in xs)  # noqa: E731
     return (
         "(\n"
-        f"    format_version: {EXPERIMENT_FORMAT_VERSION},\n"
         f"    tasks: [{q(json.dumps(t) for t in tasks)}\n    ],\n"
         f"    robot: Sawyer,\n"
         f"    conditions: [{q(CONDITIONS[c][0] for c in conditions)}\n    ],\n"
